@@ -1,0 +1,139 @@
+"""Per-person calibration: collecting a take, the result, and its one JSON file format.
+
+The same file serves `facear track`, `facear run` and the service. Shapes are keyed by the
+profile's own shape names; `neutral` is optional (the seed profile has none).
+"""
+
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .atomicio import write_atomic
+from .errors import CalibrationFileError
+
+SCHEMA = 1
+KIND = "facear-calibration"
+
+
+@dataclass
+class Calibration:
+    profile: str
+    landmarks: str
+    lo: dict[str, float]
+    hi: dict[str, float]
+    rotation_reference: dict[str, float]
+    samples: int
+    neutral: dict[str, float] = field(default_factory=dict)
+    mirror: bool = False
+    created: str = field(default_factory=lambda: datetime.now(UTC).isoformat(timespec="seconds"))
+
+    def arrays(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        return np.array([self.lo[n] for n in names]), np.array([self.hi[n] for n in names])
+
+    def to_json(self) -> dict[str, Any]:
+        shapes: dict[str, dict[str, float]] = {}
+        for name in self.lo:
+            entry = {"min": self.lo[name], "max": self.hi[name]}
+            if name in self.neutral:
+                entry["neutral"] = self.neutral[name]
+            shapes[name] = entry
+        return {
+            "kind": KIND,
+            "schema": SCHEMA,
+            "profile": self.profile,
+            "landmarks": self.landmarks,
+            "mirror": self.mirror,
+            "created": self.created,
+            "samples": self.samples,
+            "shapes": shapes,
+            "rotation_reference": self.rotation_reference,
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        text = json.dumps(self.to_json(), indent=2) + "\n"
+        write_atomic(path, text.encode())
+
+    @classmethod
+    def from_json(cls, doc: Any, where: str = "calibration") -> "Calibration":
+        def bad(what: str) -> CalibrationFileError:
+            return CalibrationFileError(f"{where}: {what}")
+
+        if not isinstance(doc, dict) or doc.get("kind") != KIND:
+            raise bad(f'not a FaceAR calibration file (expected "kind": "{KIND}")')
+        if doc.get("schema") != SCHEMA:
+            raise bad(f"schema {doc.get('schema')!r} is not supported; expected {SCHEMA}")
+        shapes = doc.get("shapes")
+        if not isinstance(shapes, dict) or not shapes:
+            raise bad('"shapes" must be an object of {"min": number, "max": number} entries')
+        lo, hi, neutral = {}, {}, {}
+        for name, entry in shapes.items():
+            try:
+                lo[name], hi[name] = _number(entry["min"]), _number(entry["max"])
+                if "neutral" in entry:
+                    neutral[name] = _number(entry["neutral"])
+            except (TypeError, KeyError, ValueError):
+                raise bad(f'shape "{name}" needs finite numbers "min" and "max"') from None
+        try:
+            rot = {k: _number(v) for k, v in doc.get("rotation_reference", {}).items()}
+            return cls(
+                profile=str(doc["profile"]),
+                landmarks=str(doc.get("landmarks", "")),
+                lo=lo,
+                hi=hi,
+                neutral=neutral,
+                rotation_reference=rot,
+                samples=int(doc.get("samples", 0)),
+                mirror=bool(doc.get("mirror", False)),
+                created=str(doc.get("created", "")),
+            )
+        except (TypeError, KeyError, ValueError, AttributeError) as e:
+            raise bad(f"malformed field ({e})") from None
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> "Calibration":
+        p = Path(path)
+        try:
+            doc = json.loads(p.read_text())
+        except FileNotFoundError:
+            raise CalibrationFileError(f"{p}: no such calibration file") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise CalibrationFileError(f"{p}: cannot read calibration file ({e})") from None
+        except json.JSONDecodeError as e:
+            raise CalibrationFileError(f"{p}: corrupt or truncated calibration JSON ({e})") from None
+        return cls.from_json(doc, where=str(p))
+
+
+def _number(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ValueError(v)
+    return float(v)
+
+
+class CalibrationTake:
+    """Collects smoothed feature samples until `needed` are in (or the take is ended early)."""
+
+    def __init__(self, needed: int) -> None:
+        if needed < 1:
+            raise ValueError(f"a calibration take needs at least 1 sample, got {needed}")
+        self.needed = needed
+        self.features: list[np.ndarray] = []
+        self.rotations: list[np.ndarray] = []
+
+    def add(self, features: np.ndarray, rotation: np.ndarray) -> None:
+        if not self.done:
+            self.features.append(np.asarray(features, dtype=np.float64))
+            self.rotations.append(np.asarray(rotation, dtype=np.float64))
+
+    @property
+    def collected(self) -> int:
+        return len(self.features)
+
+    @property
+    def done(self) -> bool:
+        return self.collected >= self.needed

@@ -1,0 +1,116 @@
+"""`facear track`: the pipeline over a recorded video, an image or a folder of images."""
+
+import argparse
+import json
+import logging
+import sys
+import time
+from typing import IO
+
+from . import config
+from .calibration import Calibration
+from .cli_args import add_tracking_args, tracking_overrides
+from .errors import ConfigError, InputError
+from .factory import build_pipeline
+from .pipeline import Pipeline, TrackResult
+from .sources import open_input
+
+log = logging.getLogger("facear.track")
+
+EXIT_CODES = """exit status:
+  0   every frame processed (frames without a face are records with "face": false)
+  1   unexpected error
+  2   INPUT missing, unreadable or not a video, image or image folder; --out not writable
+  3   detector or landmark model missing, unreadable or not 68 points
+  4   --calibration file corrupt, truncated, of another schema or profile
+  78  bad config key or flag value (the message names it and what is accepted)
+  130 interrupted"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "track",
+        help="track a video file, image or image folder offline to JSON Lines",
+        description="Run the pipeline over INPUT and write one JSON object per frame: "
+        '{"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"} '
+        '(the seed profile adds "seed_weights").',
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("input", metavar="INPUT", help="video file, image file, image folder or /dev/videoN")
+    p.add_argument("--out", "-o", metavar="FILE", default="-", help="JSON Lines output (- = stdout)")
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument("--calibration", metavar="FILE", help="load a saved calibration")
+    cal.add_argument("--calibrate-frames", metavar="N", type=int,
+                     help="the first N frames are the calibration take")
+    p.add_argument("--save-calibration", metavar="FILE", help="write the calibration made here")
+    p.add_argument("--max-frames", metavar="N", type=int, help="stop after N frames")
+    add_tracking_args(p)
+    p.set_defaults(func=run)
+    # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config.load(args.config, tracking_overrides(args))
+    for flag in ("calibrate_frames", "max_frames"):
+        value = getattr(args, flag)
+        if value is not None and value < 1:
+            raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
+    calibration = Calibration.load(args.calibration) if args.calibration else None
+    if calibration is not None and calibration.profile != cfg["tracking"]["profile"]:
+        log.warning("%s was made with profile %r, tracking with %r: ranges may not fit",
+                    args.calibration, calibration.profile, cfg["tracking"]["profile"])
+    camera = open_input(args.input)
+    pipeline = build_pipeline(cfg, calibration)
+    if args.calibrate_frames:
+        pipeline.start_calibration(10**9)  # ended by frame count, not sample count
+    elif calibration is None:
+        pipeline.start_calibration(cfg["calibration"]["samples"])
+    try:
+        out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115
+    except OSError as e:
+        raise InputError(f"--out {args.out}: cannot write ({e.strerror})") from None
+    try:
+        stats = _track(camera, pipeline, out, args)
+    finally:
+        camera.close()
+        if out is not sys.stdout:
+            out.close()
+    if stats.faces == 0:
+        log.warning("%s: no face found in any of %d frames", args.input, stats.frames)
+    if args.save_calibration:
+        if pipeline.calibration is None:
+            raise InputError(f"--save-calibration {args.save_calibration}: no calibration was made")
+        pipeline.calibration.save(args.save_calibration)
+        log.info("calibration saved to %s", args.save_calibration)
+    return 0
+
+
+class _Stats:
+    frames = 0
+    faces = 0
+
+
+def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -> _Stats:
+    stats = _Stats()
+    total = args.max_frames or getattr(camera, "frame_count", None)
+    own_key = "seed_weights" if pipeline.profile.name == "seed" else None
+    started = last_report = time.monotonic()
+    for frame in camera.frames():
+        if args.calibrate_frames and stats.frames == args.calibrate_frames:
+            pipeline.finish_calibration()
+        result: TrackResult = pipeline.process(frame)
+        out.write(json.dumps(result.to_json(own_key)) + "\n")
+        stats.frames += 1
+        stats.faces += result.face
+        now = time.monotonic()
+        if now - last_report >= 2.0:  # progress for long inputs; wall clock is fine here
+            last_report = now
+            of = f"/{total}" if total else ""
+            print(f"track: {stats.frames}{of} frames, {stats.frames / (now - started):.1f} fps",
+                  file=sys.stderr, flush=True)
+        if args.max_frames and stats.frames >= args.max_frames:
+            break
+    if args.calibrate_frames and pipeline.take is not None:
+        pipeline.finish_calibration()
+    return stats

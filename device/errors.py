@@ -1,0 +1,38 @@
+"""Errors a user sees, each with the exit status the CLI returns for it."""
+
+
+class FaceARError(Exception):
+    """An error with a message meant for the user (no traceback) and an exit status."""
+
+    exit_code = 1
+
+
+class InputError(FaceARError):
+    """An input file, folder or device that cannot be read."""
+
+    exit_code = 2
+
+
+class ModelError(FaceARError):
+    """A detector or landmark model that is missing, unreadable or wrong."""
+
+    exit_code = 3
+
+
+class ConfigError(FaceARError):
+    """A config key or command-line value that is not accepted (EX_CONFIG)."""
+
+    exit_code = 78
+
+    def __init__(self, key: str, value: object, accepted: str, where: str = "") -> None:
+        place = f"{where}: " if where else ""
+        super().__init__(f"{place}{key} = {value!r} is not accepted; expected {accepted}")
+        self.key = key
+        self.value = value
+        self.accepted = accepted
+
+
+class CalibrationFileError(FaceARError):
+    """A calibration file that is corrupt, truncated, of another schema or another profile."""
+
+    exit_code = 4

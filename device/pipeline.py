@@ -1,0 +1,113 @@
+"""The per-frame pipeline: tracker -> profile (smoothing, features) -> calibration -> weights.
+
+It owns no threads and reads no clock: everything runs on the frames' own timestamps, so an
+offline run over a recorded video gives what a live run would.
+"""
+
+import logging
+from dataclasses import dataclass
+from typing import Any
+
+from .calibration import Calibration, CalibrationTake
+from .detect import Box
+from .frame import Frame
+from .profiles import Profile
+from .tracker import FaceTracker, Observation
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    frame: int
+    t: float
+    observation: Observation | None
+    weights: dict[str, float]
+    rotation: tuple[float, float, float] | None
+    calibrated: bool
+    own_weights: dict[str, float] | None = None
+
+    @property
+    def face(self) -> bool:
+        return self.observation is not None
+
+    @property
+    def box(self) -> Box | None:
+        return self.observation.box if self.observation else None
+
+    def to_json(self, own_weights_key: str | None = None) -> dict[str, Any]:
+        obs = self.observation
+        rot = self.rotation
+        doc: dict[str, Any] = {
+            "frame": self.frame,
+            "t": round(self.t, 6),
+            "face": obs is not None,
+            "box": list(obs.box) if obs else None,
+            "landmarks": [[round(float(x), 2), round(float(y), 2)] for x, y in obs.landmarks]
+            if obs
+            else None,
+            "weights": {k: round(v, 5) for k, v in self.weights.items()},
+            "rotation": {
+                "pitch": round(rot[0], 3) if rot else None,
+                "yaw": round(rot[1], 3) if rot else None,
+                "roll": round(rot[2], 3) if rot else None,
+            },
+            "calibrated": self.calibrated,
+        }
+        if own_weights_key and self.own_weights is not None:
+            doc[own_weights_key] = {k: round(v, 5) for k, v in self.own_weights.items()}
+        return doc
+
+
+class Pipeline:
+    def __init__(
+        self,
+        tracker: FaceTracker,
+        profile: Profile,
+        landmarks_name: str,
+        calibration: Calibration | None = None,
+    ) -> None:
+        self.tracker = tracker
+        self.profile = profile
+        self.landmarks_name = landmarks_name
+        self.calibration = calibration
+        self.take: CalibrationTake | None = None
+        self._t0: float | None = None
+
+    def start_calibration(self, samples: int) -> None:
+        """Begin a take of `samples` smoothed samples; weights keep the old calibration
+        (if any) until the take completes."""
+        self.take = CalibrationTake(samples)
+        log.info("calibration started: collecting %d samples", samples)
+
+    def finish_calibration(self) -> Calibration | None:
+        """End the take now with what it has (None if it has no sample)."""
+        take, self.take = self.take, None
+        if take is None or take.collected == 0:
+            log.warning("calibration ended with no sample: face not seen during the take")
+            return None
+        self.calibration = self.profile.calibrate(take, self.landmarks_name)
+        log.info("calibration complete: %d samples", take.collected)
+        return self.calibration
+
+    @property
+    def calibration_progress(self) -> tuple[int, int] | None:
+        return (self.take.collected, self.take.needed) if self.take else None
+
+    def process(self, frame: Frame) -> TrackResult:
+        if self._t0 is None:
+            self._t0 = frame.timestamp
+        t = frame.timestamp - self._t0
+        obs = self.tracker.track(frame.gray)
+        if obs is None:
+            self.profile.reset()
+            return TrackResult(frame.seq, t, None, {}, None, self.calibration is not None)
+        m = self.profile.measure(t, obs.landmarks)
+        if self.take is not None and m.ready:
+            self.take.add(m.features, m.rotation)
+            if self.take.done:
+                self.finish_calibration()
+        if self.calibration is None:
+            return TrackResult(frame.seq, t, obs, {}, None, False)
+        s = self.profile.solve(m, self.calibration)
+        return TrackResult(frame.seq, t, obs, s.weights, s.rotation, True, s.own_weights)
