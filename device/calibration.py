@@ -105,7 +105,9 @@ class Calibration:
         except (OSError, UnicodeDecodeError) as e:
             raise CalibrationFileError(f"{p}: cannot read calibration file ({e})") from None
         except json.JSONDecodeError as e:
-            raise CalibrationFileError(f"{p}: corrupt or truncated calibration JSON ({e})") from None
+            raise CalibrationFileError(
+                f"{p}: corrupt or truncated calibration JSON ({e})"
+            ) from None
         return cls.from_json(doc, where=str(p))
 
 

@@ -9,13 +9,21 @@ from .profiles import PROFILES
 
 
 def add_tracking_args(p: argparse.ArgumentParser, config_default: str | None = None) -> None:
-    p.add_argument("--config", metavar="FILE", default=config_default,
-                   help="TOML config file (flags override it)")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        default=config_default,
+        help="TOML config file (flags override it)",
+    )
     p.add_argument("--profile", choices=PROFILES, help="seed = the paper's algorithm exactly")
     p.add_argument("--detector", choices=DETECTORS, help="face detector")
     p.add_argument("--landmarks", choices=LANDMARKERS, help="68-point landmark backend")
-    p.add_argument("--mirror", action="store_true", default=None,
-                   help="the camera is mirrored (selfie view): swap Left/Right names")
+    p.add_argument(
+        "--mirror",
+        action="store_true",
+        default=None,
+        help="the camera is mirrored (selfie view): swap Left/Right names",
+    )
     p.add_argument("--dlib-model", metavar="FILE", help="dlib 68-point shape predictor .dat")
     p.add_argument("--lbf-model", metavar="FILE", help="OpenCV FacemarkLBF lbfmodel.yaml")
     # fmt: skip

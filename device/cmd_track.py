@@ -12,7 +12,7 @@ from .calibration import Calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
-from .pipeline import Pipeline, TrackResult
+from .pipeline import Pipeline, track_frames
 from .sources import open_input
 
 log = logging.getLogger("facear.track")
@@ -37,12 +37,20 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("input", metavar="INPUT", help="video file, image file, image folder or /dev/videoN")
-    p.add_argument("--out", "-o", metavar="FILE", default="-", help="JSON Lines output (- = stdout)")
+    p.add_argument(
+        "input", metavar="INPUT", help="video file, image file, image folder or /dev/videoN"
+    )
+    p.add_argument(
+        "--out", "-o", metavar="FILE", default="-", help="JSON Lines output (- = stdout)"
+    )
     cal = p.add_mutually_exclusive_group()
     cal.add_argument("--calibration", metavar="FILE", help="load a saved calibration")
-    cal.add_argument("--calibrate-frames", metavar="N", type=int,
-                     help="the first N frames are the calibration take")
+    cal.add_argument(
+        "--calibrate-frames",
+        metavar="N",
+        type=int,
+        help="the first N frames are the calibration take",
+    )
     p.add_argument("--save-calibration", metavar="FILE", help="write the calibration made here")
     p.add_argument("--max-frames", metavar="N", type=int, help="stop after N frames")
     add_tracking_args(p)
@@ -58,13 +66,15 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
     calibration = Calibration.load(args.calibration) if args.calibration else None
     if calibration is not None and calibration.profile != cfg["tracking"]["profile"]:
-        log.warning("%s was made with profile %r, tracking with %r: ranges may not fit",
-                    args.calibration, calibration.profile, cfg["tracking"]["profile"])
+        log.warning(
+            "%s was made with profile %r, tracking with %r: ranges may not fit",
+            args.calibration,
+            calibration.profile,
+            cfg["tracking"]["profile"],
+        )
     camera = open_input(args.input)
     pipeline = build_pipeline(cfg, calibration)
-    if args.calibrate_frames:
-        pipeline.start_calibration(10**9)  # ended by frame count, not sample count
-    elif calibration is None:
+    if calibration is None and not args.calibrate_frames:
         pipeline.start_calibration(cfg["calibration"]["samples"])
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115
@@ -96,10 +106,7 @@ def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -
     total = args.max_frames or getattr(camera, "frame_count", None)
     own_key = "seed_weights" if pipeline.profile.name == "seed" else None
     started = last_report = time.monotonic()
-    for frame in camera.frames():
-        if args.calibrate_frames and stats.frames == args.calibrate_frames:
-            pipeline.finish_calibration()
-        result: TrackResult = pipeline.process(frame)
+    for result in track_frames(pipeline, camera.frames(), args.calibrate_frames):
         out.write(json.dumps(result.to_json(own_key)) + "\n")
         stats.frames += 1
         stats.faces += result.face
@@ -107,10 +114,11 @@ def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -
         if now - last_report >= 2.0:  # progress for long inputs; wall clock is fine here
             last_report = now
             of = f"/{total}" if total else ""
-            print(f"track: {stats.frames}{of} frames, {stats.frames / (now - started):.1f} fps",
-                  file=sys.stderr, flush=True)
+            print(
+                f"track: {stats.frames}{of} frames, {stats.frames / (now - started):.1f} fps",
+                file=sys.stderr,
+                flush=True,
+            )
         if args.max_frames and stats.frames >= args.max_frames:
             break
-    if args.calibrate_frames and pipeline.take is not None:
-        pipeline.finish_calibration()
     return stats

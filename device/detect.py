@@ -89,7 +89,9 @@ def find_lbp_cascade(path: str | None = None) -> Path:
     )
 
 
-def make_detector(name: str, cascade_path: str | None = None, scale_factor: float = 1.2) -> FaceDetector:
+def make_detector(
+    name: str, cascade_path: str | None = None, scale_factor: float = 1.2
+) -> FaceDetector:
     if name == "lbp":
         return CascadeDetector("lbp", find_lbp_cascade(cascade_path), scale_factor)
     if name == "haar":

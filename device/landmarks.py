@@ -98,7 +98,9 @@ class LbfLandmarker:
         self.path = path
         probe = self._fit(np.full((128, 128), 128, np.uint8), (16, 16, 96, 96))
         if probe is not None and probe.shape[0] != N_POINTS:
-            raise ModelError(f"LBF model {path} gives {probe.shape[0]} points, not {N_POINTS}; {how}")
+            raise ModelError(
+                f"LBF model {path} gives {probe.shape[0]} points, not {N_POINTS}; {how}"
+            )
 
     def _fit(self, gray: np.ndarray, box: Box) -> np.ndarray | None:
         ok, shapes = self._facemark.fit(gray, np.array([box], dtype=np.int32))
@@ -113,7 +115,9 @@ class LbfLandmarker:
         return points
 
 
-def make_landmarker(name: str, dlib_model: str | None = None, lbf_model: str | None = None) -> Landmarker:
+def make_landmarker(
+    name: str, dlib_model: str | None = None, lbf_model: str | None = None
+) -> Landmarker:
     if name == "dlib":
         return DlibLandmarker(dlib_model)
     if name == "lbf":

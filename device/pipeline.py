@@ -5,6 +5,7 @@ offline run over a recorded video gives what a live run would.
 """
 
 import logging
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -111,3 +112,19 @@ class Pipeline:
             return TrackResult(frame.seq, t, obs, {}, None, False)
         s = self.profile.solve(m, self.calibration)
         return TrackResult(frame.seq, t, obs, s.weights, s.rotation, True, s.own_weights)
+
+
+def track_frames(
+    pipeline: Pipeline, frames: Iterable[Frame], calibrate_frames: int | None = None
+) -> Iterator[TrackResult]:
+    """Run `pipeline` over `frames`. With `calibrate_frames` N, the first N frames are the
+    calibration take (as the paper's live procedure): the take ends at frame N whatever
+    number of samples it collected."""
+    if calibrate_frames:
+        pipeline.start_calibration(10**9)  # ended by the frame count, not the sample count
+    for i, frame in enumerate(frames):
+        if calibrate_frames and i == calibrate_frames:
+            pipeline.finish_calibration()
+        yield pipeline.process(frame)
+    if calibrate_frames and pipeline.take is not None:
+        pipeline.finish_calibration()

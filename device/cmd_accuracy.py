@@ -1,0 +1,86 @@
+"""`facear accuracy`: the pipeline against the synthetic video's ground truth."""
+
+import argparse
+import json
+import logging
+import sys
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from hw_sim import evaluate, synth
+
+from . import config
+from .cli_args import add_tracking_args, tracking_overrides
+from .factory import build_pipeline
+from .pipeline import track_frames
+from .sources import VideoFile
+
+log = logging.getLogger("facear.accuracy")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "accuracy",
+        help="measure weights and landmarks against the synthetic video's ground truth",
+        description="Calibrates on the synthetic video's calibration take (--calibrate-frames "
+        "up to the end of that take), then scores the test take per shape: Spearman over the "
+        "frames where the shape is driven, Pearson over all test frames, and cross-talk (mean "
+        "weight where another shape is driven and this one is not), with the weights aligned for "
+        "the pipeline's delay (the frame shift that fits best, reported); and the landmark "
+        "error in "
+        "%% of the inter-ocular distance.",
+    )
+    p.add_argument(
+        "--video",
+        metavar="FILE.mkv",
+        help="a `facear synth` calib-test video (default: generate one, cached)",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_tracking_args(p)
+    p.set_defaults(func=run)
+    # fmt: skip
+
+
+def measure(cfg: config.Config, video: Path) -> dict[str, Any]:
+    """Track `video` (calibrating on its calibration take) and score it against its truth."""
+    truth = synth.load_truth(synth.truth_path(video))
+    camera = VideoFile(video)
+    pipeline = build_pipeline(cfg)
+    calib_end = truth["takes"]["calibration"][1]
+    try:
+        records = [r.to_json() for r in track_frames(pipeline, camera.frames(), calib_end)]
+    finally:
+        camera.close()
+    lag = evaluate.estimate_lag(records, truth)
+    return {
+        "video": str(video),
+        "profile": cfg["tracking"]["profile"],
+        "detector": cfg["tracking"]["detector"],
+        "landmarks": cfg["tracking"]["landmarks"],
+        "frames": len(records),
+        "lag_frames": lag,
+        "shapes": [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)],
+        "landmark_error": evaluate.landmark_error(records, truth),
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config.load(args.config, tracking_overrides(args))
+    video = Path(args.video) if args.video else synth.cached_video("calib-test")
+    result = measure(cfg, video)
+    if args.json:
+        json.dump(result, sys.stdout, indent=2)
+        print()
+        return 0
+    scores = [evaluate.ShapeScore(**s) for s in result["shapes"]]
+    title = (
+        f"profile {result['profile']} ({result['detector']} + {result['landmarks']}) on "
+        f"{video.name}, test take, aligned for a delay of {result['lag_frames']} frames"
+    )
+    print(evaluate.format_scores(scores, title))
+    le = result["landmark_error"]
+    print(f"landmark error: mean {le['mean_pct_iod']:.2f}% of inter-ocular distance, "
+          f"95th-percentile frame {le['p95_frame_pct_iod']:.2f}%, face found in "
+          f"{le['face_share']:.1%} of frames")  # fmt: skip
+    return 0

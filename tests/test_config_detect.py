@@ -1,0 +1,66 @@
+import tomllib
+
+import numpy as np
+import pytest
+
+from device import config
+from device.detect import largest, make_detector
+from device.errors import ConfigError
+from hw_sim import synth
+
+
+def test_default_config_text_is_valid_toml_equal_to_defaults():
+    text = config.default_toml()
+    doc = tomllib.loads(text)
+    assert config.validate(doc, "default") == config.load(None)
+    assert "# accepted: one of 'lbp', 'haar', 'hog'" in text
+
+
+@pytest.mark.parametrize(
+    "toml, key",
+    [
+        ('[tracking]\nprofile = "fancy"', "tracking.profile"),
+        ("[tracking]\nscale_factor = 5.0", "tracking.scale_factor"),
+        ('[tracking]\nmirror = "yes"', "tracking.mirror"),
+        ("[tracking]\nbogus = 1", "tracking.bogus"),
+        ("[nosuch]\nx = 1", "nosuch"),
+        ("[calibration]\nsamples = 0", "calibration.samples"),
+    ],
+)
+def test_bad_config_names_key_value_and_what_is_accepted(tmp_path, toml, key):
+    path = tmp_path / "c.toml"
+    path.write_text(toml)
+    with pytest.raises(ConfigError) as e:
+        config.load(path)
+    assert e.value.exit_code == 78
+    assert key in str(e.value) and str(path) in str(e.value) and "expected" in str(e.value)
+
+
+def test_unparsable_toml(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[tracking\n")
+    with pytest.raises(ConfigError, match="valid TOML"):
+        config.load(path)
+
+
+def test_flags_override_the_file(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text('[tracking]\ndetector = "haar"\nprofile = "seed"\n')
+    cfg = config.load(path, {"tracking.detector": "hog", "tracking.profile": None})
+    assert cfg["tracking"]["detector"] == "hog" and cfg["tracking"]["profile"] == "seed"
+
+
+@pytest.mark.parametrize("name", ["lbp", "haar", "hog"])
+def test_each_detector_finds_the_photo_face(name):
+    face = synth.base_face()
+    gray = face.image.mean(axis=2).astype(np.uint8)
+    box = largest(make_detector(name).detect(gray))
+    assert box is not None
+    x, y, w, h = box
+    cx, cy = face.landmarks[30]  # the nose tip lies inside the box
+    assert x < cx < x + w and y < cy < y + h
+
+
+def test_largest_face_wins():
+    assert largest([(0, 0, 10, 10), (5, 5, 40, 30), (1, 1, 20, 20)]) == (5, 5, 40, 30)
+    assert largest([]) is None

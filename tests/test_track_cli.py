@@ -1,0 +1,149 @@
+"""`facear track` as a user runs it: a real subprocess on real files."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from hw_sim import synth
+
+FACEAR = [sys.executable, "-m", "device"]
+RECORD_KEYS = {"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"}
+
+
+def facear(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*FACEAR, *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def short_clip(calib_test_video: Path, tmp_path_factory) -> Path:
+    """The first 60 frames of the synthetic video (calibration take: jaw, then smile)."""
+    out = tmp_path_factory.mktemp("clip") / "clip.mkv"
+    cap = cv2.VideoCapture(str(calib_test_video))
+    writer = cv2.VideoWriter(str(out), cv2.VideoWriter_fourcc(*"FFV1"), 30, synth.SIZE)
+    for _ in range(60):
+        ok, image = cap.read()
+        assert ok
+        writer.write(image)
+    writer.release()
+    return out
+
+
+def read_jsonl(path: Path) -> list[dict]:
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_missing_input_is_exit_2_and_named(tmp_path):
+    r = facear("track", str(tmp_path / "nope.mp4"))
+    assert r.returncode == 2
+    assert "nope.mp4: no such file" in r.stderr
+
+
+def test_non_video_file_is_exit_2(tmp_path):
+    junk = tmp_path / "notes.mp4"
+    junk.write_text("this is not a video\n" * 20)
+    r = facear("track", str(junk))
+    assert r.returncode == 2
+    assert "notes.mp4: not a readable video" in r.stderr
+
+
+def test_video_without_a_face_gives_face_false_records(tmp_path):
+    blank = tmp_path / "wall.mkv"
+    writer = cv2.VideoWriter(str(blank), cv2.VideoWriter_fourcc(*"FFV1"), 30, (320, 240))
+    for i in range(8):
+        writer.write(np.full((240, 320, 3), 90 + i, np.uint8))
+    writer.release()
+    out = tmp_path / "wall.jsonl"
+    r = facear("track", str(blank), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    recs = read_jsonl(out)
+    assert len(recs) == 8
+    for i, rec in enumerate(recs):
+        assert set(rec) == RECORD_KEYS
+        assert rec["frame"] == i and rec["face"] is False
+        assert rec["box"] is None and rec["landmarks"] is None and rec["weights"] == {}
+        assert rec["rotation"] == {"pitch": None, "yaw": None, "roll": None}
+    assert "no face found" in r.stderr
+
+
+def test_image_folder_and_single_image(tmp_path):
+    face = synth.base_face().image
+    folder = tmp_path / "shots"
+    folder.mkdir()
+    cv2.imwrite(str(folder / "b.png"), face)
+    cv2.imwrite(str(folder / "a.jpg"), np.zeros((100, 100, 3), np.uint8))
+    r = facear("track", str(folder), "--detector", "hog")
+    assert r.returncode == 0, r.stderr
+    recs = [json.loads(line) for line in r.stdout.splitlines()]
+    assert [rec["face"] for rec in recs] == [False, True]  # a.jpg (black) then b.png
+    r = facear("track", str(folder / "b.png"), "--detector", "haar")
+    rec = json.loads(r.stdout)
+    assert rec["face"] and len(rec["landmarks"]) == 68
+
+
+def test_calibrate_frames_then_weights_and_saved_calibration(short_clip, tmp_path):
+    out, cal = tmp_path / "t.jsonl", tmp_path / "cal.json"
+    r = facear("track", str(short_clip), "--profile", "seed", "--calibrate-frames", "40",
+               "--save-calibration", str(cal), "--out", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    recs = read_jsonl(out)
+    assert len(recs) == 60 and all(rec["face"] for rec in recs)
+    assert all(not rec["calibrated"] and rec["weights"] == {} for rec in recs[:40])
+    for rec in recs[40:]:
+        assert rec["calibrated"]
+        assert set(rec["weights"]) == {"browOuterUpLeft", "browOuterUpRight", "jawOpen",
+                                       "mouthSmileLeft", "mouthSmileRight", "eyeBlinkLeft",
+                                       "eyeBlinkRight"}  # fmt: skip
+        assert rec["seed_weights"]["jaw_open"] == rec["weights"]["jawOpen"]
+        assert all(0.0 <= v <= 1.0 for v in rec["weights"].values())
+        assert all(isinstance(v, float) for v in rec["rotation"].values())
+    assert recs[1]["t"] == pytest.approx(1 / 30, abs=1e-4)
+    doc = json.loads(cal.read_text())
+    assert doc["profile"] == "seed" and doc["landmarks"] == "dlib"
+    assert set(doc["shapes"]) == {"left_brow_raise", "right_brow_raise", "jaw_open",
+                                  "left_smile", "right_smile", "left_eye_closed",
+                                  "right_eye_closed"}  # fmt: skip
+    # the take (first 40 frames) opens the jaw fully: its range is real
+    assert doc["shapes"]["jaw_open"]["max"] > doc["shapes"]["jaw_open"]["min"]
+
+    # the saved calibration, loaded again, gives the same weights on the same frames
+    again = tmp_path / "again.jsonl"
+    r = facear("track", str(short_clip), "--profile", "seed", "--calibration", str(cal),
+               "--max-frames", "50", "--out", str(again))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    recs2 = read_jsonl(again)
+    assert len(recs2) == 50 and all(rec["calibrated"] for rec in recs2)
+    assert recs2[45]["weights"] == recs[45]["weights"]
+
+
+def test_bad_calibration_file_exit_4(short_clip, tmp_path):
+    cal = tmp_path / "cal.json"
+    cal.write_text('{"kind": "facear-calibration", "schema": 1, "shapes": {')
+    r = facear("track", str(short_clip), "--calibration", str(cal))
+    assert r.returncode == 4 and "cal.json: corrupt or truncated" in r.stderr
+
+
+def test_missing_model_exit_3(short_clip, tmp_path):
+    r = facear("track", str(short_clip), "--dlib-model", str(tmp_path / "none.dat"))
+    assert r.returncode == 3
+    assert "none.dat does not exist" in r.stderr and "face-recognition-models" in r.stderr
+    bad = tmp_path / "bad.dat"
+    bad.write_bytes(b"\x00" * 100)
+    r = facear("track", str(short_clip), "--dlib-model", str(bad))
+    assert r.returncode == 3 and "bad.dat is unreadable" in r.stderr
+    r = facear("track", str(short_clip), "--landmarks", "lbf")
+    assert r.returncode == 3 and "tracking.lbf_model" in r.stderr
+
+
+def test_bad_flag_value_exit_78(short_clip, tmp_path):
+    r = facear("track", str(short_clip), "--calibrate-frames", "0")
+    assert r.returncode == 78 and "--calibrate-frames" in r.stderr
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[tracking]\ndetector = "sonar"\n')
+    r = facear("track", str(short_clip), "--config", str(cfg))
+    assert r.returncode == 78
+    assert "tracking.detector = 'sonar'" in r.stderr and "'lbp', 'haar', 'hog'" in r.stderr
