@@ -41,9 +41,11 @@ def register_bench(bench: Bench) -> Bench:
 def register(sub: argparse._SubParsersAction) -> None:
     for mod in BENCH_MODULES:
         import_module(mod)
-    p = sub.add_parser("bench", help="benchmarks: " + ", ".join(BENCHES),
-                       description="Benchmarks of this machine; each prints a table, or JSON "
-                       "with --json.")
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks: " + ", ".join(BENCHES),
+        description="Benchmarks of this machine; each prints a table, or JSON with --json.",
+    )
     bsub = p.add_subparsers(dest="bench", metavar="BENCH", required=True)
     for b in BENCHES.values():
         bp = bsub.add_parser(b.name, help=b.help, description=b.help)
@@ -58,30 +60,49 @@ RENDER_SIZES = ("320x320", "640x480")
 
 
 def _render_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rig", action="append", metavar="PATH",
-                   help="a rig to bench besides the built-in face (repeatable)")
+    p.add_argument(
+        "--rig",
+        action="append",
+        metavar="PATH",
+        help="a rig to bench besides the built-in face (repeatable)",
+    )
     p.add_argument("--no-builtin", action="store_true", help="skip the built-in face")
-    p.add_argument("--size", action="append", metavar="WxH",
-                   help=f"frame sizes (default {' and '.join(RENDER_SIZES)})")
-    p.add_argument("--backend", action="append", choices=("egl", "osmesa"),
-                   help="backends (default both)")
-    p.add_argument("--seconds", type=float, default=2.0, metavar="S",
-                   help="time per measurement (default 2)")
+    p.add_argument(
+        "--size",
+        action="append",
+        metavar="WxH",
+        help=f"frame sizes (default {' and '.join(RENDER_SIZES)})",
+    )
+    p.add_argument(
+        "--backend", action="append", choices=("egl", "osmesa"), help="backends (default both)"
+    )
+    p.add_argument(
+        "--seconds", type=float, default=2.0, metavar="S", help="time per measurement (default 2)"
+    )
     p.add_argument("--samples", type=int, default=4, metavar="N", help="MSAA samples (4)")
 
 
 def _pose(i: int) -> tuple[dict[str, float], tuple[float, float, float]]:
     t = i * 0.1
-    w = {"jawOpen": 0.5 + 0.5 * math.sin(t), "mouthSmileLeft": 0.5 + 0.5 * math.sin(t * 0.7),
-         "mouthSmileRight": 0.5 + 0.5 * math.sin(t * 0.9),
-         "eyeBlinkLeft": float(i % 20 < 2), "eyeBlinkRight": float(i % 20 < 2),
-         "browOuterUpLeft": 0.5 + 0.5 * math.cos(t), "browOuterUpRight": 0.5 + 0.5 * math.cos(t)}
+    w = {
+        "jawOpen": 0.5 + 0.5 * math.sin(t),
+        "mouthSmileLeft": 0.5 + 0.5 * math.sin(t * 0.7),
+        "mouthSmileRight": 0.5 + 0.5 * math.sin(t * 0.9),
+        "eyeBlinkLeft": float(i % 20 < 2),
+        "eyeBlinkRight": float(i % 20 < 2),
+        "browOuterUpLeft": 0.5 + 0.5 * math.cos(t),
+        "browOuterUpRight": 0.5 + 0.5 * math.cos(t),
+    }
     return w, (5 * math.sin(t), 15 * math.sin(t * 0.5), 3 * math.sin(t * 0.3))
 
 
-def bench_render(rigs: list[tuple[str, Any]], sizes: list[tuple[int, int]],
-                 backends: list[str], seconds: float = 2.0, samples: int = 4
-                 ) -> list[dict[str, Any]]:
+def bench_render(
+    rigs: list[tuple[str, Any]],
+    sizes: list[tuple[int, int]],
+    backends: list[str],
+    seconds: float = 2.0,
+    samples: int = 4,
+) -> list[dict[str, Any]]:
     """Frames per second of render + read-back for every rig x backend x size."""
     from headless_render.context import ContextError, create_context  # noqa: PLC0415
     from headless_render.renderer import Renderer  # noqa: PLC0415
@@ -93,8 +114,15 @@ def bench_render(rigs: list[tuple[str, Any]], sizes: list[tuple[int, int]],
         except ContextError as e:
             for label, _ in rigs:
                 for w, h in sizes:
-                    results.append({"rig": label, "backend": backend, "size": f"{w}x{h}",
-                                    "fps": None, "error": str(e)})
+                    results.append(
+                        {
+                            "rig": label,
+                            "backend": backend,
+                            "size": f"{w}x{h}",
+                            "fps": None,
+                            "error": str(e),
+                        }
+                    )
             continue
         try:
             for label, rig in rigs:
@@ -146,23 +174,42 @@ def _run_render(args: argparse.Namespace) -> int:
     backends = args.backend or ["egl", "osmesa"]
     results = bench_render(rigs, sizes, backends, args.seconds, args.samples)
     if args.json:
-        print(json.dumps({"bench": "render", "machine": platform.machine(),
-                          "processor": platform.processor() or None,
-                          "results": results}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "bench": "render",
+                    "machine": platform.machine(),
+                    "processor": platform.processor() or None,
+                    "results": results,
+                },
+                indent=2,
+            )
+        )
         return 0
     head = f"{'rig':<14} {'backend':<7} {'size':<9} {'fps':>7} {'ms/frame':>9}  renderer"
     print(head)
     print("-" * len(head))
     for r in results:
         if r["fps"] is None:
-            print(f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {'-':>7} {'-':>9}  "
-                  f"unavailable: {r['error']}")
+            print(
+                f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {'-':>7} {'-':>9}  "
+                f"unavailable: {r['error']}"
+            )
         else:
-            print(f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {r['fps']:>7.1f} "
-                  f"{r['ms_per_frame']:>9.1f}  {r['renderer']}, {r['vertices']} vertices, "
-                  f"{r['samples']}x MSAA")
+            print(
+                f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {r['fps']:>7.1f} "
+                f"{r['ms_per_frame']:>9.1f}  {r['renderer']}, {r['vertices']} vertices, "
+                f"{r['samples']}x MSAA"
+            )
     return 0
 
 
-register_bench(Bench("render", "frames per second of the offscreen renderer per rig, size "
-                     "and backend (render + read-back)", _render_args, _run_render))
+register_bench(
+    Bench(
+        "render",
+        "frames per second of the offscreen renderer per rig, size "
+        "and backend (render + read-back)",
+        _render_args,
+        _run_render,
+    )
+)

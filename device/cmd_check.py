@@ -66,11 +66,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", metavar="FILE",
-                   help=f"TOML config file (default {config.DEFAULT_PATH} if it exists)")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help=f"TOML config file (default {config.DEFAULT_PATH} if it exists)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--only", metavar="NAME", action="append",
-                   help="run only this check (repeatable)")
+    p.add_argument(
+        "--only", metavar="NAME", action="append", help="run only this check (repeatable)"
+    )
     p.set_defaults(func=run)
 
 
@@ -101,14 +105,25 @@ def run(args: argparse.Namespace) -> int:
     if args.only:
         unknown = [n for n in args.only if n not in CHECKS]
         if unknown:
-            raise config.ConfigError("--only", ",".join(unknown),
-                                     "one of " + ", ".join(CHECKS))
+            raise config.ConfigError("--only", ",".join(unknown), "one of " + ", ".join(CHECKS))
     results = run_checks(cfg, args.only)
     if args.json:
-        print(json.dumps({"config": cfg.source, "checks": {
-            n: {"status": r.status, "summary": r.summary, **({"details": r.details}
-                                                            if r.details else {})}
-            for n, r in results.items()}}, indent=2))
+        print(
+            json.dumps(
+                {
+                    "config": cfg.source,
+                    "checks": {
+                        n: {
+                            "status": r.status,
+                            "summary": r.summary,
+                            **({"details": r.details} if r.details else {}),
+                        }
+                        for n, r in results.items()
+                    },
+                },
+                indent=2,
+            )
+        )
     else:
         print(f"config: {cfg.source}")
         width = max((len(n) for n in results), default=4)
@@ -118,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 # -- the checks of the renderer and what it needs ---------------------------------------------
+
 
 @register_check("opengl")
 def check_opengl(cfg: config.Config) -> CheckResult:
@@ -131,15 +147,20 @@ def check_opengl(cfg: config.Config) -> CheckResult:
     parts = []
     for b in BACKENDS:
         pr = probes[b]
-        parts.append(f"{b} {pr['renderer']} ({pr['version']})" if pr["ok"]
-                     else f"{b} unavailable")
+        parts.append(f"{b} {pr['renderer']} ({pr['version']})" if pr["ok"] else f"{b} unavailable")
     if chosen is None:
-        return CheckResult("fail", f"no OpenGL for render.backend={wanted}: "
-                           + "; ".join(p.get("error", "") for p in probes.values()),
-                           {"backends": probes})
+        return CheckResult(
+            "fail",
+            f"no OpenGL for render.backend={wanted}: "
+            + "; ".join(p.get("error", "") for p in probes.values()),
+            {"backends": probes},
+        )
     status = "ok" if all(p["ok"] for p in probes.values()) else "warn"
-    return CheckResult(status, f"using {chosen}: {probes[chosen]['renderer']}; "
-                       + "; ".join(parts), {"backend": chosen, "backends": probes})
+    return CheckResult(
+        status,
+        f"using {chosen}: {probes[chosen]['renderer']}; " + "; ".join(parts),
+        {"backend": chosen, "backends": probes},
+    )
 
 
 @register_check("rig")
@@ -150,14 +171,25 @@ def check_rig(cfg: config.Config) -> CheckResult:
     from .arkit import ARKIT_NAMES  # noqa: PLC0415
 
     arkit = [n for n in rig.shape_names if n in ARKIT_NAMES]
-    details = {"rig": cfg["render"]["rig"], "vertices": rig.vertex_count,
-               "targets": len(rig.shape_names), "arkit_targets": len(arkit),
-               "unknown_names": rig.unknown_names, "notes": rig.notes}
-    summary = (f"{cfg['render']['rig']}: {rig.vertex_count} vertices, {len(rig.shape_names)} "
-               f"targets ({len(arkit)} ARKit)")
+    details = {
+        "rig": cfg["render"]["rig"],
+        "vertices": rig.vertex_count,
+        "targets": len(rig.shape_names),
+        "arkit_targets": len(arkit),
+        "unknown_names": rig.unknown_names,
+        "notes": rig.notes,
+    }
+    summary = (
+        f"{cfg['render']['rig']}: {rig.vertex_count} vertices, {len(rig.shape_names)} "
+        f"targets ({len(arkit)} ARKit)"
+    )
     if rig.unknown_names:
-        return CheckResult("warn", summary + f"; unknown names: {', '.join(rig.unknown_names)}"
-                           " (map them with render.name_map)", details)
+        return CheckResult(
+            "warn",
+            summary + f"; unknown names: {', '.join(rig.unknown_names)}"
+            " (map them with render.name_map)",
+            details,
+        )
     if not arkit:
         return CheckResult("warn", summary + "; no target maps to an ARKit name", details)
     return CheckResult("ok", summary, details)
@@ -231,8 +263,9 @@ def check_sinks(cfg: config.Config) -> CheckResult:
             else:
                 notes.append(f"{name} {r[name]}")
         elif name == "mjpeg":
-            notes.append(f"mjpeg on http://{cfg['http']['host']}:{cfg['http']['port']}"
-                         f"{r['stream_path']}")
+            notes.append(
+                f"mjpeg on http://{cfg['http']['host']}:{cfg['http']['port']}{r['stream_path']}"
+            )
     return CheckResult(status, "; ".join(notes))
 
 
@@ -245,10 +278,10 @@ def check_http(cfg: config.Config) -> CheckResult:
         s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         s.bind((host, port))
     except OSError as e:
-        return CheckResult("warn", f"{host}:{port} cannot be bound ({e.strerror}); in use by "
-                           "a running service?")
+        return CheckResult(
+            "warn", f"{host}:{port} cannot be bound ({e.strerror}); in use by a running service?"
+        )
     finally:
         s.close()
     where = "this machine only" if host.startswith("127.") or host == "::1" else "the network"
     return CheckResult("ok", f"{host}:{port} free ({where})")
-

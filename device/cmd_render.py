@@ -44,30 +44,54 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--config", metavar="FILE", help="TOML config file (flags override it)")
-    p.add_argument("--rig", metavar="PATH",
-                   help="'builtin', a folder of OBJ files or a .gltf/.glb (render.rig)")
-    p.add_argument("--map", metavar="NAME=ARKIT", action="append", default=None,
-                   help="map a rig's target name to an ARKit name (repeatable; render.name_map)")
-    p.add_argument("--weights", metavar="NAME=W,...", default="",
-                   help="blendshape weights by ARKit (or seed) name, e.g. jawOpen=1,"
-                   "eyeBlinkLeft=0.5")
-    p.add_argument("--rotation", metavar="PITCH,YAW,ROLL", default="0,0,0",
-                   help="head rotation in degrees (pitch>0 nose up, yaw>0 nose to the image's "
-                   "right, roll>0 clockwise)")
+    p.add_argument(
+        "--rig",
+        metavar="PATH",
+        help="'builtin', a folder of OBJ files or a .gltf/.glb (render.rig)",
+    )
+    p.add_argument(
+        "--map",
+        metavar="NAME=ARKIT",
+        action="append",
+        default=None,
+        help="map a rig's target name to an ARKit name (repeatable; render.name_map)",
+    )
+    p.add_argument(
+        "--weights",
+        metavar="NAME=W,...",
+        default="",
+        help="blendshape weights by ARKit (or seed) name, e.g. jawOpen=1,eyeBlinkLeft=0.5",
+    )
+    p.add_argument(
+        "--rotation",
+        metavar="PITCH,YAW,ROLL",
+        default="0,0,0",
+        help="head rotation in degrees (pitch>0 nose up, yaw>0 nose to the image's "
+        "right, roll>0 clockwise)",
+    )
     p.add_argument("--size", metavar="WxH", help="frame size (render.size, default 640x480)")
     p.add_argument("--backend", choices=("auto", "egl", "osmesa"), help="render.backend")
     p.add_argument("--samples", type=int, metavar="N", help="MSAA samples (render.samples)")
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument("--out", "-o", metavar="FILE.png", help="write one frame (.png/.jpg)")
-    mode.add_argument("--names", action="store_true",
-                      help="list the rig's targets and their ARKit names")
+    mode.add_argument(
+        "--names", action="store_true", help="list the rig's targets and their ARKit names"
+    )
     mode.add_argument("--live", action="store_true", help="run the render loop into its sinks")
     live = p.add_argument_group("--live")
-    live.add_argument("--sink", action="append", metavar="NAME", default=None,
-                      help="file, video, framebuffer, mjpeg or v4l2 (repeatable; render.sinks)")
-    live.add_argument("--play", metavar="FILE.jsonl",
-                      help="weights and rotation from `facear track` output (- = stdin), "
-                      "paced by their timestamps")
+    live.add_argument(
+        "--sink",
+        action="append",
+        metavar="NAME",
+        default=None,
+        help="file, video, framebuffer, mjpeg or v4l2 (repeatable; render.sinks)",
+    )
+    live.add_argument(
+        "--play",
+        metavar="FILE.jsonl",
+        help="weights and rotation from `facear track` output (- = stdin), "
+        "paced by their timestamps",
+    )
     live.add_argument("--loop", action="store_true", help="repeat --play")
     live.add_argument("--seconds", type=float, metavar="S", help="stop after S seconds")
     live.add_argument("--fps", type=float, help="render.fps")
@@ -133,8 +157,10 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _names(rig: Any) -> int:
-    print(f"rig {rig.name}: {rig.vertex_count} vertices, {len(rig.faces)} triangles, "
-          f"{len(rig.shape_names)} targets")
+    print(
+        f"rig {rig.name}: {rig.vertex_count} vertices, {len(rig.faces)} triangles, "
+        f"{len(rig.shape_names)} targets"
+    )
     width = max((len(s) for s in rig.source_names), default=4)
     for src, name in zip(rig.source_names, rig.shape_names, strict=True):
         mark = "  (unknown: not an ARKit name; map it with --map)" if src in rig.unknown_names \
@@ -167,8 +193,11 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
     known = set(rig.shape_names)
     bad = [n for n in weights if n not in known and n not in ARKIT_NAMES]
     if bad:
-        raise ConfigError("--weights", ",".join(bad), "ARKit names, seed names or the rig's "
-                          "own target names (see --names)")
+        raise ConfigError(
+            "--weights",
+            ",".join(bad),
+            "ARKit names, seed names or the rig's own target names (see --names)",
+        )
     for n in weights:
         if n not in known:
             log.warning("rig %s has no target %s: ignored", rig.name, n)
@@ -192,6 +221,7 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
 
 # -- live -----------------------------------------------------------------------------------
 
+
 def demo_pose(t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
     """A looping expression cycle (12 s) with blinks and a slow head sway."""
 
@@ -214,8 +244,9 @@ def demo_pose(t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
     return w, rot
 
 
-def _play(path: str, loop: bool) -> Iterator[tuple[float, dict[str, float],
-                                                   tuple[float, float, float] | None]]:
+def _play(
+    path: str, loop: bool
+) -> Iterator[tuple[float, dict[str, float], tuple[float, float, float] | None]]:
     while True:
         try:
             f = sys.stdin if path == "-" else open(path)  # noqa: SIM115
@@ -268,10 +299,16 @@ def _live(cfg: config.Config, args: argparse.Namespace) -> int:
         except OSError as e:
             loop.stop()
             raise InputError(f"http {cfg['http']['host']}:{cfg['http']['port']}: {e}") from None
-        print(f"render: stream at {server.url(cfg['render']['stream_path'])}", file=sys.stderr,
-              flush=True)
-    print(f"render: {loop.gl_description}; sinks: {', '.join(r.name for r in loop.runners)}",
-          file=sys.stderr, flush=True)
+        print(
+            f"render: stream at {server.url(cfg['render']['stream_path'])}",
+            file=sys.stderr,
+            flush=True,
+        )
+    print(
+        f"render: {loop.gl_description}; sinks: {', '.join(r.name for r in loop.runners)}",
+        file=sys.stderr,
+        flush=True,
+    )
     started = time.monotonic()
     deadline = started + args.seconds if args.seconds else None
     try:

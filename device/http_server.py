@@ -15,6 +15,7 @@ and Host-header checks go there). It binds 127.0.0.1 unless configured otherwise
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import socket
@@ -47,8 +48,9 @@ section(
 class HttpError(Exception):
     """Raise from a handler or a check to answer with `status` and a short text."""
 
-    def __init__(self, status: int, message: str = "", headers: dict[str, str] | None = None
-                 ) -> None:
+    def __init__(
+        self, status: int, message: str = "", headers: dict[str, str] | None = None
+    ) -> None:
         super().__init__(message)
         self.status = int(status)
         self.message = message or HTTPStatus(self.status).phrase
@@ -80,9 +82,13 @@ class Request:
             raise HttpError(413)
         return self.handler.rfile.read(n) if n else b""
 
-    def send(self, status: int, body: bytes | str = b"",
-             content_type: str = "text/plain; charset=utf-8",
-             headers: dict[str, str] | None = None) -> None:
+    def send(
+        self,
+        status: int,
+        body: bytes | str = b"",
+        content_type: str = "text/plain; charset=utf-8",
+        headers: dict[str, str] | None = None,
+    ) -> None:
         data = body.encode() if isinstance(body, str) else body
         h = self.handler
         h.send_response(status)
@@ -145,7 +151,8 @@ class _Handler(BaseHTTPRequestHandler):
             if route is None:
                 raise HttpError(404)
             if req.method not in route.methods and not (
-                    req.method == "HEAD" and "GET" in route.methods):
+                req.method == "HEAD" and "GET" in route.methods
+            ):
                 raise HttpError(405, headers={"Allow": ", ".join(route.methods)})
             for check in app.checks:
                 check(req)
@@ -153,15 +160,13 @@ class _Handler(BaseHTTPRequestHandler):
         except HttpError as e:
             if not req.responded:
                 req.send(e.status, e.message + "\n", headers=e.headers)
-        except (BrokenPipeError, ConnectionResetError, socket.timeout):
+        except (TimeoutError, BrokenPipeError, ConnectionResetError):
             self.close_connection = True
         except Exception:
             log.exception("http %s %s", req.method, req.path)
             if not req.responded:
-                try:
+                with contextlib.suppress(OSError):
                     req.send(500, "internal error\n")
-                except OSError:
-                    pass
             self.close_connection = True
 
     do_GET = do_HEAD = do_POST = do_PUT = do_DELETE = _dispatch
@@ -178,8 +183,9 @@ class _Server6(_Server):
 
 
 class HttpServer:
-    def __init__(self, host: str = "127.0.0.1", port: int = 8080,
-                 client_timeout: float = 10.0) -> None:
+    def __init__(
+        self, host: str = "127.0.0.1", port: int = 8080, client_timeout: float = 10.0
+    ) -> None:
         self.host = host
         self.requested_port = port
         self.client_timeout = client_timeout
@@ -190,8 +196,9 @@ class HttpServer:
         self._thread: threading.Thread | None = None
 
     # -- registration ---------------------------------------------------------------
-    def route(self, path: str, handler: Handler, methods: Iterable[str] = ("GET",),
-              prefix: bool = False) -> None:
+    def route(
+        self, path: str, handler: Handler, methods: Iterable[str] = ("GET",), prefix: bool = False
+    ) -> None:
         """Serve `path` (exactly, or everything under it with prefix=True) with `handler`.
         Registering a path twice is an error: two parts of the device would fight."""
         if not path.startswith("/"):
@@ -210,8 +217,11 @@ class HttpServer:
                 return r
         best = None
         for r in self.routes:
-            if r.prefix and (path == r.path.rstrip("/") or path.startswith(
-                    r.path.rstrip("/") + "/")) and (best is None or len(r.path) > len(best.path)):
+            if (
+                r.prefix
+                and (path == r.path.rstrip("/") or path.startswith(r.path.rstrip("/") + "/"))
+                and (best is None or len(r.path) > len(best.path))
+            ):
                 best = r
         return best
 
@@ -229,8 +239,9 @@ class HttpServer:
         httpd.timeout = 0.5
         self._httpd = httpd
         self.stopping.clear()
-        self._thread = threading.Thread(target=httpd.serve_forever, kwargs={
-            "poll_interval": 0.2}, name="http", daemon=True)
+        self._thread = threading.Thread(
+            target=httpd.serve_forever, kwargs={"poll_interval": 0.2}, name="http", daemon=True
+        )
         self._thread.start()
         log.info("http server on %s", self.url("/"))
         return self
@@ -264,11 +275,13 @@ def from_config(cfg: dict[str, Any]) -> HttpServer:
 
 # -- MJPEG --------------------------------------------------------------------------------
 
+
 def encode_jpeg(frame: np.ndarray, quality: int = 85) -> bytes:
     import cv2  # noqa: PLC0415
 
-    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(frame[:, :, ::-1]),
-                           [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    ok, buf = cv2.imencode(
+        ".jpg", np.ascontiguousarray(frame[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
+    )
     if not ok:
         raise ValueError("JPEG encoding failed")
     return buf.tobytes()
@@ -285,8 +298,7 @@ class MjpegStream:
 
     BOUNDARY = "facearframe"
 
-    def __init__(self, quality: int = 85, max_fps: float = 0.0,
-                 keepalive: float = 5.0) -> None:
+    def __init__(self, quality: int = 85, max_fps: float = 0.0, keepalive: float = 5.0) -> None:
         self.quality = quality
         self.max_fps = max_fps
         self.keepalive = keepalive
@@ -347,14 +359,18 @@ class MjpegStream:
                 if last and seq > last + 1:
                     self.dropped += seq - last - 1
                 last = seq
-                out.write(f"--{self.BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
-                          f"Content-Length: {len(data)}\r\n\r\n".encode() + data + b"\r\n")
+                out.write(
+                    f"--{self.BOUNDARY}\r\nContent-Type: image/jpeg\r\n"
+                    f"Content-Length: {len(data)}\r\n\r\n".encode()
+                    + data
+                    + b"\r\n"
+                )
                 out.flush()
                 self.sent += 1
                 last_sent_t = time.monotonic()
                 if self.max_fps > 0:
                     time.sleep(1.0 / self.max_fps)
-        except (BrokenPipeError, ConnectionResetError, socket.timeout, OSError):
+        except (TimeoutError, BrokenPipeError, ConnectionResetError, OSError):
             pass
         finally:
             with self._cond:

@@ -135,11 +135,18 @@ class _OSMesaLib:
                 last = e
                 continue
             lib.OSMesaCreateContextAttribs.restype = ctypes.c_void_p
-            lib.OSMesaCreateContextAttribs.argtypes = [ctypes.POINTER(ctypes.c_int),
-                                                       ctypes.c_void_p]
+            lib.OSMesaCreateContextAttribs.argtypes = [
+                ctypes.POINTER(ctypes.c_int),
+                ctypes.c_void_p,
+            ]
             lib.OSMesaMakeCurrent.restype = ctypes.c_ubyte
-            lib.OSMesaMakeCurrent.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_uint,
-                                              ctypes.c_int, ctypes.c_int]
+            lib.OSMesaMakeCurrent.argtypes = [
+                ctypes.c_void_p,
+                ctypes.c_void_p,
+                ctypes.c_uint,
+                ctypes.c_int,
+                ctypes.c_int,
+            ]
             lib.OSMesaGetProcAddress.restype = ctypes.c_void_p
             lib.OSMesaGetProcAddress.argtypes = [ctypes.c_char_p]
             lib.OSMesaDestroyContext.restype = None
@@ -216,7 +223,12 @@ def probe(backend: str) -> dict[str, Any]:
     except ContextError as e:
         return {"backend": backend, "ok": False, "error": str(e)}
     try:
-        return {"backend": gl.backend, "ok": True, "renderer": gl.renderer,
-                "version": gl.version, "vendor": gl.vendor}
+        return {
+            "backend": gl.backend,
+            "ok": True,
+            "renderer": gl.renderer,
+            "version": gl.version,
+            "vendor": gl.vendor,
+        }
     finally:
         gl.release()

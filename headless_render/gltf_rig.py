@@ -60,7 +60,7 @@ class _Doc:
         off, doc = 12, None
         while off + 8 <= min(length, len(raw)):
             clen, ctype = struct.unpack_from("<II", raw, off)
-            data = raw[off + 8: off + 8 + clen]
+            data = raw[off + 8 : off + 8 + clen]
             if len(data) < clen:
                 raise RigError(f"{self.path}: truncated GLB chunk")
             if ctype == _CHUNK_JSON and doc is None:
@@ -94,8 +94,7 @@ class _Doc:
         self._buffers[index] = data
         return data
 
-    def _view(self, view_index: int, offset: int, count: int, ctype: int, width: int
-              ) -> np.ndarray:
+    def _view(self, view_index: int, offset: int, count: int, ctype: int, width: int) -> np.ndarray:
         view = self.json["bufferViews"][view_index]
         data = self.buffer(view["buffer"])
         dtype = np.dtype(_COMPONENT[ctype]).newbyteorder("<")
@@ -111,7 +110,8 @@ class _Doc:
             arr = np.frombuffer(data, dtype, count * width, start).reshape(count, width)
         else:
             rows = np.lib.stride_tricks.as_strided(
-                np.frombuffer(data, np.uint8, end - start, start), (count, elem), (stride, 1))
+                np.frombuffer(data, np.uint8, end - start, start), (count, elem), (stride, 1)
+            )
             arr = np.ascontiguousarray(rows).view(dtype).reshape(count, width)
         return arr
 
@@ -127,8 +127,9 @@ class _Doc:
         if sparse:
             n = sparse["count"]
             si, sv = sparse["indices"], sparse["values"]
-            idx = self._view(si["bufferView"], si.get("byteOffset", 0), n,
-                             si["componentType"], 1)[:, 0].astype(np.int64)
+            idx = self._view(si["bufferView"], si.get("byteOffset", 0), n, si["componentType"], 1)[
+                :, 0
+            ].astype(np.int64)
             vals = self._view(sv["bufferView"], sv.get("byteOffset", 0), n, ctype, width)
             arr = arr.copy()
             arr[idx] = vals.astype(np.float64)
@@ -176,8 +177,9 @@ def _world_matrices(doc: dict[str, Any]) -> dict[int, np.ndarray]:
     return world
 
 
-def _skin_matrices(d: _Doc, node: dict[str, Any], world: dict[int, np.ndarray]
-                   ) -> np.ndarray | None:
+def _skin_matrices(
+    d: _Doc, node: dict[str, Any], world: dict[int, np.ndarray]
+) -> np.ndarray | None:
     skin = d.json["skins"][node["skin"]]
     joints = skin["joints"]
     if "inverseBindMatrices" in skin:
@@ -209,8 +211,9 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
     meshes = doc.get("meshes", [])
     if not meshes:
         raise RigError(f"{path}: no meshes")
-    instances = [(world[i], n) for i, n in enumerate(doc.get("nodes", []))
-                 if "mesh" in n and i in world]
+    instances = [
+        (world[i], n) for i, n in enumerate(doc.get("nodes", [])) if "mesh" in n and i in world
+    ]
     if not instances:  # meshes not placed in a scene: take each once
         instances = [(np.eye(4), {"mesh": i}) for i in range(len(meshes))]
     notes: list[str] = []
@@ -232,8 +235,10 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
             ind = d.accessor(prim["indices"])[:, 0] if "indices" in prim else None
             tri = _triangles(prim, ind, count)
             if len(tri) == 0:
-                notes.append(f"mesh {mesh.get('name', node['mesh'])}: primitive mode "
-                             f"{prim.get('mode')} is not triangles, skipped")
+                notes.append(
+                    f"mesh {mesh.get('name', node['mesh'])}: primitive mode "
+                    f"{prim.get('mode')} is not triangles, skipped"
+                )
                 continue
             if "skin" in node and "JOINTS_0" in attrs and "WEIGHTS_0" in attrs:
                 mats = _skin_matrices(d, node, world)
@@ -268,8 +273,11 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
                 tname = pnames[ti] if pnames and ti < len(pnames) else f"target{ti}"
                 if tname not in source_order:
                     source_order.append(tname)
-                dp = d.accessor(target["POSITION"])[:, :3] if "POSITION" in target else (
-                    np.zeros_like(p))
+                dp = (
+                    d.accessor(target["POSITION"])[:, :3]
+                    if "POSITION" in target
+                    else (np.zeros_like(p))
+                )
                 dn = d.accessor(target["NORMAL"])[:, :3] if "NORMAL" in target else None
                 dpw = np.einsum("vab,vb->va", lin, dp)
                 dnw = np.einsum("vab,vb->va", inv_t, dn) if dn is not None else None
@@ -284,9 +292,9 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
     ndeltas = np.zeros((k, n_total, 3))
     have_target_normals = all(dn is not None for *_, dn in per_target)
     for ti, off, dp, dn in per_target:
-        deltas[ti, off: off + len(dp)] = dp
+        deltas[ti, off : off + len(dp)] = dp
         if dn is not None:
-            ndeltas[ti, off: off + len(dn)] = dn
+            ndeltas[ti, off : off + len(dn)] = dn
     normals = np.concatenate(nrm_l) if have_normals else None
     if normals is not None and not have_target_normals:
         geo0 = vertex_normals(positions, faces)
@@ -295,10 +303,12 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
     mapped, unknown = map_names(source_order, name_map)
     dupes = {n for n in mapped if mapped.count(n) > 1}
     if dupes:
-        raise RigError(f"{path}: several targets map to {', '.join(sorted(dupes))}; "
-                       "fix the name mapping")
+        raise RigError(
+            f"{path}: several targets map to {', '.join(sorted(dupes))}; fix the name mapping"
+        )
     if any(n.startswith("target") for n in source_order) and not any(
-            (m_.get("extras") or {}).get("targetNames") for m_ in meshes):
+        (m_.get("extras") or {}).get("targetNames") for m_ in meshes
+    ):
         notes.append("no targetNames in the mesh extras: targets are named target0, ...")
     return Rig(
         name=path.stem,
@@ -317,8 +327,10 @@ def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Ri
 
 # -- writing (tests, and exporting the built-in face) -----------------------------------------
 
-def save_glb(rig: Rig, path: str | Path, sparse: bool = False, names: list[str] | None = None
-             ) -> None:
+
+def save_glb(
+    rig: Rig, path: str | Path, sparse: bool = False, names: list[str] | None = None
+) -> None:
     """Write `rig` as a GLB with one mesh: its targets as morph targets named in
     mesh.extras.targetNames (`names` overrides the rig's). `sparse` stores each target as a
     sparse accessor of its non-zero vertices."""
@@ -336,11 +348,16 @@ def save_glb(rig: Rig, path: str | Path, sparse: bool = False, names: list[str] 
         views.append(view)
         return len(views) - 1
 
-    def add_acc(arr: np.ndarray, ctype: int, kind: str, minmax: bool = False,
-                target: int | None = 34962) -> int:
+    def add_acc(
+        arr: np.ndarray, ctype: int, kind: str, minmax: bool = False, target: int | None = 34962
+    ) -> int:
         arr = np.ascontiguousarray(arr)
-        acc: dict[str, Any] = {"bufferView": add_view(arr.tobytes(), target),
-                               "componentType": ctype, "count": len(arr), "type": kind}
+        acc: dict[str, Any] = {
+            "bufferView": add_view(arr.tobytes(), target),
+            "componentType": ctype,
+            "count": len(arr),
+            "type": kind,
+        }
         if minmax:
             acc["min"] = arr.min(0).tolist()
             acc["max"] = arr.max(0).tolist()
@@ -359,16 +376,19 @@ def save_glb(rig: Rig, path: str | Path, sparse: bool = False, names: list[str] 
     for d, dn in zip(rig.deltas, rig.normal_deltas, strict=True):
         d = d.astype(np.float32)
         if sparse:
-            nz = np.flatnonzero(np.any(d != 0, axis=1) | np.any(dn != 0, axis=1)).astype(
-                np.uint32)
+            nz = np.flatnonzero(np.any(d != 0, axis=1) | np.any(dn != 0, axis=1)).astype(np.uint32)
             entry = {}
             for key, arr in (("POSITION", d), ("NORMAL", dn.astype(np.float32))):
-                acc = {"componentType": 5126, "count": n, "type": "VEC3",
-                       "sparse": {"count": int(len(nz)),
-                                  "indices": {"bufferView": add_view(nz.tobytes()),
-                                              "componentType": 5125},
-                                  "values": {"bufferView": add_view(
-                                      np.ascontiguousarray(arr[nz]).tobytes())}}}
+                acc = {
+                    "componentType": 5126,
+                    "count": n,
+                    "type": "VEC3",
+                    "sparse": {
+                        "count": int(len(nz)),
+                        "indices": {"bufferView": add_view(nz.tobytes()), "componentType": 5125},
+                        "values": {"bufferView": add_view(np.ascontiguousarray(arr[nz]).tobytes())},
+                    },
+                }
                 if key == "POSITION":
                     acc["min"] = d.min(0).tolist()
                     acc["max"] = d.max(0).tolist()
@@ -379,18 +399,27 @@ def save_glb(rig: Rig, path: str | Path, sparse: bool = False, names: list[str] 
                 entry[key] = len(accessors) - 1
             targets.append(entry)
         else:
-            targets.append({"POSITION": add_acc(d, 5126, "VEC3", minmax=True),
-                            "NORMAL": add_acc(dn.astype(np.float32), 5126, "VEC3")})
+            targets.append(
+                {
+                    "POSITION": add_acc(d, 5126, "VEC3", minmax=True),
+                    "NORMAL": add_acc(dn.astype(np.float32), 5126, "VEC3"),
+                }
+            )
     doc = {
         "asset": {"version": "2.0", "generator": "facear headless_render"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "name": rig.name}],
-        "meshes": [{"name": rig.name,
-                    "primitives": [{"attributes": attrs, "indices": indices, "mode": 4,
-                                    "targets": targets}],
-                    "weights": [0.0] * len(targets),
-                    "extras": {"targetNames": list(names or rig.shape_names)}}],
+        "meshes": [
+            {
+                "name": rig.name,
+                "primitives": [
+                    {"attributes": attrs, "indices": indices, "mode": 4, "targets": targets}
+                ],
+                "weights": [0.0] * len(targets),
+                "extras": {"targetNames": list(names or rig.shape_names)},
+            }
+        ],
         "buffers": [{"byteLength": len(blob)}],
         "bufferViews": views,
         "accessors": accessors,

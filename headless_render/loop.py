@@ -73,8 +73,7 @@ class SinkRunner:
         self.errors = 0
         self.last_error: str | None = None
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=f"sink-{self.name}",
-                                        daemon=True)
+        self._thread = threading.Thread(target=self._run, name=f"sink-{self.name}", daemon=True)
         self._thread.start()
 
     @property
@@ -112,8 +111,12 @@ class SinkRunner:
             log.warning("render sink %s: close: %s", self.name, e)
 
     def stats(self) -> dict[str, Any]:
-        return {"written": self.written, "dropped": self.dropped, "errors": self.errors,
-                "last_error": self.last_error}
+        return {
+            "written": self.written,
+            "dropped": self.dropped,
+            "errors": self.errors,
+            "last_error": self.last_error,
+        }
 
 
 @dataclass(frozen=True)
@@ -163,8 +166,9 @@ class RenderLoop:
                 raise RuntimeError(self.error)
         return self
 
-    def submit(self, weights: Mapping[str, float],
-               rotation: tuple[float, float, float] | None = None) -> None:
+    def submit(
+        self, weights: Mapping[str, float], rotation: tuple[float, float, float] | None = None
+    ) -> None:
         """The tracker's newest result; never blocks."""
         self.pose.put(Pose(dict(weights), tuple(rotation) if rotation else (0.0, 0.0, 0.0)))
 
@@ -234,6 +238,10 @@ class RenderLoop:
             r.close()
 
     def stats(self) -> dict[str, Any]:
-        return {"rendered": self.rendered, "poses_replaced": self.pose.replaced,
-                "gl": self.gl_description, "error": self.error,
-                "sinks": {r.name: r.stats() for r in self.runners}}
+        return {
+            "rendered": self.rendered,
+            "poses_replaced": self.pose.replaced,
+            "gl": self.gl_description,
+            "error": self.error,
+            "sinks": {r.name: r.stats() for r in self.runners},
+        }

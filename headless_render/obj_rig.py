@@ -20,8 +20,9 @@ from .rig import DEFAULT_SKIN, Rig, RigError
 NEUTRAL_NAMES = ("neutral.obj", "Neutral.obj", "base.obj", "Basis.obj")
 
 
-def read_obj(path: Path, faces: bool = True
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[str]]:
+def read_obj(
+    path: Path, faces: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[str]]:
     """(positions (N, 3), triangles (M, 3), per-triangle material index or None, material
     names)."""
     verts: list[list[float]] = []
@@ -89,8 +90,9 @@ def _mtl_colours(folder: Path, neutral: Path) -> dict[str, tuple[float, float, f
     return colours
 
 
-def load_obj_folder(folder: str | Path, name_map: Mapping[str, str] | None = None,
-                    neutral: str | None = None) -> Rig:
+def load_obj_folder(
+    folder: str | Path, name_map: Mapping[str, str] | None = None, neutral: str | None = None
+) -> Rig:
     folder = Path(folder)
     if neutral is None:
         for cand in NEUTRAL_NAMES:
@@ -98,21 +100,26 @@ def load_obj_folder(folder: str | Path, name_map: Mapping[str, str] | None = Non
                 neutral = cand
                 break
     if neutral is None or not (folder / neutral).is_file():
-        raise RigError(f"{folder}: no neutral.obj (an OBJ rig is a folder with neutral.obj "
-                       "and one OBJ per target)")
+        raise RigError(
+            f"{folder}: no neutral.obj (an OBJ rig is a folder with neutral.obj "
+            "and one OBJ per target)"
+        )
     npath = folder / neutral
     base, tris, tri_mat, mats = read_obj(npath)
     if len(base) == 0 or len(tris) == 0:
         raise RigError(f"{npath}: no vertices or no faces")
-    targets = sorted(p for p in folder.glob("*.obj") if p.name != neutral
-                     and p.name not in NEUTRAL_NAMES)
+    targets = sorted(
+        p for p in folder.glob("*.obj") if p.name != neutral and p.name not in NEUTRAL_NAMES
+    )
     source = [p.stem for p in targets]
     deltas = []
     for p in targets:
         pos, *_ = read_obj(p, faces=False)
         if len(pos) != len(base):
-            raise RigError(f"{p}: {len(pos)} vertices, but {npath.name} has {len(base)}: "
-                           "every target must have the neutral's topology")
+            raise RigError(
+                f"{p}: {len(pos)} vertices, but {npath.name} has {len(base)}: "
+                "every target must have the neutral's topology"
+            )
         deltas.append(pos - base)
     names, unknown = map_names(source, name_map)
     seen: dict[str, str] = {}

@@ -65,15 +65,15 @@ def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
     return t * t * (3 - 2 * t)
 
 
-def gauss(p: np.ndarray, c: tuple[float, float, float], s: tuple[float, float, float]
-          ) -> np.ndarray:
+def gauss(
+    p: np.ndarray, c: tuple[float, float, float], s: tuple[float, float, float]
+) -> np.ndarray:
     """exp(-|(p - c) / s|^2 / 2) per row of p (N, 3)."""
     d = (p - np.asarray(c)) / np.asarray(s)
     return np.exp(-0.5 * np.sum(d * d, axis=1))
 
 
-def _samples(n: int, density: Callable[[np.ndarray], np.ndarray], a: float, b: float
-             ) -> np.ndarray:
+def _samples(n: int, density: Callable[[np.ndarray], np.ndarray], a: float, b: float) -> np.ndarray:
     """n points in [a, b] (both ends included) spaced inversely to `density`."""
     t = np.linspace(a, b, 4001)
     cdf = np.concatenate([[0.0], np.cumsum((density(t[1:]) + density(t[:-1])) / 2)])
@@ -97,8 +97,9 @@ class _Mesh:
     parts: dict[str, Part] = field(default_factory=dict)
     n: int = 0
 
-    def add(self, name: str, pos: np.ndarray, faces: np.ndarray, col: np.ndarray,
-            mat: np.ndarray | int) -> Part:
+    def add(
+        self, name: str, pos: np.ndarray, faces: np.ndarray, col: np.ndarray, mat: np.ndarray | int
+    ) -> Part:
         pos = np.asarray(pos, np.float64).reshape(-1, 3)
         k = len(pos)
         col = np.broadcast_to(np.asarray(col, np.float64), (k, 3))
@@ -116,8 +117,7 @@ class _Mesh:
 def grid_faces(rows: int, cols: int, wrap: bool) -> np.ndarray:
     """Two triangles per quad of a rows x cols vertex grid (row-major), counter-clockwise
     seen from outside when rows go down and columns go right-handed around +y."""
-    r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols if wrap else cols - 1),
-                       indexing="ij")
+    r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols if wrap else cols - 1), indexing="ij")
     r, c = r.ravel(), c.ravel()
     c1 = (c + 1) % cols
     a, b, d, e = r * cols + c, r * cols + c1, (r + 1) * cols + c, (r + 1) * cols + c1
@@ -126,12 +126,13 @@ def grid_faces(rows: int, cols: int, wrap: bool) -> np.ndarray:
 
 # -- the skin -----------------------------------------------------------------------------
 
+
 def _lip_profiles(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Upper-lip height, lower-lip height (above/below the slit) and the slit's opening
     profile (1 mid-mouth, 0 at the corners) at x."""
     u = np.clip(np.abs(x) / MOUTH_HW, 0, 1)
     base = np.sqrt(np.clip(1 - u**2, 0, 1))
-    bow = 0.010 * np.exp(-((np.abs(x) - 0.04) / 0.025) ** 2) - 0.008 * np.exp(-(x / 0.018) ** 2)
+    bow = 0.010 * np.exp(-(((np.abs(x) - 0.04) / 0.025) ** 2)) - 0.008 * np.exp(-((x / 0.018) ** 2))
     upper = 0.050 * base**0.7 + bow * base
     lower = 0.068 * base**0.8
     return upper, lower, base
@@ -143,8 +144,9 @@ def _skin_height(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dz = np.zeros_like(x)
     ao = np.ones_like(x)
 
-    def g(cx: float | np.ndarray, cy: float, sx: float, sy: float,
-          xx: np.ndarray = ax) -> np.ndarray:
+    def g(
+        cx: float | np.ndarray, cy: float, sx: float, sy: float, xx: np.ndarray = ax
+    ) -> np.ndarray:
         return np.exp(-0.5 * (((xx - cx) / sx) ** 2 + ((y - cy) / sy) ** 2))
 
     dz += 0.030 * g(0.27, 0.30, 0.16, 0.05)  # brow ridge
@@ -168,10 +170,8 @@ def _skin_height(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     # the mouth area: muzzle, lips, philtrum, chin
     dz += 0.040 * g(0.0, MOUTH_Y + 0.01, 0.24, 0.20)
     up, lo, open_ = _lip_profiles(x)
-    dz += 0.030 * np.exp(-0.5 * ((y - MOUTH_Y - up * 0.55) / (0.6 * up + 0.004)) ** 2) * (
-        open_ > 0)
-    dz += 0.040 * np.exp(-0.5 * ((y - MOUTH_Y + lo * 0.5) / (0.55 * lo + 0.004)) ** 2) * (
-        open_ > 0)
+    dz += 0.030 * np.exp(-0.5 * ((y - MOUTH_Y - up * 0.55) / (0.6 * up + 0.004)) ** 2) * (open_ > 0)
+    dz += 0.040 * np.exp(-0.5 * ((y - MOUTH_Y + lo * 0.5) / (0.55 * lo + 0.004)) ** 2) * (open_ > 0)
     dz -= 0.010 * g(0.0, MOUTH_Y + 0.10, 0.014, 0.045)  # philtrum
     dz -= 0.022 * g(0.0, MOUTH_Y - 0.15, 0.13, 0.03)  # under the lower lip
     ao *= 1 - 0.2 * g(0.0, MOUTH_Y - 0.15, 0.10, 0.03)
@@ -188,9 +188,16 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     phis = np.concatenate([-half[:0:-1], half[:-1]])  # symmetric, 0 and -pi once
     cols = len(phis)
     ymid = lambda v: RY * np.cos(v)  # noqa: E731
-    vs = _samples(165, lambda v: 1 + 3.5 * ((ymid(v) > -1.0) & (ymid(v) < 0.5))
-                  + 1.5 * ((ymid(v) >= 0.5) & (ymid(v) < 0.85)), 0.05,
-                  math.pi - 0.06)
+    vs = _samples(
+        165,
+        lambda v: (
+            1
+            + 3.5 * ((ymid(v) > -1.0) & (ymid(v) < 0.5))
+            + 1.5 * ((ymid(v) >= 0.5) & (ymid(v) < 0.85))
+        ),
+        0.05,
+        math.pi - 0.06,
+    )
     vm = math.acos(MOUTH_Y / RY)
     slit_row = int(np.argmin(np.abs(vs - vm)))
     vs[slit_row] = vm
@@ -239,7 +246,7 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     pos = np.concatenate([pos, pos[orig]])
     n_total = len(pos)
     lower_copy = np.zeros(n_total, bool)
-    lower_copy[rows * cols:] = True
+    lower_copy[rows * cols :] = True
     # tops and bottoms: fans to a pole vertex
     top = len(pos)
     bottom = top + 1
@@ -255,8 +262,9 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     ao = np.concatenate([ao.ravel(), ao.reshape(rows, cols)[slit_row, dup_cols], [1, 1]])
 
     # the slit edge rows darker (a closed mouth's line)
-    grid_rows = np.concatenate([np.repeat(np.arange(rows), cols), np.full(len(orig), slit_row),
-                                [0, rows - 1]])
+    grid_rows = np.concatenate(
+        [np.repeat(np.arange(rows), cols), np.full(len(orig), slit_row), [0, rows - 1]]
+    )
     grid_cols = np.concatenate([np.tile(np.arange(cols), rows), dup_cols, [0, 0]])
     near_slit = (np.abs(grid_rows - slit_row) <= 0) & np.isin(grid_cols, slit_cols)
     ao = np.where(near_slit, ao * 0.55, ao)
@@ -269,8 +277,12 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
 def _hairline(x: np.ndarray, z: np.ndarray) -> np.ndarray:
     """The y above which the skin is hair, by where on the head (x, z) a vertex is."""
     a = np.abs(np.arctan2(x, z))  # 0 front, pi back
-    return (0.56 - 0.26 * smoothstep(0.30, 1.25, a) - 0.12 * smoothstep(1.25, 1.6, a)
-            - 0.55 * smoothstep(1.75, 3.0, a))
+    return (
+        0.56
+        - 0.26 * smoothstep(0.30, 1.25, a)
+        - 0.12 * smoothstep(1.25, 1.6, a)
+        - 0.55 * smoothstep(1.75, 3.0, a)
+    )
 
 
 def _skin_colours(pos: np.ndarray, ao: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -282,13 +294,19 @@ def _skin_colours(pos: np.ndarray, ao: np.ndarray) -> tuple[np.ndarray, np.ndarr
         nonlocal col
         col = col * (1 - amount[:, None]) + colour[None, :] * amount[:, None]
 
-    tint(srgb(0.90, 0.55, 0.50), 0.35 * (gauss(p, (0.33, -0.20, 0.7), (0.12, 0.10, 1))
-                                          + gauss(p, (-0.33, -0.20, 0.7), (0.12, 0.10, 1))))
+    tint(
+        srgb(0.90, 0.55, 0.50),
+        0.35
+        * (
+            gauss(p, (0.33, -0.20, 0.7), (0.12, 0.10, 1))
+            + gauss(p, (-0.33, -0.20, 0.7), (0.12, 0.10, 1))
+        ),
+    )
     tint(srgb(0.90, 0.58, 0.52), 0.30 * gauss(p, (0.0, -0.21, 0.9), (0.05, 0.05, 1)))
     up, lo, open_ = _lip_profiles(x)
     dy = y - MOUTH_Y
-    in_upper = smoothstep(0.006, -0.004, dy - up) * (dy >= -1e-6)
-    in_lower = smoothstep(0.006, -0.004, -dy - lo) * (dy <= 1e-6)
+    in_upper = smoothstep(0.010, -0.006, dy - up) * (dy >= -1e-6)
+    in_lower = smoothstep(0.010, -0.006, -dy - lo) * (dy <= 1e-6)
     lips = np.clip(in_upper + in_lower, 0, 1) * (open_ > 0) * (z > 0.3)
     lips *= smoothstep(0.0, 0.25, open_)
     tint(LIP_C, lips)
@@ -310,6 +328,7 @@ def _hair_volume(pos: np.ndarray) -> np.ndarray:
 
 
 # -- eyes and lids --------------------------------------------------------------------------
+
 
 def _sphere(rows_polar: np.ndarray, segs: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """A sphere around the +z axis: polar angles from the front pole (0 .. pi)."""
@@ -340,7 +359,7 @@ def _eyeball(mesh: _Mesh, side: int, centre: np.ndarray) -> Part:
     is_iris = (idx_row >= 3) & (idx_row <= 8)
     t = np.clip((th - pupil) / (iris - pupil), 0, 1)
     fibre = rng.uniform(0.75, 1.25, len(pos))
-    iris_c = (IRIS_C[None, :] * (1 - t[:, None] ** 2) + IRIS_DARK[None, :] * t[:, None] ** 2)
+    iris_c = IRIS_C[None, :] * (1 - t[:, None] ** 2) + IRIS_DARK[None, :] * t[:, None] ** 2
     iris_c *= fibre[:, None]
     col[is_iris] = iris_c[is_iris]
     col[is_pupil] = srgb(0.02, 0.02, 0.025)
@@ -349,13 +368,13 @@ def _eyeball(mesh: _Mesh, side: int, centre: np.ndarray) -> Part:
     # sclera: a little darker and pinker toward the back and corners
     sc = ~(is_iris | is_pupil)
     back = smoothstep(0.8, 2.0, th)
-    col[sc] = (SCLERA_C * (1 - 0.4 * back[sc, None])
-               + srgb(0.9, 0.6, 0.6) * 0.0)
+    col[sc] = SCLERA_C * (1 - 0.4 * back[sc, None]) + srgb(0.9, 0.6, 0.6) * 0.0
     return mesh.add(f"eye{side:+d}", pos + centre, faces, col, mat)
 
 
-def _lid_positions(centre: np.ndarray, upper: bool, edge: float | np.ndarray,
-                   radius: float) -> tuple[np.ndarray, np.ndarray, int, int]:
+def _lid_positions(
+    centre: np.ndarray, upper: bool, edge: float | np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray, int, int]:
     """A lid shell: rows from its edge (elevation `edge` mid-eye) to far under the skin."""
     az = np.linspace(-math.radians(85), math.radians(85), 41)
     s = np.array([0.0, 0.015, 0.04, 0.08, 0.14, 0.22, 0.32, 0.45, 0.6, 0.78, 1.0])
@@ -377,8 +396,9 @@ def _lid_positions(centre: np.ndarray, upper: bool, edge: float | np.ndarray,
 
 def _lid(mesh: _Mesh, name: str, centre: np.ndarray, upper: bool) -> Part:
     radius = EYE_R * (1.09 if upper else 1.075)
-    pos, s, rows, cols = _lid_positions(centre, upper, UPPER_LID_OPEN if upper
-                                        else LOWER_LID_OPEN, radius)
+    pos, s, rows, cols = _lid_positions(
+        centre, upper, UPPER_LID_OPEN if upper else LOWER_LID_OPEN, radius
+    )
     faces = grid_faces(rows, cols, wrap=False)
     srow = np.repeat(s, cols)
     col = np.tile(SKIN_C * 0.92, (len(pos), 1))
@@ -395,6 +415,7 @@ def _lid(mesh: _Mesh, name: str, centre: np.ndarray, upper: bool) -> Part:
 
 
 # -- brows, ears, mouth, neck ---------------------------------------------------------------
+
 
 def _snap(skin_pos: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """The skin's z under each (x, y) on the face (front vertices, inverse-distance mean of
@@ -441,8 +462,9 @@ def _ear(mesh: _Mesh, side: int) -> Part:
     dent = np.exp(-0.5 * ((pos[:, 1] + 0.01) ** 2 / 0.07**2 + pos[:, 2] ** 2 / 0.05**2))
     pos[:, 0] -= side * 0.06 * dent * np.clip(out, 0, 1)
     ang = math.radians(-18 * side)
-    rot = np.array([[math.cos(ang), 0, math.sin(ang)], [0, 1, 0],
-                    [-math.sin(ang), 0, math.cos(ang)]])
+    rot = np.array(
+        [[math.cos(ang), 0, math.sin(ang)], [0, 1, 0], [-math.sin(ang), 0, math.cos(ang)]]
+    )
     pos = pos @ rot.T + np.array([side * 0.705, 0.02, -0.10])
     col = np.tile(SKIN_C, (len(pos), 1)) * (1 - 0.35 * dent * np.clip(out, 0, 1))[:, None]
     col = col * 0.95 + srgb(0.9, 0.55, 0.5) * 0.05
@@ -463,7 +485,7 @@ def _teeth(mesh: _Mesh, upper: bool, front_z: float) -> Part:
         top, bottom = MOUTH_Y + 0.07, MOUTH_Y - 0.02
         z0 = front_z
     else:
-        top, bottom = MOUTH_Y - 0.03, MOUTH_Y - 0.12
+        top, bottom = MOUTH_Y - 0.03, MOUTH_Y - 0.10
         z0 = front_z - 0.014
     edge_y = (bottom + 0.009 * gap) if upper else (top - 0.008 * gap)
     rows_y = [top, top + (bottom - top) * 0.3, top + (bottom - top) * 0.55, None, None]
@@ -508,8 +530,8 @@ def _tongue(mesh: _Mesh, front_z: float) -> Part:
 def _mouth_bag(mesh: _Mesh, front_z: float) -> Part:
     rows = np.linspace(math.pi * 0.5, math.pi, 10)  # the back half, open toward +z
     pos, faces = _sphere(rows, 32, 1.0)
-    pos = pos * np.array([0.20, 0.16, 0.20]) + np.array([0.0, MOUTH_Y - 0.03, front_z - 0.06])
-    pos[:, 2] -= 2.6 * pos[:, 0] ** 2  # the rim follows the face's curve, inside the skin
+    pos = pos * np.array([0.25, 0.13, 0.22]) + np.array([0.0, MOUTH_Y - 0.02, front_z - 0.05])
+    pos[:, 2] -= 2.2 * pos[:, 0] ** 2  # the rim follows the face's curve, inside the skin
     depth = smoothstep(front_z - 0.30, front_z - 0.06, pos[:, 2])
     col = MOUTH_C[None, :] * (0.15 + 0.6 * depth)[:, None]
     return mesh.add("mouth", pos, faces, col, R.MOUTH)
@@ -519,8 +541,8 @@ def _neck(mesh: _Mesh) -> Part:
     ys = np.linspace(-0.45, -1.95, 18)
     az = np.linspace(0, 2 * math.pi, 48, endpoint=False)
     flare = 1 + 0.5 * smoothstep(-1.3, -1.95, ys)[:, None]
-    x = 0.37 * flare * np.sin(az)[None, :]
-    z = -0.10 + 0.38 * flare * np.cos(az)[None, :]
+    x = 0.41 * flare * np.sin(az)[None, :]
+    z = -0.12 + 0.40 * flare * np.cos(az)[None, :]
     y = np.repeat(ys[:, None], len(az), 1)
     pos = np.stack([x, y, z], -1).reshape(-1, 3)
     faces = grid_faces(len(ys), len(az), wrap=True)[:, ::-1]
@@ -532,6 +554,7 @@ def _neck(mesh: _Mesh) -> Part:
 
 
 # -- blendshapes ----------------------------------------------------------------------------
+
 
 def _rot_x(p: np.ndarray, centre: np.ndarray, angle: float) -> np.ndarray:
     """Rotate points about the x axis through centre; positive angle = front goes down."""
@@ -553,8 +576,14 @@ def _rot_axis(p: np.ndarray, centre: np.ndarray, axis: str, angle: float) -> np.
 
 
 class _Shapes:
-    def __init__(self, mesh: _Mesh, p: np.ndarray, jaw_w: np.ndarray, below: np.ndarray,
-                 eyes: dict[int, np.ndarray]) -> None:
+    def __init__(
+        self,
+        mesh: _Mesh,
+        p: np.ndarray,
+        jaw_w: np.ndarray,
+        below: np.ndarray,
+        eyes: dict[int, np.ndarray],
+    ) -> None:
         self.mesh = mesh
         self.p = p
         self.jaw_w = jaw_w
@@ -565,7 +594,7 @@ class _Shapes:
         self.soft = np.zeros(self.n, bool)  # vertices that follow the skin's fields
         for name in ("skin", "brow+1", "brow-1"):
             pt = parts[name]
-            self.soft[pt.start: pt.start + pt.count] = True
+            self.soft[pt.start : pt.start + pt.count] = True
 
     def part(self, name: str) -> slice:
         pt = self.mesh.parts[name]
@@ -574,8 +603,13 @@ class _Shapes:
     def zero(self) -> np.ndarray:
         return np.zeros((self.n, 3))
 
-    def field(self, c: tuple[float, float, float], s: tuple[float, float, float],
-              d: tuple[float, float, float], mask: np.ndarray | None = None) -> np.ndarray:
+    def field(
+        self,
+        c: tuple[float, float, float],
+        s: tuple[float, float, float],
+        d: tuple[float, float, float],
+        mask: np.ndarray | None = None,
+    ) -> np.ndarray:
         """A smooth displacement d * gauss around c, on the skin and what sits on it."""
         w = gauss(self.p, c, s) * self.soft
         if mask is not None:
@@ -593,8 +627,7 @@ class _Shapes:
         lower = np.exp(-0.5 * ((y - MOUTH_Y + 0.03) / 0.06) ** 2) * near * self.below * front
         return upper, lower
 
-    def jaw(self, target: Callable[[np.ndarray], np.ndarray], scale: float = 1.0
-            ) -> np.ndarray:
+    def jaw(self, target: Callable[[np.ndarray], np.ndarray], scale: float = 1.0) -> np.ndarray:
         d = (target(self.p) - self.p) * self.jaw_w[:, None] * scale
         return d
 
@@ -622,8 +655,7 @@ def _jaw_open_target(p: np.ndarray) -> np.ndarray:
     return q
 
 
-def _jaw_weights(mesh: _Mesh, p: np.ndarray, below_skin: np.ndarray, slit_z: float
-                 ) -> np.ndarray:
+def _jaw_weights(mesh: _Mesh, p: np.ndarray, below_skin: np.ndarray, slit_z: float) -> np.ndarray:
     """How much each vertex follows the jaw: 1 under the lips, easing out along the cheeks
     up toward the hinge, 0 above the lips and on the skull."""
     w = np.zeros(len(p))
@@ -646,10 +678,10 @@ def _jaw_weights(mesh: _Mesh, p: np.ndarray, below_skin: np.ndarray, slit_z: flo
     w[s] = ws
     for name in ("teeth_lower", "tongue"):
         pt = mesh.parts[name]
-        w[pt.start: pt.start + pt.count] = 1.0
+        w[pt.start : pt.start + pt.count] = 1.0
     pt = mesh.parts["mouth"]
-    mq = p[pt.start: pt.start + pt.count]
-    w[pt.start: pt.start + pt.count] = smoothstep(MOUTH_Y + 0.02, MOUTH_Y - 0.10, mq[:, 1])
+    mq = p[pt.start : pt.start + pt.count]
+    w[pt.start : pt.start + pt.count] = smoothstep(MOUTH_Y + 0.02, MOUTH_Y - 0.10, mq[:, 1])
     return w
 
 
@@ -671,73 +703,88 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
     out["mouthClose"] = close
     out["mouthFunnel"] = (
         sh.field((0, MOUTH_Y, 0.8), (0.20, 0.10, 1), (0, 0, 0.055), lips > 0.05)
-        + np.stack([-0.35 * x, np.zeros_like(x), np.zeros_like(x)], 1)
-        * (lips * (sh.soft))[:, None]
+        + np.stack([-0.35 * x, np.zeros_like(x), np.zeros_like(x)], 1) * (lips * (sh.soft))[:, None]
         + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.06, 1), (0, 0.025, 0), up_m)
-        + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.08, 1), (0, -0.04, 0), lo_m))
+        + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.08, 1), (0, -0.04, 0), lo_m)
+    )
     out["mouthPucker"] = (
         sh.field((0, MOUTH_Y, 0.8), (0.19, 0.10, 1), (0, 0, 0.065), lips > 0.02)
-        + np.stack([-0.45 * x, np.zeros_like(x), np.zeros_like(x)], 1)
-        * (lips * sh.soft)[:, None])
+        + np.stack([-0.45 * x, np.zeros_like(x), np.zeros_like(x)], 1) * (lips * sh.soft)[:, None]
+    )
     for side, sfx in ((1, "Left"), (-1, "Right")):
         cx = side * MOUTH_HW
         corner = (cx, MOUTH_Y, 0.7)
         half = smoothstep(-0.02, 0.06, side * x)
-        out["mouthSmile" + sfx] = (
-            sh.field(corner, (0.10, 0.09, 1), (side * 0.035, 0.055, -0.02))
-            + sh.field((side * 0.30, -0.22, 0.7), (0.10, 0.09, 1), (side * 0.01, 0.03, 0.015)))
+        out["mouthSmile" + sfx] = sh.field(
+            corner, (0.10, 0.09, 1), (side * 0.035, 0.055, -0.02)
+        ) + sh.field((side * 0.30, -0.22, 0.7), (0.10, 0.09, 1), (side * 0.01, 0.03, 0.015))
         out["mouthFrown" + sfx] = sh.field(corner, (0.09, 0.08, 1), (side * 0.008, -0.05, -0.005))
-        out["mouthStretch" + sfx] = sh.field(corner, (0.10, 0.10, 1),
-                                             (side * 0.045, -0.025, -0.02))
+        out["mouthStretch" + sfx] = sh.field(corner, (0.10, 0.10, 1), (side * 0.045, -0.025, -0.02))
         out["mouthDimple" + sfx] = sh.field(corner, (0.06, 0.06, 1), (side * 0.02, 0.0, -0.03))
-        out["mouthPress" + sfx] = (
-            sh.field((cx * 0.5, MOUTH_Y, 0.8), (0.12, 0.08, 1), (0, -0.012, -0.006), up_m * half)
-            + sh.field((cx * 0.5, MOUTH_Y, 0.8), (0.12, 0.08, 1), (0, 0.018, -0.008),
-                       lo_m * half))
-        out["mouthLowerDown" + sfx] = sh.field((cx * 0.45, MOUTH_Y - 0.03, 0.8),
-                                               (0.10, 0.07, 1), (0, -0.05, 0.005), lo_m * half)
-        out["mouthUpperUp" + sfx] = sh.field((cx * 0.45, MOUTH_Y + 0.03, 0.8),
-                                             (0.10, 0.06, 1), (0, 0.04, 0.005), up_m * half)
-        out["cheekSquint" + sfx] = sh.field((side * 0.30, -0.06, 0.7), (0.10, 0.07, 1),
-                                            (0, 0.028, 0.01))
-        out["noseSneer" + sfx] = (
-            sh.field((side * 0.075, -0.17, 0.8), (0.05, 0.07, 1), (0, 0.03, 0.0))
-            + sh.field((side * 0.10, 0.16, 0.8), (0.06, 0.05, 1), (0, -0.015, -0.005)))
-        out["browDown" + sfx] = sh.field((side * 0.22, 0.31, 0.7), (0.12, 0.06, 1),
-                                         (-side * 0.018, -0.04, 0.004))
-        out["browOuterUp" + sfx] = sh.field((side * 0.36, 0.32, 0.7), (0.10, 0.08, 1),
-                                            (0, 0.065, 0.0))
+        out["mouthPress" + sfx] = sh.field(
+            (cx * 0.5, MOUTH_Y, 0.8), (0.12, 0.08, 1), (0, -0.012, -0.006), up_m * half
+        ) + sh.field((cx * 0.5, MOUTH_Y, 0.8), (0.12, 0.08, 1), (0, 0.018, -0.008), lo_m * half)
+        out["mouthLowerDown" + sfx] = sh.field(
+            (cx * 0.45, MOUTH_Y - 0.03, 0.8), (0.10, 0.07, 1), (0, -0.05, 0.005), lo_m * half
+        )
+        out["mouthUpperUp" + sfx] = sh.field(
+            (cx * 0.45, MOUTH_Y + 0.03, 0.8), (0.10, 0.06, 1), (0, 0.04, 0.005), up_m * half
+        )
+        out["cheekSquint" + sfx] = sh.field(
+            (side * 0.30, -0.06, 0.7), (0.10, 0.07, 1), (0, 0.028, 0.01)
+        )
+        out["noseSneer" + sfx] = sh.field(
+            (side * 0.075, -0.17, 0.8), (0.05, 0.07, 1), (0, 0.03, 0.0)
+        ) + sh.field((side * 0.10, 0.16, 0.8), (0.06, 0.05, 1), (0, -0.015, -0.005))
+        out["browDown" + sfx] = sh.field(
+            (side * 0.22, 0.31, 0.7), (0.12, 0.06, 1), (-side * 0.018, -0.04, 0.004)
+        )
+        out["browOuterUp" + sfx] = sh.field(
+            (side * 0.36, 0.32, 0.7), (0.10, 0.08, 1), (0, 0.065, 0.0)
+        )
         # eyes
         out["eyeBlink" + sfx] = (
-            sh.lid(side, True, LID_MEET) + sh.lid(side, False, LID_MEET - math.radians(3))
-            + sh.field((side * EYE_X, 0.24, 0.7), (0.09, 0.05, 1), (0, -0.012, 0)))
-        out["eyeWide" + sfx] = (sh.lid(side, True, math.radians(42))
-                                + sh.lid(side, False, math.radians(-29))
-                                + sh.field((side * EYE_X, 0.30, 0.7), (0.12, 0.06, 1),
-                                           (0, 0.015, 0)))
-        out["eyeSquint" + sfx] = (sh.lid(side, False, math.radians(-10))
-                                  + sh.lid(side, True, math.radians(21))
-                                  + sh.field((side * 0.28, -0.03, 0.7), (0.10, 0.06, 1),
-                                             (0, 0.015, 0.005)))
-        out["eyeLookUp" + sfx] = (sh.eye_rot(side, "x", math.radians(22))
-                                  + sh.lid(side, True, math.radians(35)))
-        out["eyeLookDown" + sfx] = (sh.eye_rot(side, "x", math.radians(-22))
-                                    + sh.lid(side, True, math.radians(12))
-                                    + sh.lid(side, False, math.radians(-20)))
+            sh.lid(side, True, LID_MEET)
+            + sh.lid(side, False, LID_MEET - math.radians(3))
+            + sh.field((side * EYE_X, 0.24, 0.7), (0.09, 0.05, 1), (0, -0.012, 0))
+        )
+        out["eyeWide" + sfx] = (
+            sh.lid(side, True, math.radians(42))
+            + sh.lid(side, False, math.radians(-29))
+            + sh.field((side * EYE_X, 0.30, 0.7), (0.12, 0.06, 1), (0, 0.015, 0))
+        )
+        out["eyeSquint" + sfx] = (
+            sh.lid(side, False, math.radians(-10))
+            + sh.lid(side, True, math.radians(21))
+            + sh.field((side * 0.28, -0.03, 0.7), (0.10, 0.06, 1), (0, 0.015, 0.005))
+        )
+        out["eyeLookUp" + sfx] = sh.eye_rot(side, "x", math.radians(22)) + sh.lid(
+            side, True, math.radians(35)
+        )
+        out["eyeLookDown" + sfx] = (
+            sh.eye_rot(side, "x", math.radians(-22))
+            + sh.lid(side, True, math.radians(12))
+            + sh.lid(side, False, math.radians(-20))
+        )
         out["eyeLookIn" + sfx] = sh.eye_rot(side, "y", math.radians(-25 * side))
         out["eyeLookOut" + sfx] = sh.eye_rot(side, "y", math.radians(25 * side))
-    out["browInnerUp"] = (sh.field((0.12, 0.30, 0.8), (0.09, 0.07, 1), (0, 0.05, 0))
-                          + sh.field((-0.12, 0.30, 0.8), (0.09, 0.07, 1), (0, 0.05, 0)))
+    out["browInnerUp"] = sh.field((0.12, 0.30, 0.8), (0.09, 0.07, 1), (0, 0.05, 0)) + sh.field(
+        (-0.12, 0.30, 0.8), (0.09, 0.07, 1), (0, 0.05, 0)
+    )
     out["mouthLeft"] = sh.field((0, MOUTH_Y, 0.8), (0.17, 0.10, 1), (0.06, 0, -0.005))
     out["mouthRight"] = sh.field((0, MOUTH_Y, 0.8), (0.17, 0.10, 1), (-0.06, 0, -0.005))
-    out["mouthRollLower"] = sh.field((0, MOUTH_Y - 0.03, 0.8), (0.13, 0.05, 1),
-                                     (0, 0.02, -0.04), lo_m)
-    out["mouthRollUpper"] = sh.field((0, MOUTH_Y + 0.02, 0.8), (0.13, 0.04, 1),
-                                     (0, -0.012, -0.035), up_m)
-    out["mouthShrugLower"] = (sh.field((0, MOUTH_Y - 0.08, 0.8), (0.13, 0.10, 1),
-                                       (0, 0.03, 0.02), sh.below.astype(float)))
-    out["mouthShrugUpper"] = sh.field((0, MOUTH_Y + 0.02, 0.8), (0.14, 0.05, 1),
-                                      (0, 0.02, 0.015), up_m)
+    out["mouthRollLower"] = sh.field(
+        (0, MOUTH_Y - 0.03, 0.8), (0.13, 0.05, 1), (0, 0.02, -0.04), lo_m
+    )
+    out["mouthRollUpper"] = sh.field(
+        (0, MOUTH_Y + 0.02, 0.8), (0.13, 0.04, 1), (0, -0.012, -0.035), up_m
+    )
+    out["mouthShrugLower"] = sh.field(
+        (0, MOUTH_Y - 0.08, 0.8), (0.13, 0.10, 1), (0, 0.03, 0.02), sh.below.astype(float)
+    )
+    out["mouthShrugUpper"] = sh.field(
+        (0, MOUTH_Y + 0.02, 0.8), (0.14, 0.05, 1), (0, 0.02, 0.015), up_m
+    )
     puff = np.zeros((sh.n, 3))
     for side in (1, -1):
         w = gauss(p, (side * 0.33, -0.38, 0.55), (0.11, 0.12, 1)) * sh.soft
@@ -786,7 +833,7 @@ def _build() -> Rig:
     below[: len(below_skin)] = below_skin
     for name in ("teeth_lower", "tongue"):
         pt = mesh.parts[name]
-        below[pt.start: pt.start + pt.count] = True
+        below[pt.start : pt.start + pt.count] = True
     jaw_w = _jaw_weights(mesh, pos, below_skin, slit_z)
     shapes = _blendshapes(_Shapes(mesh, pos, jaw_w, below, eyes))
     missing = [n for n in ARKIT_NAMES if n not in shapes]

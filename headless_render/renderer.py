@@ -70,7 +70,10 @@ void deform(in vec3 p0, in vec3 n0, out vec3 p, out vec3 n) {
 
 _HEADER = f"#version 330\n#define TEX_W {TEX_W}\n#define MAX_ACTIVE {MAX_ACTIVE}\n"
 
-_VS = _HEADER + _DEFORM + """
+_VS = (
+    _HEADER
+    + _DEFORM
+    + """
 uniform mat4 view;
 uniform mat4 proj;
 in vec3 in_pos;
@@ -92,6 +95,7 @@ void main() {
     gl_Position = proj * vp;
 }
 """
+)
 
 _FS = """
 #version 330
@@ -165,13 +169,17 @@ void main() {
 }
 """
 
-_TF_VS = _HEADER + _DEFORM + """
+_TF_VS = (
+    _HEADER
+    + _DEFORM
+    + """
 in vec3 in_pos;
 in vec3 in_normal;
 out vec3 tf_pos;
 out vec3 tf_normal;
 void main() { deform(in_pos, in_normal, tf_pos, tf_normal); }
 """
+)
 
 
 def perspective(fov_y: float, aspect: float, near: float, far: float) -> np.ndarray:
@@ -239,10 +247,14 @@ class Renderer:
         self.vbo = ctx.buffer(np.ascontiguousarray(verts, np.float32).tobytes())
         self.ibo = ctx.buffer(np.ascontiguousarray(rig.faces, np.uint32).tobytes())
         self.vao = ctx.vertex_array(
-            self.prog, [(self.vbo, "3f 3f 3f 1f", "in_pos", "in_normal", "in_color", "in_mat")],
-            index_buffer=self.ibo, index_element_size=4)
-        self.tf_vao = ctx.vertex_array(self.tf_prog,
-                                       [(self.vbo, "3f 3f 16x", "in_pos", "in_normal")])
+            self.prog,
+            [(self.vbo, "3f 3f 3f 1f", "in_pos", "in_normal", "in_color", "in_mat")],
+            index_buffer=self.ibo,
+            index_element_size=4,
+        )
+        self.tf_vao = ctx.vertex_array(
+            self.tf_prog, [(self.vbo, "3f 3f 16x", "in_pos", "in_normal")]
+        )
         texels = max(k * n * 2, 1)
         rows = (texels + TEX_W - 1) // TEX_W
         if rows > int(ctx.info.get("GL_MAX_TEXTURE_SIZE", 16384)):
@@ -287,12 +299,15 @@ class Renderer:
         if self.samples > 1:
             self.ms_fbo = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer((w, h), 4, samples=self.samples)],
-                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples))
+                depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples),
+            )
             self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((w, h), 4)])
             self._fbos = [self.ms_fbo, self.fbo]
         else:
-            self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((w, h), 4)],
-                                       depth_attachment=ctx.depth_renderbuffer((w, h)))
+            self.fbo = ctx.framebuffer(
+                color_attachments=[ctx.renderbuffer((w, h), 4)],
+                depth_attachment=ctx.depth_renderbuffer((w, h)),
+            )
             self.ms_fbo = self.fbo
             self._fbos = [self.fbo]
         aspect = w / h
@@ -301,25 +316,32 @@ class Renderer:
         dist = half_h / math.tan(math.radians(FOV_Y) / 2) + self._depth
         view = np.eye(4, dtype=np.float32)
         view[:3, 3] = -self._center - np.array([0, 0, dist], np.float32)
-        proj = perspective(FOV_Y, aspect, max(dist - 4 * self._depth, dist * 0.05),
-                           dist + 4 * self._depth)
+        proj = perspective(
+            FOV_Y, aspect, max(dist - 4 * self._depth, dist * 0.05), dist + 4 * self._depth
+        )
         self._set(self.prog, "view", _gl_mat(view))
         self._set(self.prog, "proj", _gl_mat(proj))
         self._set(self.bg_prog, "aspect", float(aspect))
 
     # -- per frame --------------------------------------------------------------------
 
-    def _upload_pose(self, prog: moderngl.Program, weights: Mapping[str, float] | np.ndarray,
-                     rotation: tuple[float, float, float]) -> None:
+    def _upload_pose(
+        self,
+        prog: moderngl.Program,
+        weights: Mapping[str, float] | np.ndarray,
+        rotation: tuple[float, float, float],
+    ) -> None:
         rig = self.rig
         assert rig is not None
-        w = rig.weight_vector(weights) if isinstance(weights, Mapping) else np.asarray(
-            weights, np.float32)
+        w = (
+            rig.weight_vector(weights)
+            if isinstance(weights, Mapping)
+            else np.asarray(weights, np.float32)
+        )
         active = np.flatnonzero(np.abs(w) > 1e-7)
         if len(active) > MAX_ACTIVE:
             if not self._warned_active:
-                log.warning("%d targets active; blending the %d largest", len(active),
-                            MAX_ACTIVE)
+                log.warning("%d targets active; blending the %d largest", len(active), MAX_ACTIVE)
                 self._warned_active = True
             active = active[np.argsort(-np.abs(w[active]))[:MAX_ACTIVE]]
         idx = np.zeros(MAX_ACTIVE, np.int32)
@@ -331,8 +353,11 @@ class Renderer:
         self._set(prog, "active_w", ws.tobytes())
         self._set(prog, "rot", _gl_mat(rotation_matrix(*rotation)))
 
-    def render(self, weights: Mapping[str, float] | np.ndarray | None = None,
-               rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    def render(
+        self,
+        weights: Mapping[str, float] | np.ndarray | None = None,
+        rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> np.ndarray:
         """One frame: (H, W, 3) uint8 RGB, top row first."""
         ctx = self.ctx
         self._upload_pose(self.prog, weights if weights is not None else {}, rotation)
@@ -353,9 +378,11 @@ class Renderer:
         raw = self.fbo.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1].copy()
 
-    def deform(self, weights: Mapping[str, float] | np.ndarray,
-               rotation: tuple[float, float, float] = (0.0, 0.0, 0.0)
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def deform(
+        self,
+        weights: Mapping[str, float] | np.ndarray,
+        rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The GPU's own deformed vertices through transform feedback: (positions,
         normals), (N, 3) float32 each, rotated, before projection."""
         rig = self.rig
@@ -364,6 +391,9 @@ class Renderer:
         self._upload_pose(self.tf_prog, weights, rotation)
         out = self.ctx.buffer(reserve=n * 6 * 4)
         try:
+            # a complete framebuffer must be bound even with rasterizer discard: a surfaceless
+            # EGL context has none by default and drops the draw
+            self.fbo.use()
             self.tex.use(0)
             self.tf_vao.transform(out, mode=moderngl.POINTS, vertices=n)
             data = np.frombuffer(out.read(), np.float32).reshape(n, 6)
@@ -384,10 +414,14 @@ class Renderer:
             self.gl.release()
 
 
-def render_once(rig: Rig, weights: Mapping[str, float] | None = None,
-                rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                size: tuple[int, int] = (640, 480), backend: str = "auto",
-                samples: int = 4) -> np.ndarray:
+def render_once(
+    rig: Rig,
+    weights: Mapping[str, float] | None = None,
+    rotation: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    size: tuple[int, int] = (640, 480),
+    backend: str = "auto",
+    samples: int = 4,
+) -> np.ndarray:
     r = Renderer(rig, size, backend, samples)
     try:
         return r.render(weights or {}, rotation)

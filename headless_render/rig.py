@@ -50,12 +50,12 @@ class Rig:
         n = len(self.positions)
         self.faces = np.ascontiguousarray(self.faces, np.uint32).reshape(-1, 3)
         if len(self.faces) and int(self.faces.max()) >= n:
-            raise RigError(f"{self.name}: a face refers to vertex {int(self.faces.max())} "
-                           f"of {n}")
+            raise RigError(f"{self.name}: a face refers to vertex {int(self.faces.max())} of {n}")
         self.deltas = np.ascontiguousarray(self.deltas, np.float32).reshape(-1, n, 3)
         if len(self.deltas) != len(self.shape_names):
-            raise RigError(f"{self.name}: {len(self.shape_names)} names for "
-                           f"{len(self.deltas)} targets")
+            raise RigError(
+                f"{self.name}: {len(self.shape_names)} names for {len(self.deltas)} targets"
+            )
         if not self.source_names:
             self.source_names = list(self.shape_names)
         if self.colors is None:
@@ -67,10 +67,16 @@ class Rig:
         if self.normals is None:
             self.normals = vertex_normals(self.positions, self.faces)
         if self.normal_deltas is None:
-            self.normal_deltas = np.stack(
-                [vertex_normals(self.positions + d, self.faces) - self.normals
-                 for d in self.deltas]
-            ) if len(self.deltas) else np.zeros((0, n, 3), np.float32)
+            self.normal_deltas = (
+                np.stack(
+                    [
+                        vertex_normals(self.positions + d, self.faces) - self.normals
+                        for d in self.deltas
+                    ]
+                )
+                if len(self.deltas)
+                else np.zeros((0, n, 3), np.float32)
+            )
         self.normals = np.ascontiguousarray(self.normals, np.float32)
         self.normal_deltas = np.ascontiguousarray(self.normal_deltas, np.float32)
         if self.pivot is None:
@@ -161,8 +167,10 @@ def load_rig(spec: str | Path | None = None, name_map: Mapping[str, str] | None 
         return builtin_face()
     path = Path(spec)
     if not path.exists():
-        raise RigError(f"{path}: no such file or folder (expected 'builtin', a folder of OBJ "
-                       "files or a .gltf/.glb file)")
+        raise RigError(
+            f"{path}: no such file or folder (expected 'builtin', a folder of OBJ "
+            "files or a .gltf/.glb file)"
+        )
     if path.is_dir():
         from .obj_rig import load_obj_folder  # noqa: PLC0415
 

@@ -61,7 +61,9 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
                 try:
                     sinks.append(FileSink(r["file"], r["jpeg_quality"]))
                 except (ValueError, FileNotFoundError) as e:
-                    raise ConfigError("render.file", r["file"], f"a writable image path ({e})")
+                    raise ConfigError(
+                        "render.file", r["file"], f"a writable image path ({e})"
+                    ) from None
             elif name == "video":
                 from .files import VideoSink  # noqa: PLC0415
 
@@ -106,5 +108,11 @@ def build_render_loop(cfg: Any, sinks: list[Any]) -> Any:
 
     r = cfg["render"]
     table = parse_table(r["name_map"])
-    return RenderLoop(lambda: load_rig(r["rig"], table), sinks, parse_size(r["size"]),
-                      r["fps"], r["backend"], r["samples"])
+    return RenderLoop(
+        lambda: load_rig(r["rig"], table),
+        sinks,
+        parse_size(r["size"]),
+        r["fps"],
+        r["backend"],
+        r["samples"],
+    )

@@ -66,8 +66,7 @@ class VideoSink:
     def __init__(self, path: str, fps: float = 30.0) -> None:
         suffix = Path(path).suffix.lower()
         if suffix not in VIDEO_FOURCC:
-            raise ValueError(f"{path}: expected a video file ending in "
-                             + ", ".join(VIDEO_FOURCC))
+            raise ValueError(f"{path}: expected a video file ending in " + ", ".join(VIDEO_FOURCC))
         self.path = path
         self.name = f"video:{path}"
         self.fps = fps
@@ -82,8 +81,9 @@ class VideoSink:
         h, w = frame.shape[:2]
         if self._writer is None:
             self._size = (w, h)
-            self._writer = cv2.VideoWriter(self.path, cv2.VideoWriter_fourcc(*self.fourcc),
-                                           self.fps, (w, h))
+            self._writer = cv2.VideoWriter(
+                self.path, cv2.VideoWriter_fourcc(*self.fourcc), self.fps, (w, h)
+            )
             if not self._writer.isOpened():
                 self._writer = None
                 raise OSError(f"{self.path}: cannot open a {self.fourcc} video writer")

@@ -25,8 +25,11 @@ FBIOGET_FSCREENINFO = 0x4602
 
 
 class FbBitfield(ctypes.Structure):
-    _fields_ = [("offset", ctypes.c_uint32), ("length", ctypes.c_uint32),
-                ("msb_right", ctypes.c_uint32)]
+    _fields_ = [
+        ("offset", ctypes.c_uint32),
+        ("length", ctypes.c_uint32),
+        ("msb_right", ctypes.c_uint32),
+    ]
 
 
 class FbVarScreeninfo(ctypes.Structure):
@@ -99,11 +102,14 @@ class FbGeometry:
         return max(need, self.smem_len) if self.smem_len else need
 
     def describe(self) -> str:
-        fmt = "".join(f"{n}{c.length}" for n, c in (("R", self.red), ("G", self.green),
-                                                     ("B", self.blue)))
-        return (f"{self.id or 'fb'} {self.xres}x{self.yres} {self.bits_per_pixel} bpp "
-                f"{fmt} (R@{self.red.offset} G@{self.green.offset} B@{self.blue.offset}), "
-                f"{self.stride} bytes/line")
+        fmt = "".join(
+            f"{n}{c.length}" for n, c in (("R", self.red), ("G", self.green), ("B", self.blue))
+        )
+        return (
+            f"{self.id or 'fb'} {self.xres}x{self.yres} {self.bits_per_pixel} bpp "
+            f"{fmt} (R@{self.red.offset} G@{self.green.offset} B@{self.blue.offset}), "
+            f"{self.stride} bytes/line"
+        )
 
     @classmethod
     def from_structs(cls, var: FbVarScreeninfo, fix: FbFixScreeninfo) -> FbGeometry:
@@ -123,8 +129,13 @@ class FbGeometry:
 
 
 RGB565 = dict(bits_per_pixel=16, red=Channel(11, 5), green=Channel(5, 6), blue=Channel(0, 5))
-XRGB8888 = dict(bits_per_pixel=32, red=Channel(16, 8), green=Channel(8, 8), blue=Channel(0, 8),
-                transp=Channel(24, 0))
+XRGB8888 = dict(
+    bits_per_pixel=32,
+    red=Channel(16, 8),
+    green=Channel(8, 8),
+    blue=Channel(0, 8),
+    transp=Channel(24, 0),
+)
 
 
 def query(fd: int) -> FbGeometry:
@@ -141,8 +152,12 @@ def pack_pixels(rgb: np.ndarray, geo: FbGeometry) -> np.ndarray:
     bpp = geo.bits_per_pixel
     if bpp not in (16, 24, 32):
         raise ValueError(f"{bpp} bits per pixel is not supported (16, 24 or 32)")
-    if (bpp == 32 and geo.red == Channel(16, 8) and geo.green == Channel(8, 8)
-            and geo.blue == Channel(0, 8)):
+    if (
+        bpp == 32
+        and geo.red == Channel(16, 8)
+        and geo.green == Channel(8, 8)
+        and geo.blue == Channel(0, 8)
+    ):
         out = np.empty((h, w, 4), np.uint8)  # XRGB8888 little-endian: B G R X in memory
         out[..., 0] = rgb[..., 2]
         out[..., 1] = rgb[..., 1]
@@ -179,7 +194,7 @@ def fit(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
         return rgb
     canvas = np.zeros((height, width, 3), np.uint8)
     x0, y0 = (width - nw) // 2, (height - nh) // 2
-    canvas[y0: y0 + nh, x0: x0 + nw] = rgb
+    canvas[y0 : y0 + nh, x0 : x0 + nw] = rgb
     return canvas
 
 
@@ -199,23 +214,25 @@ class FramebufferSink:
             if geo.xres == 0 or geo.yres == 0:
                 raise ValueError(f"{device}: framebuffer reports {geo.xres}x{geo.yres}")
             pack_pixels(np.zeros((1, 1, 3), np.uint8), geo)  # unsupported layouts fail here
-            self.map = mmap.mmap(self.fd, geo.map_size, mmap.MAP_SHARED,
-                                 mmap.PROT_READ | mmap.PROT_WRITE)
+            self.map = mmap.mmap(
+                self.fd, geo.map_size, mmap.MAP_SHARED, mmap.PROT_READ | mmap.PROT_WRITE
+            )
         except Exception:
             os.close(self.fd)
             raise
-        self._rows = np.ndarray((geo.yres, geo.stride), np.uint8, self.map,
-                                geo.yoffset * geo.stride)
+        self._rows = np.ndarray(
+            (geo.yres, geo.stride), np.uint8, self.map, geo.yoffset * geo.stride
+        )
         self._x0 = geo.xoffset * geo.bytes_per_pixel
         self._x1 = self._x0 + geo.xres * geo.bytes_per_pixel
 
     def write(self, frame: np.ndarray, index: int = 0) -> None:
         geo = self.geometry
         packed = pack_pixels(fit(frame, geo.xres, geo.yres), geo)
-        self._rows[:, self._x0: self._x1] = packed
+        self._rows[:, self._x0 : self._x1] = packed
 
     def clear(self) -> None:
-        self._rows[:, self._x0: self._x1] = 0
+        self._rows[:, self._x0 : self._x1] = 0
 
     def close(self) -> None:
         if getattr(self, "map", None) is not None:
@@ -233,7 +250,7 @@ def read_back(path: str, geo: FbGeometry) -> np.ndarray:
         f.seek(geo.yoffset * geo.stride)
         raw = np.frombuffer(f.read(geo.yres * geo.stride), np.uint8).reshape(geo.yres, geo.stride)
     bpp = geo.bytes_per_pixel
-    row = raw[:, geo.xoffset * bpp: (geo.xoffset + geo.xres) * bpp]
+    row = raw[:, geo.xoffset * bpp : (geo.xoffset + geo.xres) * bpp]
     if bpp == 2:
         px = row.copy().view("<u2").astype(np.uint32)
     elif bpp == 4:

@@ -38,8 +38,12 @@ def _check_name_map(value: Any, key: str) -> list[str]:
     if isinstance(value, dict):
         value = [f"{k}={v}" for k, v in value.items()]
     if not isinstance(value, list) or any(
-            not isinstance(v, str) or "=" not in v or not v.split("=", 1)[0].strip()
-            or not v.split("=", 1)[1].strip() for v in value):
+        not isinstance(v, str)
+        or "=" not in v
+        or not v.split("=", 1)[0].strip()
+        or not v.split("=", 1)[1].strip()
+        for v in value
+    ):
         raise ConfigError(key, value, 'a list of "RIGNAME=arkitName" strings (or a table)')
     return list(value)
 

@@ -10,6 +10,7 @@ to it with its aspect kept: with write() when the device offers V4L2_CAP_READWRI
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import errno
 import fcntl
@@ -73,8 +74,13 @@ def convert(rgb: np.ndarray, fmt: OutputFormat) -> bytes:
 class V4L2OutputSink:
     """Frames to /dev/videoN (a video output node)."""
 
-    def __init__(self, device: str, size: tuple[int, int] = (640, 480),
-                 pixel_format: str = "auto", buffers: int = 3) -> None:
+    def __init__(
+        self,
+        device: str,
+        size: tuple[int, int] = (640, 480),
+        pixel_format: str = "auto",
+        buffers: int = 3,
+    ) -> None:
         self.device = device
         self.name = f"v4l2:{device}"
         self.fd = os.open(device, os.O_RDWR | os.O_NONBLOCK)
@@ -84,15 +90,24 @@ class V4L2OutputSink:
         try:
             cap = abi.v4l2_capability()
             fcntl.ioctl(self.fd, abi.VIDIOC_QUERYCAP, cap)
-            caps = cap.device_caps if cap.capabilities & abi.V4L2_CAP_DEVICE_CAPS else (
-                cap.capabilities)
+            caps = (
+                cap.device_caps
+                if cap.capabilities & abi.V4L2_CAP_DEVICE_CAPS
+                else (cap.capabilities)
+            )
             self.driver = abi.cstr(cap.driver)
             self.card = abi.cstr(cap.card)
             if not caps & abi.V4L2_CAP_VIDEO_OUTPUT:
-                raise OSError(errno.ENODEV, f"{device} ({self.card}) is not a video output "
-                              "device (for v4l2loopback: the node it created)")
-            wanted = FORMATS if pixel_format == "auto" else (
-                FORMAT_NAMES.get(pixel_format, pixel_format),)
+                raise OSError(
+                    errno.ENODEV,
+                    f"{device} ({self.card}) is not a video output "
+                    "device (for v4l2loopback: the node it created)",
+                )
+            wanted = (
+                FORMATS
+                if pixel_format == "auto"
+                else (FORMAT_NAMES.get(pixel_format, pixel_format),)
+            )
             self.format = self._set_format(size, wanted)
             self.use_write = bool(caps & abi.V4L2_CAP_READWRITE)
             if not self.use_write:
@@ -119,11 +134,18 @@ class V4L2OutputSink:
                 continue
             got = abi.fourcc_str(f.fmt.pix.pixelformat)
             if got in FORMATS:
-                return OutputFormat(f.fmt.pix.width, f.fmt.pix.height, got,
-                                    f.fmt.pix.bytesperline, f.fmt.pix.sizeimage)
+                return OutputFormat(
+                    f.fmt.pix.width,
+                    f.fmt.pix.height,
+                    got,
+                    f.fmt.pix.bytesperline,
+                    f.fmt.pix.sizeimage,
+                )
             last = OSError(errno.EINVAL, f"driver chose {got}")
-        raise OSError(errno.EINVAL, f"{self.device}: no output format it accepts among "
-                      f"{', '.join(wanted)} ({last})")
+        raise OSError(
+            errno.EINVAL,
+            f"{self.device}: no output format it accepts among {', '.join(wanted)} ({last})",
+        )
 
     def _setup_mmap(self, count: int) -> None:
         req = abi.v4l2_requestbuffers()
@@ -137,8 +159,15 @@ class V4L2OutputSink:
             buf.type = abi.V4L2_BUF_TYPE_VIDEO_OUTPUT
             buf.memory = abi.V4L2_MEMORY_MMAP
             fcntl.ioctl(self.fd, abi.VIDIOC_QUERYBUF, buf)
-            self._maps.append(mmap.mmap(self.fd, buf.length, mmap.MAP_SHARED,
-                                        mmap.PROT_READ | mmap.PROT_WRITE, offset=buf.m.offset))
+            self._maps.append(
+                mmap.mmap(
+                    self.fd,
+                    buf.length,
+                    mmap.MAP_SHARED,
+                    mmap.PROT_READ | mmap.PROT_WRITE,
+                    offset=buf.m.offset,
+                )
+            )
 
     def write(self, frame: np.ndarray, index: int = 0) -> None:
         fmt = self.format
@@ -193,11 +222,10 @@ class V4L2OutputSink:
         if self.fd < 0:
             return
         if self._streaming:
-            try:
-                fcntl.ioctl(self.fd, abi.VIDIOC_STREAMOFF,
-                            ctypes.c_int(abi.V4L2_BUF_TYPE_VIDEO_OUTPUT))
-            except OSError:
-                pass
+            with contextlib.suppress(OSError):
+                fcntl.ioctl(
+                    self.fd, abi.VIDIOC_STREAMOFF, ctypes.c_int(abi.V4L2_BUF_TYPE_VIDEO_OUTPUT)
+                )
         for m in self._maps:
             m.close()
         self._maps.clear()

@@ -1,0 +1,209 @@
+"""The GPU blendshape evaluation against the numpy reference, the pictures it makes, and
+the two offscreen backends."""
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from headless_render.context import BACKENDS, ContextError, create_context, probe
+from headless_render.procedural import builtin_face
+from headless_render.renderer import Renderer
+from headless_render.rig import evaluate_cpu, rotation_matrix
+
+GOLDEN = Path(__file__).parent / "data" / "render"
+POSES = [
+    ({}, (0, 0, 0)),
+    ({"jawOpen": 1.0}, (0, 0, 0)),
+    (
+        {"jawOpen": 0.6, "mouthSmileLeft": 1.0, "eyeBlinkRight": 0.5, "browOuterUpLeft": 0.8},
+        (10, -20, 5),
+    ),
+    (
+        {"eyeLookUpLeft": 1.0, "cheekPuff": 0.7, "mouthPucker": -0.3, "tongueOut": 1.0},
+        (-15, 30, -8),
+    ),
+    (
+        {
+            n: 0.3
+            for n in (
+                "jawOpen",
+                "mouthFunnel",
+                "browInnerUp",
+                "eyeWideLeft",
+                "noseSneerRight",
+                "mouthLeft",
+                "eyeSquintRight",
+            )
+        },
+        (0, 45, 0),
+    ),
+]
+
+
+@pytest.fixture(scope="module")
+def rig():
+    return builtin_face()
+
+
+@pytest.fixture(scope="module", params=BACKENDS)
+def renderer(request, rig):
+    try:
+        r = Renderer(rig, (160, 160), request.param)
+    except ContextError as e:
+        pytest.fail(f"{request.param}: {e}")
+    yield r
+    r.release()
+
+
+def test_both_backends_give_a_gl33_context():
+    for b in BACKENDS:
+        info = probe(b)
+        assert info["ok"], info
+        assert info["backend"] == b
+        assert info["renderer"]
+    gl = create_context("auto")
+    try:
+        assert gl.backend == "egl"
+        assert gl.ctx.version_code >= 330
+    finally:
+        gl.release()
+
+
+def test_unknown_backend_is_refused():
+    with pytest.raises(ValueError):
+        create_context("vulkan")
+
+
+@pytest.mark.parametrize("pose", range(len(POSES)))
+def test_gpu_deformation_matches_numpy(renderer, rig, pose):
+    weights, rot = POSES[pose]
+    gp, gn = renderer.deform(weights, rot)
+    cp, cn = evaluate_cpu(rig, weights, rot)
+    assert gp.shape == cp.shape == (rig.vertex_count, 3)
+    assert np.abs(gp - cp).max() < 1e-4
+    assert np.abs(gn - cn).max() < 1e-4
+    assert np.allclose(np.linalg.norm(gn, axis=1), 1, atol=1e-4)
+
+
+def test_cpu_reference_is_the_formula(rig):
+    """f = b0 + sum w_k (b_k - b0), rotated about the pivot, with the tracker's signs."""
+    w = {"jawOpen": 0.7, "mouthSmileLeft": 0.2}
+    pos, _ = evaluate_cpu(rig, w)
+    idx = rig.index
+    expect = (
+        rig.positions + 0.7 * rig.deltas[idx["jawOpen"]] + 0.2 * rig.deltas[idx["mouthSmileLeft"]]
+    )
+    assert np.allclose(pos, expect, atol=1e-6)
+    # yaw > 0 turns the nose to +x (image right), pitch > 0 nose up, roll > 0 clockwise
+    nose = np.array([0, 0, 1.0])
+    assert (rotation_matrix(0, 30, 0) @ nose)[0] > 0.4
+    assert (rotation_matrix(30, 0, 0) @ nose)[1] > 0.4
+    up = np.array([0, 1.0, 0])
+    assert (rotation_matrix(0, 0, 30) @ up)[0] > 0.4  # top of the head to the right
+
+
+def test_jaw_open_changes_the_mouth_and_nothing_far_from_it(rig):
+    r = Renderer(rig, (240, 240), "egl")
+    try:
+        neutral = r.render({}).astype(int)
+        jaw = r.render({"jawOpen": 1.0}).astype(int)
+        # where the mouth and chin project: rig-space box through the renderer's camera
+        sk = rig.parts["skin"]
+        d = rig.deltas[rig.index["jawOpen"]]
+        moved = np.linalg.norm(d, axis=1) > 1e-3
+        assert moved[sk.start : sk.start + sk.count].any()
+    finally:
+        r.release()
+    diff = np.abs(jaw - neutral).sum(axis=2) > 24
+    ys, xs = np.nonzero(diff)
+    assert len(ys) > 500, "jawOpen should change many pixels"
+    h, w = diff.shape
+    # everything that changed is the mouth and the jaw below it (its outline moves down):
+    # nothing above the nose's tip, nothing outside the lower face; eyes, brows, forehead
+    # and hair are untouched
+    assert ys.min() > 0.52 * h, ys.min()
+    assert xs.min() > 0.2 * w and xs.max() < 0.8 * w, (xs.min(), xs.max())
+    assert not diff[: int(0.5 * h)].any()
+    mouth = diff[int(0.62 * h) : int(0.8 * h), int(0.4 * w) : int(0.6 * w)]
+    assert mouth.mean() > 0.5, mouth.mean()
+    # the open mouth is dark inside
+    centre = jaw[int(0.70 * h) : int(0.74 * h), int(0.47 * w) : int(0.53 * w)]
+    assert (
+        centre.mean()
+        < neutral[int(0.70 * h) : int(0.74 * h), int(0.47 * w) : int(0.53 * w)].mean() - 40
+    )
+
+
+def test_each_seed_shape_moves_its_own_side(rig):
+    """ARKit Left is the face's own left: +x, the viewer's right."""
+    cases = {
+        "browOuterUpLeft": 1,
+        "browOuterUpRight": -1,
+        "mouthSmileLeft": 1,
+        "mouthSmileRight": -1,
+        "eyeBlinkLeft": 1,
+        "eyeBlinkRight": -1,
+    }
+    for name, side in cases.items():
+        d = np.linalg.norm(rig.deltas[rig.index[name]], axis=1)
+        x = rig.positions[:, 0]
+        assert d[x * side > 0.05].sum() > 20 * d[x * side < -0.05].sum(), name
+    assert np.linalg.norm(rig.deltas[rig.index["jawOpen"]], axis=1).max() > 0.2
+
+
+def _golden(name: str, img: np.ndarray) -> None:
+    import cv2
+
+    path = GOLDEN / f"{name}.png"
+    if os.environ.get("FACEAR_UPDATE_GOLDEN") or not path.exists():
+        if os.environ.get("CI") and not path.exists():
+            pytest.fail(f"golden image {path} missing")
+        cv2.imwrite(str(path), img[:, :, ::-1])
+    ref = cv2.imread(str(path))[:, :, ::-1].astype(int)
+    diff = np.abs(ref - img.astype(int))
+    # llvmpipe versions may differ in rounding and MSAA: small, sparse differences only
+    assert diff.mean() < 1.5, diff.mean()
+    assert np.percentile(diff, 99.5) < 40, np.percentile(diff, 99.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_golden_images(rig, backend):
+    r = Renderer(rig, (192, 192), backend)
+    try:
+        _golden("neutral", r.render({}))
+        _golden(
+            "jaw-smile-turn",
+            r.render(
+                {"jawOpen": 0.5, "mouthSmileLeft": 1, "mouthSmileRight": 1, "eyeBlinkLeft": 1},
+                (5, 25, 0),
+            ),
+        )
+    finally:
+        r.release()
+
+
+def test_renderer_resize_and_sizes(rig):
+    r = Renderer(rig, (64, 48), "osmesa", samples=0)
+    try:
+        assert r.render({}).shape == (48, 64, 3)
+        r.resize((50, 90))
+        img = r.render({})
+        assert img.shape == (90, 50, 3)
+        assert img.std() > 5  # a face, not a flat background
+        with pytest.raises(ValueError):
+            r.resize((0, 10))
+    finally:
+        r.release()
+
+
+def test_two_contexts_in_one_process(rig):
+    a = Renderer(rig, (64, 64), "egl")
+    b = Renderer(rig, (64, 64), "osmesa")
+    try:
+        ia, ib = a.render({"jawOpen": 1}), b.render({"jawOpen": 1})
+        assert np.abs(ia.astype(int) - ib.astype(int)).mean() < 2
+    finally:
+        a.release()
+        b.release()

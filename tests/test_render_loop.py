@@ -1,0 +1,156 @@
+"""The renderer thread: newest pose only, its own rate, slow sinks drop frames."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from headless_render.loop import LatestSlot, RenderLoop
+
+
+class FakeRenderer:
+    def __init__(self) -> None:
+        self.poses: list = []
+
+    def render(self, weights, rotation):
+        self.poses.append((dict(weights), rotation))
+        return np.full((4, 4, 3), len(self.poses) % 256, np.uint8)
+
+    def release(self):
+        pass
+
+
+class Sink:
+    def __init__(self, name: str, delay: float = 0.0) -> None:
+        self.name = name
+        self.delay = delay
+        self.frames: list[int] = []
+        self.closed = False
+
+    def write(self, frame, index):
+        time.sleep(self.delay)
+        self.frames.append(index)
+
+    def close(self):
+        self.closed = True
+
+
+def test_latest_slot_keeps_only_the_newest():
+    slot = LatestSlot()
+    for i in range(5):
+        slot.put(i)
+    seq, value = slot.take(0, timeout=0.1)
+    assert value == 4 and seq == 5
+    assert slot.replaced == 4
+    assert slot.take(seq, timeout=0.05) == (seq, None)
+
+
+def test_slow_sink_drops_frames_without_slowing_the_renderer_or_other_sinks():
+    fake = FakeRenderer()
+    fast, slow = Sink("fast"), Sink("slow", delay=0.25)
+    loop = RenderLoop(lambda: None, [fast, slow], fps=50, renderer_factory=lambda: fake)
+    loop.start()
+    try:
+        t0 = time.monotonic()
+        i = 0
+        while time.monotonic() - t0 < 1.0:
+            loop.submit({"jawOpen": (i % 10) / 10}, (0, i, 0))  # a new pose each 5 ms
+            i += 1
+            time.sleep(0.005)
+    finally:
+        stats = loop.stats()
+        loop.stop()
+    rendered = stats["rendered"]
+    assert 30 <= rendered <= 60, rendered  # ~50 fps, not the 200 Hz of the poses
+    assert stats["poses_replaced"] > 100  # the tracker never waits for the renderer
+    assert len(fast.frames) >= rendered - 2
+    assert 2 <= len(slow.frames) <= 6
+    assert stats["sinks"]["slow"]["dropped"] > 20
+    assert slow.frames == sorted(slow.frames)  # always newer frames
+    assert fast.closed and slow.closed
+
+
+def test_renderer_takes_the_newest_pose():
+    fake = FakeRenderer()
+    gate = threading.Event()
+
+    class Gated(FakeRenderer):
+        def render(self, weights, rotation):
+            gate.wait(2)
+            return fake.render(weights, rotation)
+
+    loop = RenderLoop(lambda: None, [], fps=100, renderer_factory=Gated)
+    loop.start()
+    try:
+        for i in range(20):
+            loop.submit({"jawOpen": i / 20})
+        gate.set()
+        time.sleep(0.2)
+    finally:
+        loop.stop()
+    assert fake.poses[-1][0] == {"jawOpen": 19 / 20}
+    assert len(fake.poses) <= 3
+
+
+def test_unchanged_pose_is_resent_once_a_second_not_rerendered():
+    fake = FakeRenderer()
+    sink = Sink("s")
+    loop = RenderLoop(
+        lambda: None, [sink], fps=40, resend_interval=0.2, renderer_factory=lambda: fake
+    )
+    loop.start()
+    try:
+        loop.submit({"jawOpen": 1})
+        time.sleep(0.7)
+    finally:
+        loop.stop()
+    assert len(fake.poses) <= 2
+    assert 3 <= len(sink.frames) <= 6
+
+
+def test_failing_sink_is_counted_and_the_loop_goes_on():
+    class Broken(Sink):
+        def write(self, frame, index):
+            raise OSError("display unplugged")
+
+    good = Sink("good")
+    loop = RenderLoop(lambda: None, [Broken("broken"), good], fps=50, renderer_factory=FakeRenderer)
+    loop.start()
+    try:
+        for i in range(10):
+            loop.submit({"jawOpen": i})
+            time.sleep(0.03)
+    finally:
+        stats = loop.stats()
+        loop.stop()
+    assert stats["sinks"]["broken"]["errors"] >= 5
+    assert "display unplugged" in stats["sinks"]["broken"]["last_error"]
+    assert len(good.frames) >= 5
+
+
+def test_renderer_start_failure_is_reported():
+    def boom():
+        raise RuntimeError("no GL here")
+
+    loop = RenderLoop(lambda: None, [], renderer_factory=boom)
+    with pytest.raises(RuntimeError, match="no GL here"):
+        loop.start()
+    loop.stop()
+
+
+def test_real_renderer_in_its_thread():
+    from headless_render.rig import load_rig
+
+    sink = Sink("s")
+    loop = RenderLoop(lambda: load_rig("builtin"), [sink], size=(96, 96), fps=20, backend="osmesa")
+    loop.start()
+    try:
+        loop.submit({"jawOpen": 1.0}, (0, 10, 0))
+        time.sleep(0.6)
+    finally:
+        stats = loop.stats()
+        loop.stop()
+    assert stats["error"] is None and stats["rendered"] >= 1
+    assert stats["gl"].startswith("osmesa")
+    assert sink.frames
