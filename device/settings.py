@@ -5,6 +5,8 @@ from .config import Key, section
 from .detect import DETECTORS
 from .landmarks import LANDMARKERS
 from .profiles import PROFILES
+from . import http_server as _http_settings  # noqa: F401  ([http])
+from .outputs.sinks import settings as _render_settings  # noqa: F401  ([render])
 
 section(
     "tracking",
