@@ -47,7 +47,7 @@ def srgb(*c: float) -> np.ndarray:
 
 
 SKIN_C = srgb(0.88, 0.66, 0.55)
-LIP_C = srgb(0.76, 0.42, 0.42)
+LIP_C = srgb(0.78, 0.38, 0.38)
 HAIR_C = srgb(0.20, 0.13, 0.09)
 BROW_C = srgb(0.22, 0.15, 0.11)
 IRIS_C = srgb(0.30, 0.45, 0.55)
@@ -153,7 +153,7 @@ def _skin_height(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     dz += 0.020 * g(0.0, 0.29, 0.10, 0.06)  # glabella
     sock = g(EYE_X, EYE_Y, 0.085, 0.062)
     dz -= 0.125 * sock  # eye sockets
-    ao *= 1 - 0.25 * sock
+    ao *= 1 - 0.15 * sock
     dz -= 0.02 * g(0.0, 0.17, 0.06, 0.05)  # nose root
     dz += 0.055 * g(0.40, -0.07, 0.12, 0.09)  # cheekbones
     dz -= 0.025 * g(0.58, 0.30, 0.10, 0.12)  # temples
@@ -401,7 +401,7 @@ def _lid(mesh: _Mesh, name: str, centre: np.ndarray, upper: bool) -> Part:
     )
     faces = grid_faces(rows, cols, wrap=False)
     srow = np.repeat(s, cols)
-    col = np.tile(SKIN_C * 0.92, (len(pos), 1))
+    col = np.tile(SKIN_C * 0.88, (len(pos), 1))
     mat = np.full(len(pos), R.SKIN)
     if upper:
         lash = srow <= 0.016
@@ -410,7 +410,7 @@ def _lid(mesh: _Mesh, name: str, centre: np.ndarray, upper: bool) -> Part:
         col[srow == 0.015] = srgb(0.80, 0.55, 0.50)
     col[lash] = LASH_C
     mat[lash] = R.LASH
-    col *= (0.8 + 0.2 * smoothstep(0.0, 0.2, srow))[:, None]
+    col *= (0.85 + 0.15 * smoothstep(0.0, 0.15, srow))[:, None]
     return mesh.add(name, pos, faces, col, mat)
 
 
@@ -431,7 +431,7 @@ def _brow(mesh: _Mesh, side: int, skin_pos: np.ndarray) -> Part:
     t = np.linspace(0, 1, 36)
     xs = 0.075 + 0.37 * t
     yc = 0.262 + 0.072 * np.sin(math.pi * t**0.72) - 0.035 * t
-    h = 0.052 * (1 - t) ** 0.55 + 0.012
+    h = (0.014 + 0.042 * (1 - t) ** 0.6) * (0.45 + 0.55 * smoothstep(0.0, 0.18, t))
     across = np.array([-0.5, -0.3, 0.0, 0.3, 0.5])
     x = np.repeat(xs[:, None], len(across), 1) * side
     y = yc[:, None] + h[:, None] * across[None, :] + 0.01 * t[:, None] * across[None, :]
@@ -716,7 +716,7 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
         corner = (cx, MOUTH_Y, 0.7)
         half = smoothstep(-0.02, 0.06, side * x)
         out["mouthSmile" + sfx] = sh.field(
-            corner, (0.10, 0.09, 1), (side * 0.035, 0.055, -0.02)
+            corner, (0.10, 0.09, 1), (side * 0.045, 0.07, -0.025)
         ) + sh.field((side * 0.30, -0.22, 0.7), (0.10, 0.09, 1), (side * 0.01, 0.03, 0.015))
         out["mouthFrown" + sfx] = sh.field(corner, (0.09, 0.08, 1), (side * 0.008, -0.05, -0.005))
         out["mouthStretch" + sfx] = sh.field(corner, (0.10, 0.10, 1), (side * 0.045, -0.025, -0.02))

@@ -182,12 +182,12 @@ def pack_pixels(rgb: np.ndarray, geo: FbGeometry) -> np.ndarray:
 
 def fit(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
     """`rgb` scaled to fit width x height with its aspect ratio, centred on black."""
-    import cv2  # noqa: PLC0415
-
     h, w = rgb.shape[:2]
     scale = min(width / w, height / h)
     nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
     if (nw, nh) != (w, h):
+        import cv2  # noqa: PLC0415
+
         interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
         rgb = cv2.resize(rgb, (nw, nh), interpolation=interp)
     if (nw, nh) == (width, height):

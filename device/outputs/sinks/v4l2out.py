@@ -4,8 +4,8 @@ With v4l2loopback (`modprobe v4l2loopback video_nr=10 card_label=FaceAR exclusiv
 other programs (browsers, OBS, video calls) open /dev/video10 as a camera. The sink sets the
 output format with VIDIOC_S_FMT (YUYV first: what most webcam readers take; then RGB24,
 BGR24, XBGR32, RGB565), takes the size the driver settles on, and writes each frame scaled
-to it with its aspect kept: with write() when the device offers V4L2_CAP_READWRITE
-(v4l2loopback, vivid), else through mmap'ed streaming buffers (QBUF/DQBUF).
+to it with its aspect kept, through mmap'ed streaming buffers (QBUF/DQBUF) where the device
+offers streaming, else with write().
 """
 
 from __future__ import annotations
@@ -41,10 +41,10 @@ class OutputFormat:
 
 def convert(rgb: np.ndarray, fmt: OutputFormat) -> bytes:
     """An RGB frame of the format's size as the bytes of one image in that format."""
-    import cv2  # noqa: PLC0415
-
     h, w = rgb.shape[:2]
     if fmt.fourcc == "YUYV":
+        import cv2  # noqa: PLC0415
+
         data = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV_YUY2).reshape(h, w * 2)
         bpp = 2
     elif fmt.fourcc == "RGB3":
@@ -80,13 +80,19 @@ class V4L2OutputSink:
         size: tuple[int, int] = (640, 480),
         pixel_format: str = "auto",
         buffers: int = 3,
+        io: str = "auto",
     ) -> None:
+        """`io`: "auto" (mmap streaming where offered, else write()), "write" or "mmap"."""
+        if io not in ("auto", "write", "mmap"):
+            raise ValueError(f"io {io!r}: expected auto, write or mmap")
         self.device = device
         self.name = f"v4l2:{device}"
         self.fd = os.open(device, os.O_RDWR | os.O_NONBLOCK)
         self._maps: list[mmap.mmap] = []
         self._queued: set[int] = set()
         self._streaming = False
+        self.frames = 0
+        self.dropped = 0  # frames not queued: every buffer still with the driver
         try:
             cap = abi.v4l2_capability()
             fcntl.ioctl(self.fd, abi.VIDIOC_QUERYCAP, cap)
@@ -109,7 +115,16 @@ class V4L2OutputSink:
                 else (FORMAT_NAMES.get(pixel_format, pixel_format),)
             )
             self.format = self._set_format(size, wanted)
-            self.use_write = bool(caps & abi.V4L2_CAP_READWRITE)
+            can_write = bool(caps & abi.V4L2_CAP_READWRITE)
+            if io == "write" and not can_write:
+                raise OSError(errno.ENOTSUP, f"{device}: no write() (V4L2_CAP_READWRITE)")
+            can_stream = bool(caps & abi.V4L2_CAP_STREAMING)
+            if io == "auto":
+                # streaming first: vivid (kernel 6.1) answers write() with EINVAL on its
+                # interlaced S-Video output, v4l2loopback takes both
+                self.use_write = can_write and not can_stream
+            else:
+                self.use_write = io == "write"
             if not self.use_write:
                 if not caps & abi.V4L2_CAP_STREAMING:
                     raise OSError(errno.ENOTSUP, f"{device}: neither write() nor streaming")
@@ -174,8 +189,10 @@ class V4L2OutputSink:
         data = convert(fit(frame, fmt.width, fmt.height), fmt)
         if self.use_write:
             self._write_all(data)
-        else:
-            self._queue(data)
+        elif not self._queue(data):
+            self.dropped += 1
+            return
+        self.frames += 1
 
     def _write_all(self, data: bytes) -> None:
         view = memoryview(data)
@@ -187,7 +204,7 @@ class V4L2OutputSink:
                 continue
             view = view[n:]
 
-    def _queue(self, data: bytes) -> None:
+    def _queue(self, data: bytes) -> bool:
         free = [i for i in range(len(self._maps)) if i not in self._queued]
         if not free:
             buf = abi.v4l2_buffer()
@@ -195,11 +212,11 @@ class V4L2OutputSink:
             buf.memory = abi.V4L2_MEMORY_MMAP
             r, w, _ = select.select([], [self.fd], [], 1.0)
             if not w:
-                return  # the reader is slow: drop this frame
+                return False  # the driver holds every buffer: drop this frame
             try:
                 fcntl.ioctl(self.fd, abi.VIDIOC_DQBUF, buf)
             except BlockingIOError:
-                return
+                return False
             self._queued.discard(buf.index)
             free = [buf.index]
         i = free[0]
@@ -217,6 +234,7 @@ class V4L2OutputSink:
         if not self._streaming:
             fcntl.ioctl(self.fd, abi.VIDIOC_STREAMON, ctypes.c_int(abi.V4L2_BUF_TYPE_VIDEO_OUTPUT))
             self._streaming = True
+        return True
 
     def close(self) -> None:
         if self.fd < 0:
