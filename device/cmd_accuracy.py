@@ -36,6 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE.mkv",
         help="a `facear synth` calib-test video (default: generate one, cached)",
     )
+    p.add_argument("--scenario", choices=("calib-test", "all-shapes"), default="calib-test",
+                   help="generated video: the seed's 7 shapes, or all 31 scripted shapes")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_tracking_args(p)
     p.set_defaults(func=run)
@@ -67,7 +69,7 @@ def measure(cfg: config.Config, video: Path) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config.load(args.config, tracking_overrides(args))
-    video = Path(args.video) if args.video else synth.cached_video("calib-test")
+    video = Path(args.video) if args.video else synth.cached_video(args.scenario)
     result = measure(cfg, video)
     if args.json:
         json.dump(result, sys.stdout, indent=2)

@@ -80,6 +80,13 @@ def _render_args(p: argparse.ArgumentParser) -> None:
         "--seconds", type=float, default=2.0, metavar="S", help="time per measurement (default 2)"
     )
     p.add_argument("--samples", type=int, default=4, metavar="N", help="MSAA samples (4)")
+    p.add_argument(
+        "--antialias",
+        action="append",
+        choices=("auto", "msaa", "fxaa", "none"),
+        help="edge smoothing to bench (repeatable; default auto, the service's "
+        "default: MSAA on a GPU, FXAA on llvmpipe)",
+    )
 
 
 def _pose(i: int) -> tuple[dict[str, float], tuple[float, float, float]]:
@@ -102,12 +109,12 @@ def bench_render(
     backends: list[str],
     seconds: float = 2.0,
     samples: int = 4,
+    antialias: tuple[str, ...] = ("auto",),
 ) -> list[dict[str, Any]]:
     """Frames per second of render + read-back for every rig x backend x size."""
     from headless_render.context import ContextError, create_context  # noqa: PLC0415
-    from headless_render.renderer import Renderer  # noqa: PLC0415
 
-    results = []
+    results: list[dict[str, Any]] = []
     for backend in backends:
         try:
             gl = create_context(backend)
@@ -126,31 +133,49 @@ def bench_render(
             continue
         try:
             for label, rig in rigs:
-                r = Renderer(rig, sizes[0], gl=gl, samples=samples)
-                try:
-                    for w, h in sizes:
-                        r.resize((w, h))
-                        for i in range(3):
-                            r.render(*_pose(i))
-                        n, start = 0, time.perf_counter()
-                        while True:
-                            r.render(*_pose(n))
-                            n += 1
-                            elapsed = time.perf_counter() - start
-                            if elapsed >= seconds and n >= 5:
-                                break
-                        results.append({
-                            "rig": label, "backend": backend, "size": f"{w}x{h}",
-                            "fps": round(n / elapsed, 2), "ms_per_frame": round(
-                                1000 * elapsed / n, 2), "frames": n,
-                            "vertices": rig.vertex_count, "triangles": int(len(rig.faces)),
-                            "targets": len(rig.shape_names), "samples": r.samples,
-                            "renderer": gl.renderer,
-                        })  # fmt: skip
-                finally:
-                    r.release()
+                for aa in antialias:
+                    results += _bench_one(gl, label, rig, sizes, seconds, samples, aa, backend)
         finally:
             gl.release()
+    return results
+
+
+def _bench_one(
+    gl: Any,
+    label: str,
+    rig: Any,
+    sizes: list[tuple[int, int]],
+    seconds: float,
+    samples: int,
+    aa: str,
+    backend: str,
+) -> list[dict[str, Any]]:
+    from headless_render.renderer import Renderer  # noqa: PLC0415
+
+    results = []
+    r = Renderer(rig, sizes[0], gl=gl, samples=samples, antialias=aa)
+    try:
+        for w, h in sizes:
+            r.resize((w, h))
+            for i in range(3):
+                r.render(*_pose(i))
+            n, start = 0, time.perf_counter()
+            while True:
+                r.render(*_pose(n))
+                n += 1
+                elapsed = time.perf_counter() - start
+                if elapsed >= seconds and n >= 5:
+                    break
+            results.append({
+                "rig": label, "backend": backend, "size": f"{w}x{h}",
+                "fps": round(n / elapsed, 2), "ms_per_frame": round(1000 * elapsed / n, 2),
+                "frames": n, "antialias": r.antialias,
+                "samples": r.samples if r.antialias == "msaa" else 0,
+                "vertices": rig.vertex_count, "triangles": int(len(rig.faces)),
+                "targets": len(rig.shape_names), "renderer": gl.renderer,
+            })  # fmt: skip
+    finally:
+        r.release()
     return results
 
 
@@ -172,7 +197,8 @@ def _run_render(args: argparse.Namespace) -> int:
         raise ConfigError("--no-builtin", True, "with at least one --rig")
     sizes = [parse_size(s) for s in (args.size or RENDER_SIZES)]
     backends = args.backend or ["egl", "osmesa"]
-    results = bench_render(rigs, sizes, backends, args.seconds, args.samples)
+    aas = tuple(args.antialias or ["auto"])
+    results = bench_render(rigs, sizes, backends, args.seconds, args.samples, aas)
     if args.json:
         print(
             json.dumps(
@@ -186,21 +212,19 @@ def _run_render(args: argparse.Namespace) -> int:
             )
         )
         return 0
-    head = f"{'rig':<14} {'backend':<7} {'size':<9} {'fps':>7} {'ms/frame':>9}  renderer"
+    head = f"{'rig':<14} {'backend':<7} {'size':<9} {'aa':<7} {'fps':>7} {'ms/frame':>9}  renderer"
     print(head)
     print("-" * len(head))
     for r in results:
+        lead = f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9}"
         if r["fps"] is None:
-            print(
-                f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {'-':>7} {'-':>9}  "
-                f"unavailable: {r['error']}"
-            )
-        else:
-            print(
-                f"{r['rig']:<14} {r['backend']:<7} {r['size']:<9} {r['fps']:>7.1f} "
-                f"{r['ms_per_frame']:>9.1f}  {r['renderer']}, {r['vertices']} vertices, "
-                f"{r['samples']}x MSAA"
-            )
+            print(f"{lead} {'-':<7} {'-':>7} {'-':>9}  unavailable: {r['error']}")
+            continue
+        aa = f"msaa{r['samples']}" if r["antialias"] == "msaa" else r["antialias"]
+        print(
+            f"{lead} {aa:<7} {r['fps']:>7.1f} {r['ms_per_frame']:>9.1f}  {r['renderer']}, "
+            f"{r['vertices']} vertices"
+        )
     return 0
 
 

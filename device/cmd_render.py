@@ -72,6 +72,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--size", metavar="WxH", help="frame size (render.size, default 640x480)")
     p.add_argument("--backend", choices=("auto", "egl", "osmesa"), help="render.backend")
     p.add_argument("--samples", type=int, metavar="N", help="MSAA samples (render.samples)")
+    p.add_argument(
+        "--antialias",
+        choices=("auto", "msaa", "fxaa", "none"),
+        help="render.antialias (auto: MSAA for --out, else MSAA on a GPU and FXAA on llvmpipe)",
+    )
     mode = p.add_mutually_exclusive_group(required=True)
     mode.add_argument("--out", "-o", metavar="FILE.png", help="write one frame (.png/.jpg)")
     mode.add_argument(
@@ -111,6 +116,7 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
         "render.size": args.size,
         "render.backend": args.backend,
         "render.samples": args.samples,
+        "render.antialias": args.antialias,
         "render.sinks": args.sink,
         "render.fps": args.fps,
         "render.framebuffer": args.framebuffer,
@@ -202,7 +208,14 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
         if n not in known:
             log.warning("rig %s has no target %s: ignored", rig.name, n)
     try:
-        renderer = Renderer(rig, size, cfg["render"]["backend"], cfg["render"]["samples"])
+        aa = cfg["render"]["antialias"]
+        renderer = Renderer(
+            rig,
+            size,
+            cfg["render"]["backend"],
+            cfg["render"]["samples"],
+            antialias="msaa" if aa == "auto" else aa,
+        )  # a still: the best
     except ContextError as e:
         raise NoOpenGL(str(e)) from None
     try:

@@ -3,15 +3,33 @@
 from .calibration import Calibration
 from .config import Config
 from .detect import make_detector
-from .landmarks import make_landmarker
+from .landmarks import Supersampled, make_landmarker
 from .pipeline import Pipeline
 from .profiles import make_profile
-from .tracker import DetectEveryFrame
+from .tracker import DetectEveryFrame, FaceTracker, LandmarkTracker
 
 
 def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipeline:
     t = cfg["tracking"]
     detector = make_detector(t["detector"], t["lbp_cascade"], t["scale_factor"])
     landmarker = make_landmarker(t["landmarks"], t["dlib_model"], t["lbf_model"])
-    profile = make_profile(t["profile"], t["mirror"])
-    return Pipeline(DetectEveryFrame(detector, landmarker), profile, t["landmarks"], calibration)
+    c = cfg["calibration"]
+    settings = {
+        "smoothing": t["smoothing"],
+        "min_cutoff": t["one_euro_min_cutoff"],
+        "beta": t["one_euro_beta"],
+        "d_cutoff": t["one_euro_d_cutoff"],
+        "pose_min_cutoff": t["pose_min_cutoff"],
+        "pose_beta": t["pose_beta"],
+        "neutral_samples": c["neutral_samples"],
+        "percentile": c["percentile"],
+    }
+    profile = make_profile(t["profile"], t["mirror"], settings)
+    tracker: FaceTracker
+    if t["profile"] == "seed":
+        tracker = DetectEveryFrame(detector, landmarker)
+    else:
+        if t["landmark_face_px"]:
+            landmarker = Supersampled(landmarker, t["landmark_face_px"])
+        tracker = LandmarkTracker(detector, landmarker, t["redetect_every"], t["detect_width"])
+    return Pipeline(tracker, profile, t["landmarks"], calibration)

@@ -123,3 +123,30 @@ def make_landmarker(
     if name == "lbf":
         return LbfLandmarker(lbf_model)
     raise ValueError(f"unknown landmark backend {name!r}; expected one of {', '.join(LANDMARKERS)}")
+
+
+class Supersampled:
+    """Fits on the face's crop scaled up so the face box is `face_px` wide, then maps the
+    points back: sub-pixel landmarks from backends (dlib's Python API) that return whole
+    pixels, at the cost of resizing one small crop."""
+
+    def __init__(self, inner: Landmarker, face_px: int = 320, margin: float = 0.3) -> None:
+        self.inner = inner
+        self.name = inner.name
+        self.face_px = face_px
+        self.margin = margin
+
+    def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
+        x, y, w, h = box
+        scale = max(1.0, self.face_px / max(w, 1))
+        m = int(self.margin * max(w, h))
+        x0, y0 = max(0, x - m), max(0, y - m)
+        x1, y1 = min(gray.shape[1], x + w + m), min(gray.shape[0], y + h + m)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return self.inner.fit(gray, box)
+        crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=scale, fy=scale,
+                          interpolation=cv2.INTER_LINEAR)  # fmt: skip
+        inner_box = (int((x - x0) * scale), int((y - y0) * scale), int(w * scale), int(h * scale))
+        points = self.inner.fit(crop, inner_box).astype(np.float64)
+        # a resized pixel centre i maps back to (i + 0.5) / scale - 0.5
+        return ((points + 0.5) / scale - 0.5 + (x0, y0)).astype(np.float32)

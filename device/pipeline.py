@@ -27,6 +27,7 @@ class TrackResult:
     rotation: tuple[float, float, float] | None
     calibrated: bool
     own_weights: dict[str, float] | None = None
+    unclamped: dict[str, float] | None = None
 
     @property
     def face(self) -> bool:
@@ -73,6 +74,7 @@ class Pipeline:
         self.landmarks_name = landmarks_name
         self.calibration = calibration
         self.take: CalibrationTake | None = None
+        self._default_calibration = profile.default_calibration()
         self._t0: float | None = None
 
     def start_calibration(self, samples: int) -> None:
@@ -100,18 +102,27 @@ class Pipeline:
             self._t0 = frame.timestamp
         t = frame.timestamp - self._t0
         obs = self.tracker.track(frame.gray)
-        if obs is None:
+        m = None
+        if obs is not None:
+            try:
+                m = self.profile.measure(t, obs.landmarks, frame.gray)
+            except ValueError as e:  # e.g. no head pose for a degenerate fit
+                log.debug("frame %d: landmarks not measurable (%s)", frame.seq, e)
+        if obs is None or m is None:
             self.profile.reset()
             return TrackResult(frame.seq, t, None, {}, None, self.calibration is not None)
-        m = self.profile.measure(t, obs.landmarks)
         if self.take is not None and m.ready:
             self.take.add(m.features, m.rotation)
             if self.take.done:
                 self.finish_calibration()
-        if self.calibration is None:
+        calibration = self.calibration or self._default_calibration
+        if calibration is None:
             return TrackResult(frame.seq, t, obs, {}, None, False)
-        s = self.profile.solve(m, self.calibration)
-        return TrackResult(frame.seq, t, obs, s.weights, s.rotation, True, s.own_weights)
+        s = self.profile.solve(m, calibration)
+        return TrackResult(
+            frame.seq, t, obs, s.weights, s.rotation, self.calibration is not None,
+            s.own_weights, s.unclamped,
+        )  # fmt: skip
 
 
 def track_frames(

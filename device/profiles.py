@@ -5,14 +5,16 @@ definitions, how a calibration take becomes a Calibration, and the solver.
 """
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-from . import seed
-from .arkit import SEED_SHAPES, arkit_name
+from . import expressions, seed
+from .appearance import eye_contrasts
+from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
-from .filters import MovingAverage
+from .face3d import HEAD_WIDTH_MM, PoseEstimator
+from .filters import MovingAverage, OneEuro
 
 
 @dataclass(frozen=True)
@@ -30,17 +32,25 @@ class Solution:
     weights: dict[str, float]  # ARKit names
     rotation: tuple[float, float, float]  # pitch, yaw, roll in degrees
     own_weights: dict[str, float] | None = None  # under the profile's own names (seed)
+    unclamped: dict[str, float] | None = None  # weights before clamping to [0, 1] (benches)
 
 
 class Profile(Protocol):
     name: str
     shapes: tuple[str, ...]
 
-    def measure(self, t: float, landmarks: np.ndarray) -> Measurement: ...
+    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
+        """Smooth and measure one frame's landmarks (`gray` is the frame they were fitted
+        on); ValueError if they cannot be measured."""
+        ...
 
     def reset(self) -> None: ...
 
     def calibrate(self, take: CalibrationTake, landmarks: str) -> Calibration: ...
+
+    def default_calibration(self) -> Calibration | None:
+        """What to use before any calibration (None: no weights until calibrated)."""
+        ...
 
     def solve(self, m: Measurement, calibration: Calibration) -> Solution: ...
 
@@ -57,7 +67,7 @@ class SeedProfile:
         self.smoother = MovingAverage(window)
         self._arkit = tuple(arkit_name(s, mirror) for s in self.shapes)
 
-    def measure(self, t: float, landmarks: np.ndarray) -> Measurement:
+    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         sm = self.smoother.update(t, landmarks)
         return Measurement(
             sm, seed.pair_features(sm), seed.rotation_features(sm), self.smoother.ready
@@ -80,23 +90,138 @@ class SeedProfile:
             mirror=self.mirror,
         )
 
+    def default_calibration(self) -> Calibration | None:
+        return None  # the paper has no weights before its calibration take
+
     def solve(self, m: Measurement, calibration: Calibration) -> Solution:
         lo, hi = calibration.arrays(self.shapes)
         w = seed.range_weights(m.features, lo, hi)
         ref = np.array([calibration.rotation_reference[k] for k in ("pitch", "yaw", "roll")])
         rotation = seed.rotation_degrees(m.rotation, ref)  # image terms, mirrored or not
         values = [float(v) for v in w]
+        span = hi - lo
+        raw = np.where(span > 0, (m.features - lo) / np.where(span > 0, span, 1.0), 0.0)
         return Solution(
             weights=dict(zip(self._arkit, values, strict=True)),
             rotation=rotation,
             own_weights=dict(zip(self.shapes, values, strict=True)),
+            unclamped=dict(zip(self._arkit, raw.tolist(), strict=True)),
         )
 
+
+class DefaultProfile:
+    """Beyond the seed: head pose from solvePnP against the mean face, expression features
+    measured in the head's own frame (so head motion does not move the weights), One Euro
+    smoothing on the features and the pose, 31 ARKit shapes, a neutral-face calibration with
+    robust percentiles, and sensible defaults before any calibration."""
+
+    name = "default"
+    shapes = expressions.FEATURE_NAMES
+
+    def __init__(self, mirror: bool = False, settings: dict[str, Any] | None = None) -> None:
+        s = {**DEFAULT_SETTINGS, **(settings or {})}
+        self.mirror = mirror
+        self.settings = s
+        if s["smoothing"] == "sma":
+            self.filter: MovingAverage | OneEuro = MovingAverage(5)
+        else:
+            self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
+        self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
+        self.pose = PoseEstimator()
+        self.translation_mm: np.ndarray | None = None
+        self._pos_names = tuple(_side(f.positive, mirror) for f in expressions.FEATURES)
+        self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
+
+    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
+        pose = self.pose.estimate(landmarks, gray.shape[1::-1])
+        frontal = pose.frontalise(landmarks)
+        eyes = eye_contrasts(gray, landmarks)
+        features = self.filter.update(t, expressions.measure(frontal, eyes))
+        angles = self.pose_filter.update(t, np.array(pose.angles))
+        self.translation_mm = pose.translation * HEAD_WIDTH_MM
+        return Measurement(frontal, features, angles, self.filter.ready)
+
+    def reset(self) -> None:
+        self.filter.reset()
+        self.pose_filter.reset()
+        self.pose.reset()
+
+    def calibrate(self, take: CalibrationTake, landmarks: str) -> Calibration:
+        """Neutral: the median of the take's first `neutral_samples` (the user holds still).
+        Extents: a robust percentile of the distance from neutral on each side. A side the
+        take did not move beyond noise (6 times the still period's std, and at least a tenth
+        of the default extent) keeps the default, so a shape the user did not pull during
+        the take is not blown up from noise."""
+        f = np.array(take.features)
+        still = f[: self.settings["neutral_samples"]]
+        n = np.median(still, axis=0)
+        floor = 6 * still.std(axis=0)
+        q = self.settings["percentile"]
+        neg_default, pos_default = expressions.default_extents()
+        pos = np.percentile(f - n, q, axis=0)
+        neg = np.percentile(n - f, q, axis=0)
+        pos = np.where(pos >= np.maximum(floor, 0.1 * pos_default), pos, pos_default)
+        neg = np.where(neg >= np.maximum(floor, 0.1 * neg_default), neg, neg_default)
+        ref = np.array(take.rotations).mean(axis=0)
+        return self._calibration(n, n - neg, n + pos, landmarks, take.collected, ref)
+
+    def default_calibration(self) -> Calibration:
+        neg, pos = expressions.default_extents()
+        n = expressions.default_neutral()
+        return self._calibration(n, n - neg, n + pos, "", 0, np.zeros(3))
+
+    def _calibration(
+        self, n: np.ndarray, lo: np.ndarray, hi: np.ndarray, landmarks: str, samples: int,
+        ref: np.ndarray,
+    ) -> Calibration:  # fmt: skip
+        names = self.shapes
+        return Calibration(
+            profile=self.name,
+            landmarks=landmarks,
+            lo=dict(zip(names, lo.tolist(), strict=True)),
+            hi=dict(zip(names, hi.tolist(), strict=True)),
+            neutral=dict(zip(names, n.tolist(), strict=True)),
+            rotation_reference=dict(zip(("pitch", "yaw", "roll"), ref.tolist(), strict=True)),
+            samples=samples,
+            mirror=self.mirror,
+        )
+
+    def solve(self, m: Measurement, calibration: Calibration) -> Solution:
+        lo, hi = calibration.arrays(self.shapes)
+        n = np.array([calibration.neutral[k] for k in self.shapes])
+        pos, neg = expressions.signed_weights(m.features, n, lo, hi)
+        weights: dict[str, float] = {}
+        unclamped: dict[str, float] = {}
+        for names, values in ((self._pos_names, pos), (self._neg_names, neg)):
+            for name, v in zip(names, values.tolist(), strict=True):
+                if name is not None:
+                    unclamped[name] = v
+                    weights[name] = min(1.0, max(0.0, v))
+        pitch, yaw, roll = (float(a) for a in m.rotation)
+        return Solution(weights=weights, rotation=(pitch, yaw, roll), unclamped=unclamped)
+
+
+def _side(name: str | None, mirror: bool) -> str | None:
+    return swap_side(name) if (name and mirror) else name
+
+
+DEFAULT_SETTINGS: dict[str, Any] = {
+    "smoothing": "one_euro",
+    "min_cutoff": 0.5,
+    "beta": 20.0,
+    "d_cutoff": 1.0,
+    "pose_min_cutoff": 0.3,
+    "pose_beta": 0.05,
+    "neutral_samples": 15,
+    "percentile": 98.0,
+}
 
 PROFILES = ("seed", "default")
 
 
-def make_profile(name: str, mirror: bool = False) -> Profile:
-    if name in ("seed", "default"):  # the default profile gets its own algorithms later
+def make_profile(name: str, mirror: bool = False, settings: dict[str, Any] | None = None) -> Profile:
+    if name == "seed":
         return SeedProfile(mirror)
+    if name == "default":
+        return DefaultProfile(mirror, settings)
     raise ValueError(f"unknown profile {name!r}; expected one of {', '.join(PROFILES)}")

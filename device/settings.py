@@ -1,12 +1,14 @@
 """The config sections of the tracking pipeline. Outputs, rendering and the service declare
 theirs in their own modules and are imported from here so the config knows every key."""
 
+from . import http_server as _http_settings  # noqa: F401  ([http])
 from .config import Key, section
 from .detect import DETECTORS
 from .landmarks import LANDMARKERS
-from .profiles import PROFILES
-from . import http_server as _http_settings  # noqa: F401  ([http])
+from .outputs import settings as _outputs_settings  # noqa: F401  ([serial], [osc])
 from .outputs.sinks import settings as _render_settings  # noqa: F401  ([render])
+from .profiles import PROFILES
+from .v4l2 import settings as _v4l2_settings  # noqa: F401  ([camera])
 
 section(
     "tracking",
@@ -23,12 +25,36 @@ section(
             optional=True),
         Key("lbp_cascade", None, "LBP cascade XML (default: Debian opencv-data's frontal face)",
             optional=True),
+        Key("redetect_every", 30, "default profile: frames between background re-detections\n"
+            "(the seed profile detects on every frame)", minimum=1, maximum=10000),
+        Key("detect_width", 320, "default profile: detect on the frame scaled to this width",
+            minimum=80, maximum=4096),
+        Key("landmark_face_px", 320, "default profile: fit landmarks on the face scaled to this\n"
+            "width for sub-pixel points (0 = fit on the frame as is)", minimum=0, maximum=2048),
+        Key("smoothing", "one_euro", "default profile's filter on the expression features\n"
+            "(sma = the seed's 5-sample moving average)", choices=("one_euro", "sma")),
+        Key("one_euro_min_cutoff", 0.5, "One Euro cut-off (Hz) of a still signal: lower = less\n"
+            "jitter", minimum=0.01, maximum=30.0),
+        Key("one_euro_beta", 20.0, "One Euro speed coefficient: higher = less lag when moving",
+            minimum=0.0, maximum=10000.0),
+        Key("one_euro_d_cutoff", 1.0, "One Euro cut-off (Hz) of the speed estimate",
+            minimum=0.01, maximum=30.0),
+        Key("pose_min_cutoff", 0.3, "One Euro cut-off (Hz) of the head pose when still",
+            minimum=0.01, maximum=30.0),
+        Key("pose_beta", 0.05, "One Euro speed coefficient of the head pose (per degree/s)",
+            minimum=0.0, maximum=100.0),
     ),
 )  # fmt: skip
 
 section(
     "calibration",
     "Per-person calibration.",
-    (Key("samples", 500, "smoothed samples in a calibration take (the seed uses 500)",
-         minimum=1, maximum=100000),),
+    (
+        Key("samples", 500, "smoothed samples in a calibration take (the seed uses 500)",
+            minimum=1, maximum=100000),
+        Key("neutral_samples", 15, "default profile: the take's first samples, held still,\n"
+            "whose median is the neutral face", minimum=1, maximum=10000),
+        Key("percentile", 98.0, "default profile: robust extent of each side (percentile of\n"
+            "the distance from neutral; 100 = raw min/max)", minimum=50.0, maximum=100.0),
+    ),
 )  # fmt: skip

@@ -3,9 +3,11 @@
 from dataclasses import dataclass
 from typing import Protocol
 
+import cv2
 import numpy as np
 
 from .detect import Box, FaceDetector, largest
+from .face3d import MEAN_FACE, RIGID_POINTS
 from .landmarks import Landmarker
 
 
@@ -17,6 +19,13 @@ class Observation:
 
 
 class FaceTracker(Protocol):
+    def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
+        """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
+        sits, and the mean of several is steadier and follows expressions further."""
+        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
+        good = [f for f in fits if f is not None]
+        return np.mean(good, axis=0).astype(np.float32) if good else None
+
     def track(self, gray: np.ndarray) -> Observation | None: ...
 
     def reset(self) -> None: ...
@@ -29,6 +38,13 @@ class DetectEveryFrame:
         self.detector = detector
         self.landmarker = landmarker
 
+    def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
+        """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
+        sits, and the mean of several is steadier and follows expressions further."""
+        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
+        good = [f for f in fits if f is not None]
+        return np.mean(good, axis=0).astype(np.float32) if good else None
+
     def track(self, gray: np.ndarray) -> Observation | None:
         box = largest(self.detector.detect(gray))
         if box is None:
@@ -37,3 +53,97 @@ class DetectEveryFrame:
 
     def reset(self) -> None:
         pass
+
+
+# The box tracking hands the landmark fit, from the previous points, in jaw widths
+# (|p16 - p0|). Its centre comes from the rigid points only: were it the mean of all 68,
+# raised brows or an open jaw would move the next box, and the fit would drift with it. dlib's HOG detector's boxes sit at (-0.028, -0.059) with size 0.904 relative
+# to the points they lead to; a box a little larger and higher lets the fit follow raised
+# brows and closing lids further (measured on the synthetic video: brow response 0.3 -> 0.5
+# of the true movement) for 0.08 px more mean landmark error.
+BOX_CENTRE_OFFSET = (-0.038, -0.026)  # from the centroid of face3d.RIGID_POINTS
+BOX_SIZE = 1.05
+# A fitted shape further than this (RMS, jaw widths) from the mean face after a similarity
+# alignment is not a face: the fit is lost. Strong expressions stay well below it.
+MAX_SHAPE_RESIDUAL = 0.12
+BOX_ENSEMBLE = ((1.0, 0.0), (1.15, -0.05))  # (size, extra upward shift) pairs, jaw widths
+
+
+def box_from_landmarks(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> Box:
+    width = float(np.linalg.norm(lm[16] - lm[0]))
+    offset = np.array(BOX_CENTRE_OFFSET) + (0.0, dy)
+    cx, cy = lm[list(RIGID_POINTS)].mean(axis=0) + offset * width
+    side = size * width
+    return (int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side)),
+            int(round(side)))  # fmt: skip
+
+
+def shape_residual(lm: np.ndarray, reference: np.ndarray) -> float:
+    """RMS distance, in jaw widths, between `lm` and `reference` after the best similarity
+    transform (Procrustes): how face-like the fitted shape is."""
+    a = lm - lm.mean(axis=0)
+    b = reference - reference.mean(axis=0)
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    u, s, vt = np.linalg.svd(a.T @ b)
+    aligned = a @ (u @ vt) * s.sum()
+    width = float(np.linalg.norm(b[16] - b[0]))
+    return float(np.sqrt(((aligned - b) ** 2).sum(axis=1).mean()) / width)
+
+
+class LandmarkTracker:
+    """Tracking mode: detect once, then fit each frame in a box derived from the previous
+    frame's landmarks. The detector runs again only when the fit is lost (the shape check)
+    or every `redetect_every` frames, and always on a frame downscaled to `detect_width`."""
+
+    def __init__(
+        self,
+        detector: FaceDetector,
+        landmarker: Landmarker,
+        redetect_every: int = 30,
+        detect_width: int = 320,
+    ) -> None:
+        self.detector = detector
+        self.landmarker = landmarker
+        self.redetect_every = redetect_every
+        self.detect_width = detect_width
+        self._reference = MEAN_FACE[:, :2]
+        self._previous: np.ndarray | None = None
+        self._since_detect = 0
+
+    def reset(self) -> None:
+        self._previous = None
+
+    def _detect(self, gray: np.ndarray) -> Box | None:
+        scale = min(1.0, self.detect_width / gray.shape[1])
+        small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale,
+                                                      interpolation=cv2.INTER_AREA)  # fmt: skip
+        box = largest(self.detector.detect(small))
+        self._since_detect = 0
+        if box is None:
+            return None
+        return tuple(int(round(v / scale)) for v in box)  # type: ignore[return-value]
+
+    def _fit(self, gray: np.ndarray, box: Box) -> np.ndarray | None:
+        lm = self.landmarker.fit(gray, box)
+        return lm if shape_residual(lm, self._reference) <= MAX_SHAPE_RESIDUAL else None
+
+    def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
+        """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
+        sits, and the mean of several is steadier and follows expressions further."""
+        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
+        good = [f for f in fits if f is not None]
+        return np.mean(good, axis=0).astype(np.float32) if good else None
+
+    def track(self, gray: np.ndarray) -> Observation | None:
+        self._since_detect += 1
+        if self._previous is not None and self._since_detect < self.redetect_every:
+            box = box_from_landmarks(self._previous)
+            lm = self._fit_ensemble(gray, self._previous)
+            if lm is not None:
+                self._previous = lm
+                return Observation(box, lm, detected=False)
+        detected = self._detect(gray)
+        lm = self._fit(gray, detected) if detected else None
+        self._previous = lm
+        return Observation(detected, lm, detected=True) if lm is not None and detected else None

@@ -136,6 +136,7 @@ class RenderLoop:
         fps: float = 30.0,
         backend: str = "auto",
         samples: int = 4,
+        antialias: str = "auto",
         resend_interval: float = 1.0,
         renderer_factory: Callable[..., Any] | None = None,
     ) -> None:
@@ -146,6 +147,7 @@ class RenderLoop:
         self.fps = fps
         self.backend = backend
         self.samples = samples
+        self.antialias = antialias
         self.resend_interval = resend_interval
         self.runners = [SinkRunner(s) for s in sinks]
         self.pose = LatestSlot()
@@ -177,7 +179,9 @@ class RenderLoop:
             return self._renderer_factory()
         from .renderer import Renderer  # noqa: PLC0415
 
-        return Renderer(self.rig_factory(), self.size, self.backend, self.samples)
+        return Renderer(
+            self.rig_factory(), self.size, self.backend, self.samples, antialias=self.antialias
+        )
 
     def _run(self) -> None:
         try:

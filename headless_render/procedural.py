@@ -40,6 +40,7 @@ UPPER_LID_OPEN = math.radians(27.0)
 LOWER_LID_OPEN = math.radians(-24.0)
 LID_MEET = math.radians(-9.0)
 LID_CORNER = math.radians(62.0)  # azimuth of the eye corners
+SKIN_HALF_COLUMNS, SKIN_ROWS = 64, 128  # the skin grid (most of the vertices)
 
 
 def srgb(*c: float) -> np.ndarray:
@@ -184,12 +185,14 @@ def _skin_height(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     """The skin; returns its part, the slit's lower-copy mask and each vertex's
     lower-side flag (below the slit inside the mouth)."""
-    half = _samples(85, lambda t: 1.5 + 3.0 * np.exp(-((t / 0.95) ** 4)), 0.0, math.pi)
+    half = _samples(
+        SKIN_HALF_COLUMNS, lambda t: 1.5 + 3.0 * np.exp(-((t / 0.95) ** 4)), 0.0, math.pi
+    )
     phis = np.concatenate([-half[:0:-1], half[:-1]])  # symmetric, 0 and -pi once
     cols = len(phis)
     ymid = lambda v: RY * np.cos(v)  # noqa: E731
     vs = _samples(
-        165,
+        SKIN_ROWS,
         lambda v: (
             1
             + 3.5 * ((ymid(v) > -1.0) & (ymid(v) < 0.5))
@@ -507,7 +510,7 @@ def _teeth(mesh: _Mesh, upper: bool, front_z: float) -> Part:
         c = np.tile(GUM_C if is_gum else TEETH_C, (n, 1))
         if not is_gum:
             c = c * (1 - 0.55 * gap)[:, None]
-            c = c * (1 - 0.35 * smoothstep(0.10, 0.17, np.abs(x)))[:, None]
+            c = c * (1 - 0.7 * smoothstep(0.08, 0.165, np.abs(x)))[:, None]
         col_rows.append(c)
     pos = np.concatenate(pos_rows)
     col = np.concatenate(col_rows)
@@ -522,7 +525,7 @@ def _teeth(mesh: _Mesh, upper: bool, front_z: float) -> Part:
 def _tongue(mesh: _Mesh, front_z: float) -> Part:
     rows = np.linspace(0.0, math.pi, 14)
     pos, faces = _sphere(rows, 24, 1.0)
-    pos = pos * np.array([0.12, 0.045, 0.15]) + np.array([0.0, MOUTH_Y - 0.085, front_z - 0.16])
+    pos = pos * np.array([0.11, 0.04, 0.13]) + np.array([0.0, MOUTH_Y - 0.07, front_z - 0.2])
     col = np.tile(TONGUE_C * 0.55, (len(pos), 1))
     return mesh.add("tongue", pos, faces, col, R.TONGUE)
 
@@ -530,7 +533,7 @@ def _tongue(mesh: _Mesh, front_z: float) -> Part:
 def _mouth_bag(mesh: _Mesh, front_z: float) -> Part:
     rows = np.linspace(math.pi * 0.5, math.pi, 10)  # the back half, open toward +z
     pos, faces = _sphere(rows, 32, 1.0)
-    pos = pos * np.array([0.25, 0.13, 0.22]) + np.array([0.0, MOUTH_Y - 0.02, front_z - 0.05])
+    pos = pos * np.array([0.25, 0.11, 0.22]) + np.array([0.0, MOUTH_Y - 0.015, front_z - 0.06])
     pos[:, 2] -= 2.2 * pos[:, 0] ** 2  # the rim follows the face's curve, inside the skin
     depth = smoothstep(front_z - 0.30, front_z - 0.06, pos[:, 2])
     col = MOUTH_C[None, :] * (0.15 + 0.6 * depth)[:, None]
@@ -618,11 +621,11 @@ class _Shapes:
 
     def lip_masks(self) -> tuple[np.ndarray, np.ndarray]:
         """Weights of the upper and lower lip regions (soft), 0 on the other side of the
-        slit."""
+        slit. Both fall to 0 at the corners, where the slit ends, so that fields moving the
+        lips apart stay continuous across the cheeks."""
         x, y = self.p[:, 0], self.p[:, 1]
-        up, lo, open_ = _lip_profiles(x)
         front = (self.p[:, 2] > 0.3) & self.soft
-        near = np.exp(-0.5 * (x / (MOUTH_HW * 0.9)) ** 4)
+        near = np.clip(1 - (x / MOUTH_HW) ** 2, 0, 1) ** 1.5
         upper = np.exp(-0.5 * ((y - MOUTH_Y - 0.02) / 0.05) ** 2) * near * ~self.below * front
         lower = np.exp(-0.5 * ((y - MOUTH_Y + 0.03) / 0.06) ** 2) * near * self.below * front
         return upper, lower
@@ -690,7 +693,6 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
     x = p[:, 0]
     out: dict[str, np.ndarray] = {}
     up_m, lo_m = sh.lip_masks()
-    lips = up_m + lo_m
     jaw_target = _jaw_open_target
 
     out["jawOpen"] = sh.jaw(jaw_target)
@@ -701,15 +703,16 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
     close = -sh.jaw(jaw_target) * lo_m[:, None] * 0.92
     close += sh.field((0, MOUTH_Y, 0.8), (0.16, 0.05, 1), (0, -0.05, 0), up_m)
     out["mouthClose"] = close
+    mouth = gauss(p, (0, MOUTH_Y, 0.8), (0.17, 0.09, 1)) * sh.soft  # no slit in it: smooth
+    narrow = np.stack([-x, np.zeros_like(x), np.zeros_like(x)], 1) * mouth[:, None]
     out["mouthFunnel"] = (
-        sh.field((0, MOUTH_Y, 0.8), (0.20, 0.10, 1), (0, 0, 0.055), lips > 0.05)
-        + np.stack([-0.35 * x, np.zeros_like(x), np.zeros_like(x)], 1) * (lips * (sh.soft))[:, None]
+        sh.field((0, MOUTH_Y, 0.8), (0.16, 0.08, 1), (0, 0, 0.055))
+        + 0.35 * narrow
         + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.06, 1), (0, 0.025, 0), up_m)
         + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.08, 1), (0, -0.04, 0), lo_m)
     )
     out["mouthPucker"] = (
-        sh.field((0, MOUTH_Y, 0.8), (0.19, 0.10, 1), (0, 0, 0.065), lips > 0.02)
-        + np.stack([-0.45 * x, np.zeros_like(x), np.zeros_like(x)], 1) * (lips * sh.soft)[:, None]
+        sh.field((0, MOUTH_Y, 0.8), (0.15, 0.08, 1), (0, 0, 0.065)) + 0.45 * narrow
     )
     for side, sfx in ((1, "Left"), (-1, "Right")):
         cx = side * MOUTH_HW
@@ -793,9 +796,9 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
     out["cheekPuff"] = puff
     tongue = sh.zero()
     tsl = sh.part("tongue")
-    tongue[tsl] = [0.0, -0.02, 0.2]
+    tongue[tsl] = [0.0, 0.05, 0.2]
     tongue[tsl, 2] *= smoothstep(-0.35, 0.2, (p[tsl, 2] - p[tsl, 2].mean()) / 0.15) * 0.6 + 0.4
-    out["tongueOut"] = tongue + 0.25 * out["jawOpen"]
+    out["tongueOut"] = tongue + 0.35 * out["jawOpen"]
     return out
 
 

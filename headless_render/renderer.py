@@ -169,6 +169,39 @@ void main() {
 }
 """
 
+_FXAA_FS = """
+#version 330
+in vec2 uv;
+uniform sampler2D scene;
+uniform vec2 inv;
+out vec4 frag;
+// FXAA (the well-known "lite" variant of Lottes' algorithm): blur along the local edge
+void main() {
+    const vec3 L = vec3(0.299, 0.587, 0.114);
+    vec3 nw = texture(scene, uv + vec2(-1.0, -1.0) * inv).rgb;
+    vec3 ne = texture(scene, uv + vec2(1.0, -1.0) * inv).rgb;
+    vec3 sw = texture(scene, uv + vec2(-1.0, 1.0) * inv).rgb;
+    vec3 se = texture(scene, uv + vec2(1.0, 1.0) * inv).rgb;
+    vec3 m = texture(scene, uv).rgb;
+    float lnw = dot(nw, L), lne = dot(ne, L), lsw = dot(sw, L), lse = dot(se, L), lm = dot(m, L);
+    float lmin = min(lm, min(min(lnw, lne), min(lsw, lse)));
+    float lmax = max(lm, max(max(lnw, lne), max(lsw, lse)));
+    vec2 dir = vec2(-((lnw + lne) - (lsw + lse)), (lnw + lsw) - (lne + lse));
+    float reduce = max((lnw + lne + lsw + lse) * (0.25 / 8.0), 1.0 / 128.0);
+    float rcp = 1.0 / (min(abs(dir.x), abs(dir.y)) + reduce);
+    dir = clamp(dir * rcp, vec2(-8.0), vec2(8.0)) * inv;
+    vec3 a = 0.5 * (texture(scene, uv + dir * (1.0 / 3.0 - 0.5)).rgb
+                    + texture(scene, uv + dir * (2.0 / 3.0 - 0.5)).rgb);
+    vec3 b = a * 0.5 + 0.25 * (texture(scene, uv - dir * 0.5).rgb
+                               + texture(scene, uv + dir * 0.5).rgb);
+    float lb = dot(b, L);
+    frag = vec4((lb < lmin || lb > lmax) ? a : b, 1.0);
+}
+"""
+
+ANTIALIAS = ("auto", "msaa", "fxaa", "none")
+SOFTWARE_RENDERERS = ("llvmpipe", "softpipe", "swrast")
+
 _TF_VS = (
     _HEADER
     + _DEFORM
@@ -206,9 +239,12 @@ class Renderer:
         backend: str = "auto",
         samples: int = 4,
         gl: GLContext | None = None,
+        antialias: str = "auto",
         background: tuple[tuple[float, float, float], tuple[float, float, float]] = (
             (0.20, 0.23, 0.28), (0.06, 0.06, 0.08)),
     ) -> None:  # fmt: skip
+        if antialias not in ANTIALIAS:
+            raise ValueError(f"antialias {antialias!r}: expected one of {', '.join(ANTIALIAS)}")
         self.gl = gl if gl is not None else create_context(backend)
         self._own_gl = gl is None
         self.ctx: moderngl.Context = self.gl.ctx
@@ -222,7 +258,17 @@ class Renderer:
         mats = np.zeros((16, 4), np.float32)
         mats[: len(_MATERIALS)] = _MATERIALS
         self._set(self.prog, "materials", mats.tobytes())
+        if antialias == "auto":
+            # MSAA costs a software rasteriser several times the frame; FXAA is one pass
+            soft = any(n in self.gl.renderer.lower() for n in SOFTWARE_RENDERERS)
+            antialias = "fxaa" if soft else "msaa"
         self.samples = min(max(int(samples), 0), int(ctx.max_samples))
+        if antialias == "msaa" and self.samples <= 1:
+            antialias = "none"
+        self.antialias = antialias
+        self.fxaa_prog = ctx.program(vertex_shader=_BG_VS, fragment_shader=_FXAA_FS)
+        self.fxaa_vao = ctx.vertex_array(self.fxaa_prog, [])
+        self._set(self.fxaa_prog, "scene", 1)
         self._fbos: list[moderngl.Framebuffer] = []
         self.rig: Rig | None = None
         self.set_rig(rig)
@@ -296,13 +342,26 @@ class Renderer:
             fbo.release()
         ctx = self.ctx
         self.size = (w, h)
-        if self.samples > 1:
+        self.scene_tex = None
+        if self.antialias == "msaa":
+            # draw multisampled, resolve into self.fbo
             self.ms_fbo = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer((w, h), 4, samples=self.samples)],
                 depth_attachment=ctx.depth_renderbuffer((w, h), samples=self.samples),
             )
             self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((w, h), 4)])
             self._fbos = [self.ms_fbo, self.fbo]
+        elif self.antialias == "fxaa":
+            # draw into a texture, FXAA pass into self.fbo
+            self.scene_tex = ctx.texture((w, h), 4)
+            self.scene_tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
+            self.scene_tex.repeat_x = self.scene_tex.repeat_y = False
+            self.ms_fbo = ctx.framebuffer(
+                color_attachments=[self.scene_tex], depth_attachment=ctx.depth_renderbuffer((w, h))
+            )
+            self.fbo = ctx.framebuffer(color_attachments=[ctx.renderbuffer((w, h), 4)])
+            self._fbos = [self.ms_fbo, self.fbo]
+            self._set(self.fxaa_prog, "inv", np.array([1 / w, 1 / h], np.float32).tobytes())
         else:
             self.fbo = ctx.framebuffer(
                 color_attachments=[ctx.renderbuffer((w, h), 4)],
@@ -372,8 +431,13 @@ class Renderer:
         ctx.enable(moderngl.DEPTH_TEST)
         self.tex.use(0)
         self.vao.render(moderngl.TRIANGLES)
-        if self.ms_fbo is not self.fbo:
+        if self.antialias == "msaa":
             ctx.copy_framebuffer(self.fbo, self.ms_fbo)
+        elif self.antialias == "fxaa":
+            ctx.disable(moderngl.DEPTH_TEST)
+            self.fbo.use()
+            self.scene_tex.use(1)
+            self.fxaa_vao.render(moderngl.TRIANGLES, vertices=3)
         w, h = self.size
         raw = self.fbo.read(components=3, alignment=1)
         return np.frombuffer(raw, np.uint8).reshape(h, w, 3)[::-1].copy()
@@ -421,8 +485,9 @@ def render_once(
     size: tuple[int, int] = (640, 480),
     backend: str = "auto",
     samples: int = 4,
+    antialias: str = "msaa",
 ) -> np.ndarray:
-    r = Renderer(rig, size, backend, samples)
+    r = Renderer(rig, size, backend, samples, antialias=antialias)
     try:
         return r.render(weights or {}, rotation)
     finally:

@@ -27,29 +27,32 @@ import cv2
 import numpy as np
 
 SIZE = (640, 480)
+PERSON_SEED = 7  # the synthetic person's face depths
 FPS = 30.0
 CROP = (7, 0, 427, 320)  # x, y, w, h of the astronaut photo: 4:3 around the face
 
 # Point weights of each expression's displacement, as index -> share of the full movement.
-JAW_DROP = {
-    2: 0.05, 3: 0.2, 4: 0.4, 5: 0.65, 6: 0.85, 7: 0.95, 8: 1.0, 9: 0.95, 10: 0.85, 11: 0.65,
-    12: 0.4, 13: 0.2, 14: 0.05,
-    55: 0.75, 56: 0.9, 57: 0.9, 58: 0.9, 59: 0.75, 65: 0.9, 66: 0.9, 67: 0.9,
-    48: 0.4, 54: 0.4, 60: 0.45, 64: 0.45,
-}  # fmt: skip
-SMILE_IMAGE_RIGHT = {54: 1.0, 53: 0.55, 55: 0.55, 64: 0.55, 52: 0.25, 56: 0.25, 63: 0.25, 65: 0.25}
-SMILE_IMAGE_LEFT = {48: 1.0, 49: 0.55, 59: 0.55, 60: 0.55, 50: 0.25, 58: 0.25, 61: 0.25, 67: 0.25}
-BROW_IMAGE_RIGHT = {26: 1.0, 25: 1.0, 24: 0.9, 23: 0.6, 22: 0.3}
-BROW_IMAGE_LEFT = {17: 1.0, 18: 1.0, 19: 0.9, 20: 0.6, 21: 0.3}
+# Whatever moves the lower lip's centre vertically moves the mouth corners by half as much,
+# as a real lower lip drags the corners.
+JAW_LINE = {2: 0.05, 3: 0.2, 4: 0.4, 5: 0.65, 6: 0.85, 7: 0.95, 8: 1.0, 9: 0.95, 10: 0.85,
+            11: 0.65, 12: 0.4, 13: 0.2, 14: 0.05}  # fmt: skip
+LOWER_LIP = {55: 0.85, 56: 1.0, 57: 1.0, 58: 1.0, 59: 0.85, 65: 1.0, 66: 1.0, 67: 1.0}
+CORNERS = {48: 0.5, 54: 0.5, 60: 0.5, 64: 0.5}
+JAW_DROP = {**JAW_LINE, **LOWER_LIP, **CORNERS}
+# A corner and its neighbours, upper and lower lip alike (so the lips keep their thickness).
+CORNER_IMAGE_RIGHT = {54: 1.0, 64: 1.0, 53: 0.55, 63: 0.55, 65: 0.55, 55: 0.55, 52: 0.25, 56: 0.25}
+CORNER_IMAGE_LEFT = {48: 1.0, 60: 1.0, 49: 0.55, 61: 0.55, 67: 0.55, 59: 0.55, 50: 0.25, 58: 0.25}
+BROW_IMAGE_RIGHT = {26: 1.0, 25: 1.0, 24: 0.9, 23: 0.3, 22: 0.05}
+BROW_IMAGE_LEFT = {17: 1.0, 18: 1.0, 19: 0.9, 20: 0.3, 21: 0.05}
 # Eyelids: (upper point, the lower point it closes onto)
 LIDS_IMAGE_RIGHT = ((43, 47), (44, 46))
 LIDS_IMAGE_LEFT = ((37, 41), (38, 40))
+MOUTH = range(48, 68)
 
 # Movement at amount 1, in head widths (x right, y down in the upright face's frame).
 JAW_OPEN_DROP = 0.22
-SMILE_LIFT, SMILE_WIDEN = 0.08, 0.05
-BROW_LIFT = 0.09
-LID_CLOSE, LID_RISE = 0.85, 0.15  # share of the eye's opening closed by each lid
+SMILE_LIFT, SMILE_WIDEN = 0.08, 0.01
+LID_CLOSE, LID_RISE = 0.85, 0.05  # share of the eye's opening closed by each lid
 
 
 def _weighted(base: np.ndarray, weights: dict[int, float], dx: float, dy: float) -> np.ndarray:
@@ -59,69 +62,112 @@ def _weighted(base: np.ndarray, weights: dict[int, float], dx: float, dy: float)
     return d
 
 
-def _jaw_open(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
-    d = _weighted(lm, JAW_DROP, 0.0, a * JAW_OPEN_DROP * hw)
-    for corner, sign in ((48, 1), (60, 1), (54, -1), (64, -1)):  # corners draw in as it opens
-        d[corner, 0] += sign * a * 0.03 * hw
-    return d
+Move = Callable[[np.ndarray, float, float], np.ndarray]
 
 
-def _smile(side: int) -> Callable[[np.ndarray, float, float], np.ndarray]:
-    weights = SMILE_IMAGE_RIGHT if side > 0 else SMILE_IMAGE_LEFT
+def _shift(weights: dict[int, float], dx: float, dy: float) -> Move:
+    """Move the weighted points by (dx, dy) head widths at amount 1."""
 
     def move(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
-        return _weighted(lm, weights, side * a * SMILE_WIDEN * hw, -a * SMILE_LIFT * hw)
+        return _weighted(lm, weights, a * dx * hw, a * dy * hw)
 
     return move
 
 
-def _brow(side: int) -> Callable[[np.ndarray, float, float], np.ndarray]:
-    weights = BROW_IMAGE_RIGHT if side > 0 else BROW_IMAGE_LEFT
-
+def _both(*moves: Move) -> Move:
     def move(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
-        return _weighted(lm, weights, 0.0, -a * BROW_LIFT * hw)
+        return sum((m(lm, a, hw) for m in moves), np.zeros_like(lm))
 
     return move
 
 
-def _blink(side: int) -> Callable[[np.ndarray, float, float], np.ndarray]:
-    lids = LIDS_IMAGE_RIGHT if side > 0 else LIDS_IMAGE_LEFT
+def _lids(lids: tuple[tuple[int, int], ...], upper: float, lower: float) -> Move:
+    """Upper lids move down by `upper` and lower lids up by `lower`, in shares of the eye's
+    opening (negative `upper` opens the eye wider)."""
 
     def move(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
         d = np.zeros_like(lm)
-        for upper, lower in lids:
-            gap = lm[lower, 1] - lm[upper, 1]
-            d[upper, 1] = a * LID_CLOSE * gap
-            d[lower, 1] = -a * LID_RISE * gap
+        for up, low in lids:
+            gap = lm[low, 1] - lm[up, 1]
+            d[up, 1] = a * upper * gap
+            d[low, 1] = -a * lower * gap
         return d
 
     return move
 
 
+def _pucker(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
+    d = np.zeros_like(lm)
+    for i, w in {48: 1, 60: 1, 49: 0.5, 59: 0.5, 61: 0.5, 67: 0.5}.items():
+        d[i, 0] = a * 0.07 * w * hw
+    for i, w in {54: 1, 64: 1, 53: 0.5, 55: 0.5, 63: 0.5, 65: 0.5}.items():
+        d[i, 0] = -a * 0.07 * w * hw
+    return d
+
+
+JAW_SIDE = {**JAW_LINE, **LOWER_LIP, **CORNERS}
+LOWER_LIP_FULL = {55: 1.0, 56: 1.0, 57: 1.0, 58: 1.0, 59: 1.0, 65: 1.0, 66: 1.0, 67: 1.0}
+
 # ARKit name -> displacement of the 68 points (subject's Left = image right).
-EXPRESSIONS: dict[str, Callable[[np.ndarray, float, float], np.ndarray]] = {
-    "jawOpen": _jaw_open,
-    "mouthSmileLeft": _smile(+1),
-    "mouthSmileRight": _smile(-1),
-    "browOuterUpLeft": _brow(+1),
-    "browOuterUpRight": _brow(-1),
-    "eyeBlinkLeft": _blink(+1),
-    "eyeBlinkRight": _blink(-1),
-}
-SEED_EXPRESSIONS = tuple(EXPRESSIONS)
+EXPRESSIONS: dict[str, Move] = {
+    # the seed's seven
+    "jawOpen": _shift(JAW_DROP, 0.0, JAW_OPEN_DROP),
+    "mouthSmileLeft": _shift(CORNER_IMAGE_RIGHT, SMILE_WIDEN, -SMILE_LIFT),
+    "mouthSmileRight": _shift(CORNER_IMAGE_LEFT, -SMILE_WIDEN, -SMILE_LIFT),
+    "browOuterUpLeft": _shift(BROW_IMAGE_RIGHT, 0.0, -0.09),
+    "browOuterUpRight": _shift(BROW_IMAGE_LEFT, 0.0, -0.09),
+    "eyeBlinkLeft": _lids(LIDS_IMAGE_RIGHT, LID_CLOSE, LID_RISE),
+    "eyeBlinkRight": _lids(LIDS_IMAGE_LEFT, LID_CLOSE, LID_RISE),
+    # beyond the seed
+    "jawLeft": _shift(JAW_SIDE, 0.06, 0.0),
+    "jawRight": _shift(JAW_SIDE, -0.06, 0.0),
+    "mouthClose": _shift({**LOWER_LIP_FULL, **CORNERS}, 0.0, -0.05),
+    "mouthFunnel": _both(_shift({62: 1.0}, 0.0, -0.035), _shift({66: 1.0}, 0.0, 0.035)),
+    "mouthPucker": _pucker,
+    "mouthLeft": _shift(dict.fromkeys(MOUTH, 1.0), 0.08, 0.0),
+    "mouthRight": _shift(dict.fromkeys(MOUTH, 1.0), -0.08, 0.0),
+    "mouthFrownLeft": _shift(CORNER_IMAGE_RIGHT, 0.0, 0.05),
+    "mouthFrownRight": _shift(CORNER_IMAGE_LEFT, 0.0, 0.05),
+    "mouthStretchLeft": _shift({54: 1.0, 64: 1.0, 53: 0.4, 55: 0.4, 63: 0.4, 65: 0.4}, 0.08, 0),
+    "mouthStretchRight": _shift({48: 1.0, 60: 1.0, 49: 0.4, 59: 0.4, 61: 0.4, 67: 0.4}, -0.08, 0),
+    "mouthPressLeft": _both(_shift({53: 1.0, 52: 0.3}, 0.0, 0.03),
+                            _shift({55: 1.0, 56: 0.3}, 0.0, -0.03)),
+    "mouthPressRight": _both(_shift({49: 1.0, 50: 0.3}, 0.0, 0.03),
+                             _shift({59: 1.0, 58: 0.3}, 0.0, -0.03)),
+    "eyeWideLeft": _lids(LIDS_IMAGE_RIGHT, -0.6, 0.0),
+    "eyeWideRight": _lids(LIDS_IMAGE_LEFT, -0.6, 0.0),
+    "eyeSquintLeft": _lids(LIDS_IMAGE_RIGHT, 0.0, 0.5),
+    "eyeSquintRight": _lids(LIDS_IMAGE_LEFT, 0.0, 0.5),
+    "cheekSquintLeft": _both(_shift({14: 1.0, 15: 0.7, 13: 0.5}, 0.03, -0.01),
+                             _lids(LIDS_IMAGE_RIGHT, 0.0, 0.05)),
+    "cheekSquintRight": _both(_shift({2: 1.0, 1: 0.7, 3: 0.5}, -0.03, -0.01),
+                              _lids(LIDS_IMAGE_LEFT, 0.0, 0.05)),
+    "browInnerUp": _shift({21: 1.0, 22: 1.0, 20: 0.5, 23: 0.5}, 0.0, -0.08),
+    "browDownLeft": _both(_shift(dict.fromkeys(range(22, 27), 1.0), 0.0, 0.06),
+                          _shift({22: 1.0, 23: 0.5}, -0.015, 0.0)),
+    "browDownRight": _both(_shift(dict.fromkeys(range(17, 22), 1.0), 0.0, 0.06),
+                           _shift({21: 1.0, 20: 0.5}, 0.015, 0.0)),
+}  # fmt: skip
+SEED_EXPRESSIONS = (
+    "jawOpen", "mouthSmileLeft", "mouthSmileRight", "browOuterUpLeft", "browOuterUpRight",
+    "eyeBlinkLeft", "eyeBlinkRight",
+)  # fmt: skip
 
 
 @dataclass
 class Pose:
-    """Head pose: roll in degrees (clockwise on screen > 0), translation in pixels, scale."""
+    """Head pose in degrees (the tracker's conventions: yaw > 0 nose to the image's right,
+    pitch > 0 nose up, roll > 0 clockwise on screen), translation in pixels, and scale."""
 
     roll: float = 0.0
+    yaw: float = 0.0
+    pitch: float = 0.0
     tx: float = 0.0
     ty: float = 0.0
     scale: float = 1.0
 
     def to_json(self) -> dict[str, float]:
-        return {"roll": self.roll, "tx": self.tx, "ty": self.ty, "scale": self.scale}
+        return {k: round(v, 6) for k, v in self.__dict__.items()}
 
 
 @dataclass
@@ -137,6 +183,15 @@ class Script:
             self.amounts.append(dict(amounts or {}))
             self.poses.append(Pose())
 
+    def turn(self, frames: int, **peaks: float) -> None:
+        """One full sine period of head motion with a neutral face: each keyword (a Pose
+        field) swings to +peak and -peak; scale swings around 1."""
+        for i in range(frames):
+            ph = math.sin(2 * math.pi * i / frames)
+            fields = {k: (1.0 + v * ph if k == "scale" else v * ph) for k, v in peaks.items()}
+            self.amounts.append({})
+            self.poses.append(Pose(**fields))
+
     def bump(self, shape: str, peak: float, ramp: int, hold: int, gap: int) -> None:
         """Ease `shape` from 0 to `peak`, hold, ease back, then rest."""
         env = [peak * 0.5 * (1 - math.cos(math.pi * i / ramp)) for i in range(1, ramp + 1)]
@@ -148,44 +203,49 @@ class Script:
         self.takes[name] = (start, len(self.amounts))
 
 
-def script_calib_test(seed: int = 0) -> Script:
-    """A calibration take (each seed expression to its maximum, one after another), then a
-    test take exercising each at varied amounts, in a shuffled order."""
+def _calibration_then_test(shapes: tuple[str, ...], bumps: int, seed: int) -> Script:
+    """A still second (the neutral-face step), a calibration take that pulls each shape to
+    its maximum in turn, then a test take with each shape at `bumps` random amounts in a
+    shuffled order."""
     rng = np.random.default_rng(seed)
     s = Script()
-    s.hold(10)
-    start = len(s.amounts)
-    for shape in SEED_EXPRESSIONS:
+    s.hold(20)
+    for shape in shapes:
         s.bump(shape, 1.0, ramp=8, hold=4, gap=4)
     s.hold(10)
     s.take("calibration", 0)
     start = len(s.amounts)
-    order = [SEED_EXPRESSIONS[i] for i in rng.permutation(len(SEED_EXPRESSIONS))]
-    for shape in order:
-        for peak in rng.uniform(0.2, 1.0, size=3):
+    for shape in (shapes[i] for i in rng.permutation(len(shapes))):
+        for peak in rng.uniform(0.2, 1.0, size=bumps):
             s.bump(shape, round(float(peak), 3), ramp=6, hold=3, gap=3)
     s.hold(6)
     s.take("test", start)
     return s
 
 
+def script_calib_test(seed: int = 0) -> Script:
+    """The seed's seven expressions: calibration take, then the test take (3 amounts each)."""
+    return _calibration_then_test(SEED_EXPRESSIONS, 3, seed)
+
+
+def script_all_shapes(seed: int = 0) -> Script:
+    """Every scripted expression (31 ARKit shapes): calibration take, then 2 amounts each."""
+    return _calibration_then_test(tuple(EXPRESSIONS), 2, seed)
+
+
 def script_motion(seed: int = 0) -> Script:
-    """Neutral face under pure head motion: roll to +/-20 degrees, translation, scale."""
+    """A neutral face under pure head motion: roll, yaw and pitch to +/-20 degrees, then
+    translation and scale; each its own take."""
     s = Script()
-    s.hold(10)
+    s.hold(15)
     s.take("neutral", 0)
-    start = len(s.amounts)
-    n = 90
-    for i in range(n):
-        ph = 2 * math.pi * i / n
-        s.amounts.append({})
-        s.poses.append(Pose(roll=20.0 * math.sin(ph)))
-    for i in range(n):
-        ph = 2 * math.pi * i / n
-        s.amounts.append({})
-        s.poses.append(Pose(tx=30 * math.sin(ph), ty=15 * math.sin(2 * ph),
-                            scale=1.0 + 0.12 * math.sin(ph)))  # fmt: skip
-    s.take("motion", start)
+    for name, peaks in (("roll", {"roll": 20.0}), ("yaw", {"yaw": 20.0}),
+                        ("pitch", {"pitch": 20.0}),
+                        ("translation", {"tx": 30.0, "ty": 15.0, "scale": 0.12})):  # fmt: skip
+        start = len(s.amounts)
+        s.turn(90, **peaks)
+        s.take(name, start)
+    s.takes["motion"] = (15, len(s.amounts))
     return s
 
 
@@ -197,10 +257,24 @@ def script_still(seed: int = 0) -> Script:
     return s
 
 
+def script_step(seed: int = 0) -> Script:
+    """jawOpen steps from 0 to 1 and back: the delay of each step shows the lag."""
+    s = Script()
+    s.hold(30)
+    s.take("before", 0)
+    s.hold(30, {"jawOpen": 1.0})
+    s.take("open", 30)
+    s.hold(30)
+    s.take("closed", 60)
+    return s
+
+
 SCENARIOS: dict[str, Callable[[int], Script]] = {
     "calib-test": script_calib_test,
+    "all-shapes": script_all_shapes,
     "motion": script_motion,
     "still": script_still,
+    "step": script_step,
 }
 
 
@@ -261,11 +335,36 @@ def expression_landmarks(base: np.ndarray, amounts: dict[str, float]) -> np.ndar
     return lm
 
 
-def posed(points: np.ndarray, centre: np.ndarray, pose: Pose) -> np.ndarray:
-    """Apply the head pose about `centre` (roll clockwise on screen for roll > 0)."""
-    r = math.radians(pose.roll)
-    rot = np.array([[math.cos(r), -math.sin(r)], [math.sin(r), math.cos(r)]])
-    return centre + pose.scale * (points - centre) @ rot.T + (pose.tx, pose.ty)
+def person_depths(seed: int = PERSON_SEED) -> np.ndarray:
+    """Per-point depth (head widths behind the nose tip) of the synthetic person: the
+    tracker's mean-face depths perturbed point by point, so the tracker's 3-D model is close
+    to, not the same as, the truth."""
+    from device.face3d import MEAN_FACE
+
+    rng = np.random.default_rng(seed)
+    z = MEAN_FACE[:, 2]
+    return z * (1 + 0.15 * rng.standard_normal(len(z))) + 0.02 * rng.standard_normal(len(z))
+
+
+def posed(
+    points: np.ndarray, depths: np.ndarray, centre: np.ndarray, pose: Pose, hw: float
+) -> np.ndarray:
+    """Turn the head in 3-D (depths in head widths behind the nose tip) about an axis through
+    `centre` half a head width behind the nose tip, seen by a pinhole camera with a focal
+    length of one image width (the photo is taken to be that camera's view of the frontal
+    head, so the frontal pose leaves it as it is), then scale and translate."""
+    from device.face3d import rotation_matrix
+
+    focal = float(SIZE[0])
+    xyz = np.column_stack([points - centre, depths * hw])
+    pivot = np.array([0.0, 0.0, 0.5 * hw])
+    turned = (xyz - pivot) @ rotation_matrix(pose.pitch, pose.yaw, pose.roll).T + pivot
+
+    def project(p: np.ndarray) -> np.ndarray:
+        return focal * p[:, :2] / (focal + p[:, 2:3])
+
+    moved = xyz[:, :2] + project(turned) - project(xyz)
+    return centre + pose.scale * moved + (pose.tx, pose.ty)
 
 
 class Warper:
@@ -280,13 +379,16 @@ class Warper:
         self.ring = _ring(face.landmarks)
         self.border = _border(w, h)
         self.src = np.vstack([face.landmarks, self.ring, self.border])
+        # the ring lies around the head at about the depth of the ears
+        self.depths = np.concatenate([person_depths(), np.full(len(self.ring), 0.5)])
         self.triangles = Delaunay(self.src).simplices
         yy, xx = np.mgrid[0:h, 0:w]
         self._xx = xx.astype(np.float32)
         self._yy = yy.astype(np.float32)
 
     def mesh(self, landmarks: np.ndarray, pose: Pose) -> np.ndarray:
-        moving = posed(np.vstack([landmarks, self.ring]), self.centre, pose)
+        moving = posed(np.vstack([landmarks, self.ring]), self.depths, self.centre, pose,
+                       self.face.head_width)  # fmt: skip
         return np.vstack([moving, self.border])
 
     def warp(self, dst: np.ndarray) -> np.ndarray:
@@ -356,7 +458,7 @@ def write_video(
         "fps": FPS,
         "size": list(SIZE),
         "video": path.name,
-        "shapes": list(EXPRESSIONS),
+        "shapes": [k for k in EXPRESSIONS if any(a.get(k) for a in script.amounts)],
         "takes": {k: list(v) for k, v in script.takes.items()},
         "frames": frames,
     }
@@ -378,7 +480,7 @@ def load_truth(path: str | Path) -> dict[str, Any]:
     return doc
 
 
-GENERATOR_VERSION = 1  # bump when the generator's output changes, to refresh caches
+GENERATOR_VERSION = 3  # bump when the generator's output changes, to refresh caches
 
 
 def cached_video(

@@ -21,3 +21,31 @@ def calib_test_video(synth_dir: Path) -> Path:
 @pytest.fixture(scope="session")
 def calib_test_truth(calib_test_video: Path) -> dict:
     return synth.load_truth(synth.truth_path(calib_test_video))
+
+
+# --- the qemu VM harness (hw_sim/vm, docs/vm-harness.md) ----------------------------------
+# One boot per test session runs every registered guest check; tests read `vm.result(name)`.
+_vm_runs: list = []
+
+
+@pytest.fixture(scope="session")
+def vm(tmp_path_factory: pytest.TempPathFactory):
+    """The VM run with every guest check's result (skips only where qemu cannot run)."""
+    from hw_sim import vm as harness
+
+    reason = harness.unavailable_reason()
+    if reason:
+        pytest.skip(f"VM harness cannot run here: {reason}")
+    checks = list(harness.discover().values())
+    try:
+        run = harness.run_checks(checks, tmp_path_factory.mktemp("vm"))
+    except harness.VMFailed as e:
+        pytest.fail(str(e), pytrace=False)
+    _vm_runs.append(run)
+    return run
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    for run in _vm_runs:
+        terminalreporter.section("VM harness")
+        terminalreporter.write_line(run.report())

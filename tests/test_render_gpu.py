@@ -120,10 +120,10 @@ def test_jaw_open_changes_the_mouth_and_nothing_far_from_it(rig):
     ys, xs = np.nonzero(diff)
     assert len(ys) > 500, "jawOpen should change many pixels"
     h, w = diff.shape
-    # everything that changed is the mouth and the jaw below it (its outline moves down):
-    # nothing above the nose's tip, nothing outside the lower face; eyes, brows, forehead
-    # and hair are untouched
-    assert ys.min() > 0.52 * h, ys.min()
+    # everything that changed is the mouth and the jaw below it (its outline moves, up the
+    # cheeks toward the hinge): nothing in the upper half (eyes, brows, forehead, hair),
+    # nothing outside the lower face
+    assert ys.min() >= 0.5 * h, ys.min()
     assert xs.min() > 0.2 * w and xs.max() < 0.8 * w, (xs.min(), xs.max())
     assert not diff[: int(0.5 * h)].any()
     mouth = diff[int(0.62 * h) : int(0.8 * h), int(0.4 * w) : int(0.6 * w)]
@@ -207,3 +207,25 @@ def test_two_contexts_in_one_process(rig):
     finally:
         a.release()
         b.release()
+
+
+def test_antialias_modes(rig):
+    imgs = {}
+    for aa in ("msaa", "fxaa", "none"):
+        r = Renderer(rig, (128, 128), "egl", antialias=aa)
+        try:
+            assert r.antialias == aa
+            imgs[aa] = r.render({"jawOpen": 0.5}).astype(int)
+        finally:
+            r.release()
+    assert np.abs(imgs["msaa"] - imgs["none"]).mean() < 3
+    assert np.abs(imgs["fxaa"] - imgs["none"]).mean() < 3
+    # smoothing changes edge pixels only, and MSAA changes them from the aliased ones
+    assert np.abs(imgs["msaa"] - imgs["none"]).max() > 30
+    r = Renderer(rig, (32, 32), "egl")
+    try:  # llvmpipe: MSAA would cost several times the frame, so auto takes FXAA
+        assert r.antialias == ("fxaa" if "llvmpipe" in r.gl.renderer else "msaa")
+    finally:
+        r.release()
+    with pytest.raises(ValueError):
+        Renderer(rig, (32, 32), "egl", antialias="ssaa")

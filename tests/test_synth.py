@@ -32,7 +32,9 @@ def test_render_is_deterministic_and_truth_matches_script(tmp_path):
 
 def test_roll_pose_rotates_the_truth(tmp_path):
     face = synth.base_face()
-    pts = synth.posed(face.landmarks, face.landmarks.mean(axis=0), synth.Pose(roll=20))
+    depths = synth.person_depths()
+    centre = face.landmarks.mean(axis=0)
+    pts = synth.posed(face.landmarks, depths, centre, synth.Pose(roll=20), face.head_width)
     v = pts[15] - pts[16]
     v0 = face.landmarks[15] - face.landmarks[16]
     turned = np.degrees(np.arctan2(v[1], v[0]) - np.arctan2(v0[1], v0[0]))

@@ -115,4 +115,5 @@ def build_render_loop(cfg: Any, sinks: list[Any]) -> Any:
         r["fps"],
         r["backend"],
         r["samples"],
+        r["antialias"],
     )

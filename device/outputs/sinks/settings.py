@@ -7,6 +7,7 @@ from ...errors import ConfigError
 
 SINK_NAMES = ("file", "video", "framebuffer", "mjpeg", "v4l2")
 BACKEND_CHOICES = ("auto", "egl", "osmesa")
+ANTIALIAS = ("auto", "msaa", "fxaa", "none")
 V4L2_FORMATS = ("auto", "YUYV", "RGB24", "BGR24", "XBGR32", "RGB565")
 
 
@@ -66,7 +67,10 @@ section(
         Key("size", "640x480", "frame size WIDTHxHEIGHT", check=_check_size),
         Key("fps", 30.0, "frames per second the renderer aims for", minimum=0.5, maximum=240.0),
         Key("backend", "auto", "OpenGL context: auto = EGL, else OSMesa", choices=BACKEND_CHOICES),
-        Key("samples", 4, "multisample anti-aliasing samples (0 = off)", minimum=0, maximum=16),
+        Key("antialias", "auto", "edge smoothing: msaa, fxaa (a cheap post pass) or none;\n"
+            "auto = msaa on a GPU, fxaa on a software renderer (llvmpipe)",
+            choices=ANTIALIAS),
+        Key("samples", 4, "MSAA samples", minimum=2, maximum=16),
         Key("sinks", [], "where frames go, any of: " + ", ".join(SINK_NAMES)
             + "\n([] = the renderer is off)", check=_check_sinks),
         Key("file", "/run/facear/face.png", "file sink: image path (.png/.jpg); with {n} in it\n"

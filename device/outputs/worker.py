@@ -1,0 +1,121 @@
+"""Non-blocking delivery: each output owns a writer thread fed through a one-slot mailbox.
+
+The pipeline calls `send(sample)`, which never waits: the newest sample replaces one the
+writer has not taken yet (counted as dropped). A slow or dead port stalls only its own thread.
+"""
+
+import logging
+import threading
+from dataclasses import asdict, dataclass
+from typing import Any, Generic, Protocol, TypeVar
+
+from .sample import Sample
+
+T = TypeVar("T")
+log = logging.getLogger(__name__)
+
+
+class Mailbox(Generic[T]):
+    """One slot, latest value wins."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._item: T | None = None
+        self._full = False
+        self._closed = False
+        self.replaced = 0  # items overwritten before the reader took them
+
+    def put(self, item: T) -> None:
+        with self._cond:
+            if self._full:
+                self.replaced += 1
+            self._item, self._full = item, True
+            self._cond.notify()
+
+    def take(self, timeout: float | None = None) -> T | None:
+        """The waiting item, waiting up to `timeout` seconds; None on timeout or close."""
+        with self._cond:
+            if not self._full and not self._closed:
+                self._cond.wait(timeout)
+            if not self._full:
+                return None
+            item, self._item, self._full = self._item, None, False
+            return item
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+
+@dataclass
+class Counters:
+    sent: int = 0  # frames (or datagrams) written completely
+    dropped: int = 0  # samples never written: replaced in the mailbox, port down, timed out
+    reconnects: int = 0  # successful re-opens after the port had been lost
+    open_failures: int = 0
+    write_errors: int = 0
+    timeouts: int = 0
+    bytes: int = 0
+
+
+class Output(Protocol):
+    """What the run loop needs of an output."""
+
+    name: str
+
+    def start(self) -> None: ...
+
+    def send(self, sample: Sample) -> None: ...
+
+    def close(self, timeout: float = 1.0) -> None: ...
+
+    def stats(self) -> dict[str, Any]: ...
+
+
+class ThreadedOutput:
+    """Base: a mailbox, a writer thread running `_run`, counters, bounded close."""
+
+    name = "output"
+
+    def __init__(self) -> None:
+        self.mailbox: Mailbox[Sample] = Mailbox()
+        self.counters = Counters()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._main, name=f"out-{self.name}", daemon=True)
+            self._thread.start()
+
+    def send(self, sample: Sample) -> None:
+        self.mailbox.put(sample)
+
+    def close(self, timeout: float = 1.0) -> None:
+        """Stop the writer (which leaves the device safe on its way out), waiting at most
+        `timeout` seconds."""
+        self._stop.set()
+        self.mailbox.close()
+        if self._thread is not None:
+            self._thread.join(timeout)
+            if self._thread.is_alive():
+                log.warning("%s: writer did not stop within %.1f s", self.name, timeout)
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    def stats(self) -> dict[str, Any]:
+        d = asdict(self.counters)
+        d["dropped"] += self.mailbox.replaced
+        return d
+
+    def _main(self) -> None:
+        try:
+            self._run()
+        except Exception:  # a writer must never take the service down with it
+            log.exception("%s: writer thread failed", self.name)
+
+    def _run(self) -> None:
+        raise NotImplementedError

@@ -1,0 +1,80 @@
+"""The guest checks: functions that run inside the VM, one process each, in one boot.
+
+A check is a function in a module of hw_sim/vm/checks/, registered with @guest_check. It runs
+as root inside the guest (the host's root filesystem, read-only; /run is a tmpfs; the results
+folder is the only writable host path) and returns a JSON-serialisable dict, which the host
+test reads with `vm.result(name)`. An exception fails the check: the host test sees its
+traceback. Keep module-level imports to the standard library: the host imports every check
+module to list the checks, and the guest imports only the module of the check it runs.
+
+Kernel modules a check needs are named in `modules=`; the guest loads each (once, with the
+parameters in KERNEL_MODULES) before the check starts. A check that leaves a module in a
+changed state (vivid after its disconnect control) must restore it (guestlib.reload_module).
+"""
+
+import importlib
+import pkgutil
+from collections.abc import Callable
+from dataclasses import dataclass
+
+# Every kernel module a check may ask for, with the parameters all checks share (one boot).
+KERNEL_MODULES: dict[str, str] = {
+    # one vivid instance: /dev/video0 = capture (bit 0), /dev/video1 = video output (bit 8);
+    # input 0 is the webcam-like input; error-injection controls (disconnect) stay enabled
+    "vivid": "n_devs=1 node_types=0x101 vid_cap_nr=0 vid_out_nr=1 num_inputs=1 input_types=0",
+    # qemu's standard VGA through DRM: /dev/fb0 and /dev/dri/card0
+    "bochs": "",
+    # /dev/uinput for synthetic input events
+    "uinput": "",
+}
+
+
+@dataclass(frozen=True)
+class GuestCheck:
+    name: str
+    module: str  # the Python module that defines it
+    function: str
+    modules: tuple[str, ...]  # kernel modules to load first
+    timeout_s: float  # the guest kills the check after this long
+    doc: str
+
+    @property
+    def target(self) -> str:
+        return f"{self.module}:{self.function}"
+
+
+CHECKS: dict[str, GuestCheck] = {}
+
+
+def guest_check(name: str, *, modules: tuple[str, ...] = (), timeout_s: float = 120.0):
+    """Register `fn(ctx) -> dict` as the guest check `name` (see the module doc)."""
+
+    def register(fn: Callable) -> Callable:
+        unknown = [m for m in modules if m not in KERNEL_MODULES]
+        if unknown:
+            raise ValueError(
+                f"check {name}: unknown kernel modules {unknown}; add them to "
+                "hw_sim.vm.registry.KERNEL_MODULES"
+            )
+        if name in CHECKS and CHECKS[name].target != f"{fn.__module__}:{fn.__name__}":
+            raise ValueError(f"guest check {name!r} registered twice")
+        CHECKS[name] = GuestCheck(
+            name,
+            fn.__module__,
+            fn.__name__,
+            tuple(modules),
+            float(timeout_s),
+            (fn.__doc__ or "").strip(),
+        )
+        return fn
+
+    return register
+
+
+def discover() -> dict[str, GuestCheck]:
+    """Import every module of hw_sim.vm.checks, so that all checks are registered."""
+    from . import checks  # noqa: PLC0415
+
+    for info in sorted(pkgutil.iter_modules(checks.__path__), key=lambda m: m.name):
+        importlib.import_module(f"{checks.__name__}.{info.name}")
+    return CHECKS

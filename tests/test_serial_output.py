@@ -1,0 +1,182 @@
+"""SerialOutput against the simulated servo controller on a real pty (a pty is a real serial
+port to pyserial): every protocol, non-blocking delivery, unplug/replug, backoff, failsafe,
+shutdown to neutral."""
+
+import socket
+import threading
+import time
+
+import pytest
+
+from device.outputs.channels import ChannelSpec
+from device.outputs.sample import Sample
+from device.outputs.serial_out import SerialOutput
+from device.outputs.wire import FLAG_FACE, FLAG_FAILSAFE
+from device.outputs.worker import Mailbox
+from hw_sim.serial_sim import FacearDecoder, ServoControllerSim, VirtualSerialPort
+
+SPECS = [
+    ChannelSpec(0, "jawOpen", 1000, 2000, slew_us_per_s=0, deadband_us=0),
+    ChannelSpec(1, "yaw", 1000, 2000, slew_us_per_s=0, deadband_us=0),
+    ChannelSpec(2, "eyeBlinkLeft", 1200, 1800, invert=True, slew_us_per_s=0, deadband_us=0),
+]
+
+
+def wait_until(pred, timeout=5.0, step=0.01):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+def sample(jaw=0.5, yaw=0.0, blink=0.0, seq=0):
+    return Sample(seq, 0.0, True, {"jawOpen": jaw, "eyeBlinkLeft": blink}, (0.0, yaw, 0.0))
+
+
+@pytest.fixture
+def pty():
+    port = VirtualSerialPort()
+    yield port
+    port.close()
+
+
+def make_output(port_path, protocol="facear", **kw):
+    kw.setdefault("rate_hz", 100.0)
+    kw.setdefault("reconnect_min_s", 0.02)
+    kw.setdefault("reconnect_max_s", 0.2)
+    return SerialOutput(port_path, SPECS, protocol, **kw)
+
+
+@pytest.mark.parametrize("protocol, model", [("facear", "mini"), ("maestro", "mini"),
+                                             ("maestro", "micro"), ("ssc32", "mini")])  # fmt: skip
+def test_each_protocol_reaches_the_controller(pty, protocol, model):
+    with ServoControllerSim(pty, protocol) as sim:
+        out = make_output(pty.path, protocol, maestro_model=model)
+        out.start()
+        out.send(sample(jaw=0.25, yaw=15.0, blink=1.0))
+        want = {0: 1250.0, 1: 1750.0, 2: 1200.0}
+        assert wait_until(lambda: sim.last_targets() == want), sim.last_targets()
+        out.send(sample(jaw=1.0, yaw=-30.0, blink=0.0))
+        assert wait_until(lambda: sim.last_targets() == {0: 2000.0, 1: 1000.0, 2: 1800.0})
+        out.close()
+        assert sim.last_targets() == {0: 1000.0, 1: 1500.0, 2: 1800.0}  # neutral on the way out
+    s = sim.stats
+    assert s.crc_errors == s.truncated == s.bad_commands == s.skipped_bytes == 0
+    st = out.stats()
+    assert st["sent"] > 0 and st["write_errors"] == 0 and st["reconnects"] == 0
+
+
+def test_facear_flags_say_face_then_failsafe(pty):
+    with ServoControllerSim(pty) as sim:
+        out = make_output(pty.path, hold_s=0.1, ease_s=0.1)
+        out.start()
+        out.send(sample(jaw=1.0))
+        assert wait_until(lambda: any(r.info["flags"] & FLAG_FACE for r in sim.received))
+        # no more samples: after the hold time the controller is told failsafe and eases home
+        assert wait_until(lambda: sim.received[-1].info["flags"] & FLAG_FAILSAFE
+                          and sim.last_targets()[0] == 1000.0, timeout=3)  # fmt: skip
+        out.close()
+    seqs = [r.info["seq"] for r in sim.received]
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
+
+
+def test_send_never_waits_for_a_stuck_port(pty):
+    # nobody reads the pty: its buffer (20 KiB here) fills, writes time out; send() keeps
+    # returning at once
+    wide = [ChannelSpec(i, "jawOpen") for i in range(32)]  # 72-byte frames
+    out = SerialOutput(pty.path, wide, rate_hz=500.0, write_timeout_s=0.01)
+    out.start()
+    assert wait_until(lambda: out.stats()["timeouts"] > 0, timeout=10)
+    before = out.stats()["dropped"]
+    for i in range(2000):
+        out.send(sample(jaw=(i % 10) / 10, seq=i))
+    assert out.stats()["dropped"] - before >= 1900  # latest wins: the rest were replaced
+    out.close()
+
+
+def test_mailbox_keeps_only_the_newest():
+    box: Mailbox[int] = Mailbox()
+    for i in range(5):
+        box.put(i)
+    assert box.take(0) == 4 and box.replaced == 4
+    assert box.take(0.01) is None
+    threading.Timer(0.05, box.put, args=(7,)).start()
+    assert box.take(2.0) == 7  # a waiting reader wakes on put
+
+
+def test_unplug_and_replug_is_survived(pty):
+    with ServoControllerSim(pty) as sim:
+        out = make_output(pty.path)
+        out.start()
+        out.send(sample(jaw=0.3))
+        assert wait_until(lambda: sim.last_targets().get(0) == 1300.0)
+        pty.unplug()
+        assert wait_until(lambda: out.stats()["write_errors"] >= 1)
+        assert wait_until(lambda: out.stats()["open_failures"] >= 1)  # the path is gone
+        frames_before = sim.stats.frames
+        out.send(sample(jaw=0.8))
+        pty.replug()
+        assert wait_until(lambda: out.stats()["reconnects"] == 1)
+        assert wait_until(lambda: sim.last_targets().get(0) == 1800.0)
+        assert sim.stats.frames > frames_before
+        out.close()
+    st = out.stats()
+    assert st["dropped"] > 0 and st["reconnects"] == 1 and pty.plugs == 2
+
+
+def test_a_port_missing_at_start_is_retried_with_backoff(tmp_path):
+    path = tmp_path / "ttyLATER"
+    out = SerialOutput(str(path), SPECS, rate_hz=200.0, reconnect_min_s=0.05, reconnect_max_s=0.4)
+    out.start()
+    out.send(sample(jaw=0.6))
+    time.sleep(1.0)
+    failures = out.stats()["open_failures"]
+    # 200 ticks went by; backoff 0.05, 0.1, 0.2, 0.4, 0.4 ... allows only a handful of tries
+    assert 2 <= failures <= 8
+    port = VirtualSerialPort(tmp_path, "ttyLATER")
+    try:
+        with ServoControllerSim(port) as sim:
+            out.send(sample(jaw=0.6))  # the first one has long been eased away (failsafe)
+            assert wait_until(lambda: sim.last_targets().get(0) == 1600.0)
+            out.close()
+    finally:
+        port.close()
+    assert out.stats()["reconnects"] == 0  # the first successful open is not a reconnect
+
+
+def test_shutdown_reaches_neutral_within_the_bound(pty):
+    with ServoControllerSim(pty) as sim:
+        out = make_output(pty.path, shutdown_s=0.5, rate_hz=50.0)
+        out.start()
+        out.send(sample(jaw=1.0, yaw=30.0))
+        assert wait_until(lambda: sim.last_targets().get(0) == 2000.0)
+        t_close = time.monotonic()
+        out.close(timeout=2.0)
+        assert wait_until(lambda: sim.last_targets()[0] == 1000.0, timeout=1.0)
+    ramp = [r for r in sim.received if r.t >= t_close]
+    jaw = [r.targets[0] for r in ramp]
+    assert jaw == sorted(jaw, reverse=True) and len(jaw) >= 10  # a ramp, not a jump
+    # the safety bound of the spec: neutral within 1 s of the stop (this ramp takes 0.5 s)
+    assert ramp[-1].t - t_close < 1.0
+
+
+def test_a_port_can_be_a_pyserial_url():
+    # socket://host:port: the same output over TCP to a listener on this machine
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(1)
+    out = SerialOutput(f"socket://127.0.0.1:{srv.getsockname()[1]}", SPECS, rate_hz=100.0)
+    out.start()
+    out.send(sample(jaw=0.1))
+    conn, _ = srv.accept()
+    conn.settimeout(2.0)
+    dec = FacearDecoder()
+    frames = []
+    while not frames:
+        frames = dec.feed(conn.recv(4096))
+    assert frames[-1].targets[0] == 1100.0
+    out.close()
+    conn.close()
+    srv.close()

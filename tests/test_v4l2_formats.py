@@ -1,0 +1,190 @@
+"""Grey images from each pixel format's memory layout, and format/size/rate negotiation.
+Buffers are real anonymous mmaps laid out as the V4L2 spec describes each format; the driver
+side is tested against vivid in tests/test_v4l2_vm.py."""
+
+import mmap
+from fractions import Fraction
+
+import cv2
+import numpy as np
+import pytest
+
+from device.v4l2 import CaptureSettings, V4L2Error, choose_mode
+from device.v4l2.formats import BY_FOURCC, FrameDecodeError, lookup, to_gray
+from device.v4l2.node import FormatDesc, IntervalRange, SizeRange
+
+W, H = 64, 48
+rng = np.random.default_rng(7)
+Y = rng.integers(0, 256, (H, W), dtype=np.uint8)
+U = rng.integers(0, 256, (H, W // 2), dtype=np.uint8)
+V = rng.integers(0, 256, (H, W // 2), dtype=np.uint8)
+
+
+def layout(fourcc: str, pad: int) -> tuple[bytes, int]:
+    """The frame bytes of Y/U/V in `fourcc`, rows padded by `pad` bytes; and bytesperline."""
+
+    def padded(rows: np.ndarray) -> np.ndarray:
+        return np.pad(rows, ((0, 0), (0, pad)), constant_values=0xEE)
+
+    if fourcc in ("YUYV", "YVYU", "UYVY", "VYUY"):
+        packed = np.empty((H, 2 * W), np.uint8)
+        c1, c2 = (U, V) if fourcc in ("YUYV", "UYVY") else (V, U)
+        if fourcc in ("YUYV", "YVYU"):
+            packed[:, 0::2], packed[:, 1::4], packed[:, 3::4] = Y, c1, c2
+        else:
+            packed[:, 1::2], packed[:, 0::4], packed[:, 2::4] = Y, c1, c2
+        return padded(packed).tobytes(), 2 * W + pad
+    if fourcc in ("GREY",):
+        return padded(Y).tobytes(), W + pad
+    if fourcc in ("NV12", "NV21", "YU12", "YV12"):  # 4:2:0: Y plane then chroma, same stride
+        chroma = rng.integers(0, 256, (H // 2, W + pad), dtype=np.uint8)
+        return padded(Y).tobytes() + chroma.tobytes(), W + pad
+    raise ValueError(fourcc)
+
+
+def in_mmap(data: bytes) -> mmap.mmap:
+    m = mmap.mmap(-1, len(data) + 4096)  # a mapping longer than the frame, like a driver's
+    m[: len(data)] = data
+    return m
+
+
+@pytest.mark.parametrize(
+    "fourcc", ["YUYV", "YVYU", "UYVY", "VYUY", "GREY", "NV12", "NV21", "YU12", "YV12"]
+)
+@pytest.mark.parametrize("pad", [0, 16])
+def test_luma_is_taken_from_each_layout(fourcc, pad):
+    data, bpl = layout(fourcc, pad)
+    m = in_mmap(data)
+    gray = to_gray(BY_FOURCC[fourcc], m, len(data), W, H, bpl)
+    assert gray.shape == (H, W) and gray.dtype == np.uint8
+    assert gray.flags["C_CONTIGUOUS"] and gray.flags["OWNDATA"]
+    np.testing.assert_array_equal(gray, Y)
+    m.close()  # raises BufferError if the converter left a view on the mapping
+    np.testing.assert_array_equal(gray, Y)  # the image outlives the buffer
+
+
+def test_y16_takes_the_high_byte():
+    y16 = (Y.astype(np.uint16) << 8) | 0x5A
+    m = in_mmap(y16.astype("<u2").tobytes())
+    np.testing.assert_array_equal(to_gray(BY_FOURCC["Y16"], m, H * W * 2, W, H, 2 * W), Y)
+    m.close()
+
+
+def test_rgb_and_bgr_give_the_bt601_weighted_grey():
+    rgb = rng.integers(0, 256, (H, W, 3), dtype=np.uint8)
+    expect = cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(int)
+    for fourcc, pixels in (("RGB3", rgb), ("BGR3", rgb[..., ::-1])):
+        m = in_mmap(np.ascontiguousarray(pixels).tobytes())
+        gray = to_gray(BY_FOURCC[fourcc], m, H * W * 3, W, H, 3 * W)
+        assert np.abs(gray.astype(int) - expect).max() <= 1
+        m.close()
+
+
+def test_mjpeg_is_decoded_to_grey():
+    ok, jpeg = cv2.imencode(".jpg", cv2.GaussianBlur(Y, (5, 5), 0), [cv2.IMWRITE_JPEG_QUALITY, 95])
+    assert ok
+    m = in_mmap(jpeg.tobytes())
+    gray = to_gray(BY_FOURCC["MJPG"], m, len(jpeg), W, H, 0)
+    assert gray.shape == (H, W)
+    assert np.abs(gray.astype(int) - cv2.GaussianBlur(Y, (5, 5), 0)).mean() < 3
+    m.close()
+
+
+def test_short_and_corrupt_frames_are_reported():
+    data, bpl = layout("YUYV", 0)
+    with pytest.raises(FrameDecodeError, match="short frame"):
+        to_gray(BY_FOURCC["YUYV"], in_mmap(data), len(data) // 2, W, H, bpl)
+    with pytest.raises(FrameDecodeError, match="corrupt JPEG"):
+        to_gray(BY_FOURCC["MJPG"], in_mmap(b"\xff\xd8 not a jpeg"), 12, W, H, 0)
+
+
+def test_formats_are_found_by_fourcc_or_v4l2_name():
+    assert lookup("yuyv").fourcc == "YUYV"
+    assert lookup("YUV420").fourcc == "YU12"
+    assert lookup("MJPEG").fourcc == "MJPG"
+    assert lookup("BA81") is None
+
+
+# --- negotiation ----------------------------------------------------------------------------
+
+
+def desc(fourcc: str, text: str = "") -> FormatDesc:
+    code = (
+        BY_FOURCC[fourcc].code if fourcc in BY_FOURCC else int.from_bytes(fourcc.encode(), "little")
+    )
+    return FormatDesc(fourcc, code, text or fourcc, 0)
+
+
+def size(w: int, h: int, *fps: float):
+    return (
+        SizeRange(w, w, 1, h, h, 1),
+        [
+            IntervalRange(Fraction(1) / Fraction(f), Fraction(1) / Fraction(f), Fraction(0))
+            for f in fps
+        ],
+    )
+
+
+# a typical USB webcam: YUYV is limited by USB bandwidth at big sizes, MJPEG is not
+WEBCAM = [
+    (desc("YUYV", "YUYV 4:2:2"), [size(640, 480, 30, 15), size(1280, 720, 10, 5)]),
+    (desc("MJPG", "Motion-JPEG"), [size(640, 480, 30), size(1280, 720, 30, 15)]),
+]
+
+
+def test_uncompressed_is_preferred_when_it_reaches_the_rate():
+    mode = choose_mode(WEBCAM, CaptureSettings(640, 480, 30))
+    assert (mode.format.fourcc, mode.width, mode.height, mode.fps) == ("YUYV", 640, 480, 30.0)
+
+
+def test_mjpeg_is_chosen_when_only_it_reaches_the_rate():
+    mode = choose_mode(WEBCAM, CaptureSettings(1280, 720, 30))
+    assert (mode.format.fourcc, mode.width, mode.height, mode.fps) == ("MJPG", 1280, 720, 30.0)
+    # asked for a slow rate, YUYV is fine again
+    assert choose_mode(WEBCAM, CaptureSettings(1280, 720, 10)).format.fourcc == "YUYV"
+
+
+def test_nearest_size_and_rate_are_chosen():
+    mode = choose_mode(WEBCAM, CaptureSettings(800, 600, 24))
+    assert (mode.width, mode.height) == (640, 480) and mode.fps == 30.0
+    stepwise = [
+        (
+            desc("GREY"),
+            [
+                (
+                    SizeRange(16, 1920, 16, 16, 1080, 8),
+                    [IntervalRange(Fraction(1, 120), Fraction(1, 1), Fraction(0))],
+                )
+            ],
+        )
+    ]
+    mode = choose_mode(stepwise, CaptureSettings(650, 490, 30))
+    assert (mode.width, mode.height, mode.fps) == (656, 488, 30.0)
+
+
+def test_a_requested_format_is_insisted_on():
+    assert (
+        choose_mode(WEBCAM, CaptureSettings(640, 480, 30, pixel_format="MJPG")).format.fourcc
+        == "MJPG"
+    )
+    with pytest.raises(
+        V4L2Error,
+        match=r"cam0: does not offer pixel format GREY; it offers "
+        r"YUYV \(YUYV 4:2:2\), MJPG \(Motion-JPEG\)",
+    ):
+        choose_mode(WEBCAM, CaptureSettings(pixel_format="GREY"), "cam0")
+
+
+def test_a_camera_with_no_readable_format_is_named():
+    bayer = [(desc("BA81", "8-bit Bayer BGBG/GRGR"), [size(640, 480, 30)])]
+    with pytest.raises(V4L2Error, match=r"cam0: offers no pixel format FaceAR can read .*BA81"):
+        choose_mode(bayer, CaptureSettings(), "cam0")
+
+
+def test_capture_settings_are_checked_early():
+    with pytest.raises(ValueError, match="pixel format 'H264'"):
+        CaptureSettings(pixel_format="H264")
+    with pytest.raises(ValueError, match="buffers 0"):
+        CaptureSettings(buffers=0)
+    with pytest.raises(ValueError, match="fps"):
+        CaptureSettings(fps=0)
