@@ -40,7 +40,8 @@ UPPER_LID_OPEN = math.radians(27.0)
 LOWER_LID_OPEN = math.radians(-24.0)
 LID_MEET = math.radians(-9.0)
 LID_CORNER = math.radians(62.0)  # azimuth of the eye corners
-SKIN_HALF_COLUMNS, SKIN_ROWS = 64, 128  # the skin grid (most of the vertices)
+SKIN_HALF_COLUMNS, SKIN_ROWS = 64, 128
+JAW_SQUARE = 0.7  # 0: an egg; more: a wider jaw and chin  # the skin grid (most of the vertices)
 
 
 def srgb(*c: float) -> np.ndarray:
@@ -211,9 +212,12 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     n_exp = np.where(c > 0, 2.6, 2.0)
     sx = np.sign(s) * np.abs(s) ** (2 / n_exp)
     cz = np.sign(c) * np.abs(c) ** (2 / n_exp)
-    x = RX * np.sin(v) * sx
+    # a squarer jaw: the lower half's width falls off later (a superellipse profile)
+    m_exp = 2.0 + JAW_SQUARE * smoothstep(math.pi / 2, math.pi * 0.85, v)
+    ring = np.sin(v) ** (2 / m_exp)
+    x = RX * ring * sx
     y = RY * np.cos(v)
-    z = RZ * np.sin(v) * cz
+    z = RZ * ring * cz
     z = np.where(z < 0, z * 1.06, z)  # occiput
     front = np.clip(c, 0, 1) ** 2
     low = smoothstep(0.05, -0.92, y)
@@ -711,9 +715,7 @@ def _blendshapes(sh: _Shapes) -> dict[str, np.ndarray]:
         + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.06, 1), (0, 0.025, 0), up_m)
         + sh.field((0, MOUTH_Y, 0.8), (0.13, 0.08, 1), (0, -0.04, 0), lo_m)
     )
-    out["mouthPucker"] = (
-        sh.field((0, MOUTH_Y, 0.8), (0.15, 0.08, 1), (0, 0, 0.065)) + 0.45 * narrow
-    )
+    out["mouthPucker"] = sh.field((0, MOUTH_Y, 0.8), (0.15, 0.08, 1), (0, 0, 0.065)) + 0.45 * narrow
     for side, sfx in ((1, "Left"), (-1, "Right")):
         cx = side * MOUTH_HW
         corner = (cx, MOUTH_Y, 0.7)
