@@ -25,6 +25,8 @@ from typing import Any
 
 import numpy as np
 
+from .cmd_bench import Bench, register_bench
+
 PROFILES = ("seed", "default")
 STILL_NOISE = 3.0  # grey levels of camera noise on the still face
 WARM_UP = 30  # frames the filters get before jitter is measured
@@ -225,9 +227,7 @@ def format_table(report: dict[str, Any]) -> str:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("input", nargs="?", metavar="INPUT",
                    help="a video to time both profiles on (default: the synthetic videos, "
-                   "which add the accuracy, jitter, lag and rotation figures)")
-    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    # fmt: skip
+                   "which add the accuracy, jitter, lag and rotation figures)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -253,6 +253,16 @@ def _child_main() -> None:
                              Path(a.synth_dir) if a.synth_dir else None)  # fmt: skip
     json.dump(result, sys.stdout)
 
+
+register_bench(
+    Bench(
+        "track",
+        "the seed and default profiles on the same input, one CPU each: speed, latency, "
+        "memory, and on the synthetic videos accuracy, jitter, lag and rotation leakage",
+        add_arguments,
+        run,
+    )
+)
 
 if __name__ == "__main__":
     _child_main()

@@ -5,6 +5,7 @@ profile's own shape names; `neutral` is optional (the seed profile has none).
 """
 
 import json
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from .errors import CalibrationFileError
 
 SCHEMA = 1
 KIND = "facear-calibration"
+log = logging.getLogger("facear.calibration")
 
 
 @dataclass
@@ -109,6 +111,26 @@ class Calibration:
                 f"{p}: corrupt or truncated calibration JSON ({e})"
             ) from None
         return cls.from_json(doc, where=str(p))
+
+
+def load_calibration(path: str | os.PathLike[str], profile: str | None = None) -> Calibration:
+    """Load a calibration file (CalibrationFileError when it is corrupt, truncated or of
+    another schema) and warn when it was made with another profile than `profile`."""
+    calibration = Calibration.load(path)
+    if profile is not None and calibration.profile != profile:
+        log.warning(
+            "%s was made with profile %r, tracking with %r: ranges may not fit",
+            path,
+            calibration.profile,
+            profile,
+        )
+    return calibration
+
+
+def stale_temp_files(path: str | os.PathLike[str]) -> list[Path]:
+    """Temp files that write_atomic left beside `path` when it was killed mid-write."""
+    p = Path(path)
+    return sorted(p.parent.glob(f".{p.name}.*.tmp"))
 
 
 def _number(v: Any) -> float:

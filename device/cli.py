@@ -9,9 +9,17 @@ from . import __version__
 from .errors import FaceARError
 
 # Subcommand modules, in the order `facear --help` lists them.
-COMMANDS = ("device.cmd_run", "device.cmd_track", "device.cmd_synth", "device.cmd_accuracy",
-            "device.cmd_cameras", "device.cmd_render", "device.cmd_check", "device.cmd_bench",
-            "device.cmd_config")
+COMMANDS = (
+    "device.cmd_run",
+    "device.cmd_track",
+    "device.cmd_synth",
+    "device.cmd_accuracy",
+    "device.cmd_cameras",
+    "device.cmd_render",
+    "device.cmd_check",
+    "device.cmd_bench",
+    "device.cmd_config",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,7 @@ import time
 from typing import IO
 
 from . import config
-from .calibration import Calibration
+from .calibration import load_calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
@@ -64,14 +64,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, flag)
         if value is not None and value < 1:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
-    calibration = Calibration.load(args.calibration) if args.calibration else None
-    if calibration is not None and calibration.profile != cfg["tracking"]["profile"]:
-        log.warning(
-            "%s was made with profile %r, tracking with %r: ranges may not fit",
-            args.calibration,
-            calibration.profile,
-            cfg["tracking"]["profile"],
-        )
+    profile = cfg["tracking"]["profile"]
+    calibration = load_calibration(args.calibration, profile) if args.calibration else None
     camera = open_input(args.input)
     pipeline = build_pipeline(cfg, calibration)
     if calibration is None and not args.calibrate_frames:

@@ -96,15 +96,15 @@ FEATURES: tuple[Feature, ...] = (
             0.025, 0.0, "cheek contour (1, 2) bulging out from the nose's midline"),
     # Brows are measured from the nose bridge, not the eyes: the landmark fit drags the eye
     # corners along when the brows rise.
-    Feature("brow_inner", lambda f, e: _y(f, 27) - _y(f, 21, 22), "browInnerUp", None, 0.08,
-            0.0, "inner brows (21, 22) above the nose bridge (27)"),
-    Feature("brow_outer_left", lambda f, e: _y(f, 27) - _y(f, 24, 25), "browOuterUpLeft",
-            None, 0.09, 0.0, "outer brow (24, 25) above the nose bridge (27)"),
-    Feature("brow_outer_right", lambda f, e: _y(f, 27) - _y(f, 18, 19), "browOuterUpRight",
-            None, 0.09, 0.0, "outer brow (18, 19) above the nose bridge (27)"),
-    Feature("brow_left", lambda f, e: _y(f, 27) - _y(f, 22, 23, 24, 25, 26), None,
+    Feature("brow_inner", lambda f, e: _y(f, 27, 28) - _y(f, 21, 22), "browInnerUp", None, 0.08,
+            0.0, "inner brows (21, 22) above the nose bridge (27, 28)"),
+    Feature("brow_outer_left", lambda f, e: _y(f, 27, 28) - _y(f, 24, 25), "browOuterUpLeft",
+            None, 0.09, 0.0, "outer brow (24, 25) above the nose bridge (27, 28)"),
+    Feature("brow_outer_right", lambda f, e: _y(f, 27, 28) - _y(f, 18, 19), "browOuterUpRight",
+            None, 0.09, 0.0, "outer brow (18, 19) above the nose bridge (27, 28)"),
+    Feature("brow_left", lambda f, e: _y(f, 27, 28) - _y(f, 22, 23, 24, 25, 26), None,
             "browDownLeft", 0.0, 0.06, "whole brow (22-26) above the nose bridge, lowered"),
-    Feature("brow_right", lambda f, e: _y(f, 27) - _y(f, 17, 18, 19, 20, 21), None,
+    Feature("brow_right", lambda f, e: _y(f, 27, 28) - _y(f, 17, 18, 19, 20, 21), None,
             "browDownRight", 0.0, 0.06, "whole brow (17-21) above the nose bridge, lowered"),
 )  # fmt: skip
 

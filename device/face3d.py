@@ -132,8 +132,10 @@ class PoseEstimator:
             z = focal / width
             self._tvec = np.array([[(c[0] - centre[0]) * z / focal],
                                    [(c[1] - centre[1]) * z / focal], [z]])  # fmt: skip
-        ok, rvec, tvec = cv2.solvePnP(obj, img, cam, None, self._rvec, self._tvec,
-                                      useExtrinsicGuess=True, flags=cv2.SOLVEPNP_ITERATIVE)  # fmt: skip
+        ok, rvec, tvec = cv2.solvePnP(
+            obj, img, cam, None, self._rvec, self._tvec, useExtrinsicGuess=True,
+            flags=cv2.SOLVEPNP_ITERATIVE,
+        )  # fmt: skip
         if not ok or tvec[2, 0] <= 0:
             self.reset()
             raise ValueError("head pose did not converge")

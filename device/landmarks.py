@@ -137,13 +137,13 @@ class Supersampled:
         self.margin = margin
 
     def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
-        x, y, w, h = box
+        x, y, w, h = (int(round(v)) for v in box)
         scale = max(1.0, self.face_px / max(w, 1))
         m = int(self.margin * max(w, h))
         x0, y0 = max(0, x - m), max(0, y - m)
         x1, y1 = min(gray.shape[1], x + w + m), min(gray.shape[0], y + h + m)
         if x1 - x0 < 8 or y1 - y0 < 8:
-            return self.inner.fit(gray, box)
+            return self.inner.fit(gray, (x, y, w, h))
         crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=scale, fy=scale,
                           interpolation=cv2.INTER_LINEAR)  # fmt: skip
         inner_box = (int((x - x0) * scale), int((y - y0) * scale), int(w * scale), int(h * scale))

@@ -111,9 +111,9 @@ class SeedProfile:
 
 class DefaultProfile:
     """Beyond the seed: head pose from solvePnP against the mean face, expression features
-    measured in the head's own frame (so head motion does not move the weights), One Euro
-    smoothing on the features and the pose, 31 ARKit shapes, a neutral-face calibration with
-    robust percentiles, and sensible defaults before any calibration."""
+    measured in the head's own frame (so head motion does not move the weights), 31 ARKit
+    shapes, a neutral-face calibration with robust percentiles, sensible defaults before any
+    calibration, and One Euro smoothing on the features and the pose."""
 
     name = "default"
     shapes = expressions.FEATURE_NAMES
@@ -207,8 +207,8 @@ def _side(name: str | None, mirror: bool) -> str | None:
 
 DEFAULT_SETTINGS: dict[str, Any] = {
     "smoothing": "one_euro",
-    "min_cutoff": 0.5,
-    "beta": 20.0,
+    "min_cutoff": 0.9,
+    "beta": 6.0,
     "d_cutoff": 1.0,
     "pose_min_cutoff": 0.3,
     "pose_beta": 0.05,
@@ -219,7 +219,9 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 PROFILES = ("seed", "default")
 
 
-def make_profile(name: str, mirror: bool = False, settings: dict[str, Any] | None = None) -> Profile:
+def make_profile(
+    name: str, mirror: bool = False, settings: dict[str, Any] | None = None
+) -> Profile:
     if name == "seed":
         return SeedProfile(mirror)
     if name == "default":

@@ -33,9 +33,9 @@ section(
             "width for sub-pixel points (0 = fit on the frame as is)", minimum=0, maximum=2048),
         Key("smoothing", "one_euro", "default profile's filter on the expression features\n"
             "(sma = the seed's 5-sample moving average)", choices=("one_euro", "sma")),
-        Key("one_euro_min_cutoff", 0.5, "One Euro cut-off (Hz) of a still signal: lower = less\n"
+        Key("one_euro_min_cutoff", 0.9, "One Euro cut-off (Hz) of a still signal: lower = less\n"
             "jitter", minimum=0.01, maximum=30.0),
-        Key("one_euro_beta", 20.0, "One Euro speed coefficient: higher = less lag when moving",
+        Key("one_euro_beta", 6.0, "One Euro speed coefficient: higher = less lag when moving",
             minimum=0.0, maximum=10000.0),
         Key("one_euro_d_cutoff", 1.0, "One Euro cut-off (Hz) of the speed estimate",
             minimum=0.01, maximum=30.0),

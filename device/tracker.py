@@ -19,13 +19,6 @@ class Observation:
 
 
 class FaceTracker(Protocol):
-    def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
-        """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
-        sits, and the mean of several is steadier and follows expressions further."""
-        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
-        good = [f for f in fits if f is not None]
-        return np.mean(good, axis=0).astype(np.float32) if good else None
-
     def track(self, gray: np.ndarray) -> Observation | None: ...
 
     def reset(self) -> None: ...
@@ -41,7 +34,8 @@ class DetectEveryFrame:
     def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
         """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
         sits, and the mean of several is steadier and follows expressions further."""
-        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
+        boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
+        fits = [self._fit(gray, box) for box in boxes]
         good = [f for f in fits if f is not None]
         return np.mean(good, axis=0).astype(np.float32) if good else None
 
@@ -57,8 +51,9 @@ class DetectEveryFrame:
 
 # The box tracking hands the landmark fit, from the previous points, in jaw widths
 # (|p16 - p0|). Its centre comes from the rigid points only: were it the mean of all 68,
-# raised brows or an open jaw would move the next box, and the fit would drift with it. dlib's HOG detector's boxes sit at (-0.028, -0.059) with size 0.904 relative
-# to the points they lead to; a box a little larger and higher lets the fit follow raised
+# raised brows or an open jaw would move the next box, and the fit would drift with it.
+# dlib's HOG detector's boxes sit at (-0.028, -0.059) with size 0.904 relative to the points
+# they lead to; a box a little larger and higher lets the fit follow raised
 # brows and closing lids further (measured on the synthetic video: brow response 0.3 -> 0.5
 # of the true movement) for 0.08 px more mean landmark error.
 BOX_CENTRE_OFFSET = (-0.038, -0.026)  # from the centroid of face3d.RIGID_POINTS
@@ -66,16 +61,23 @@ BOX_SIZE = 1.05
 # A fitted shape further than this (RMS, jaw widths) from the mean face after a similarity
 # alignment is not a face: the fit is lost. Strong expressions stay well below it.
 MAX_SHAPE_RESIDUAL = 0.12
-BOX_ENSEMBLE = ((1.0, 0.0), (1.15, -0.05))  # (size, extra upward shift) pairs, jaw widths
+MAX_MISSED_CHECKS = 3
+# (size, extra upward shift) of the boxes whose fits are averaged, jaw widths
+BOX_ENSEMBLE = ((0.95, 0.0), (1.1, -0.03), (1.2, -0.06))
 
 
-def box_from_landmarks(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> Box:
+def face_box(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> tuple[float, ...]:
+    """The box (x, y, w, h, sub-pixel) to fit the next frame in, from these landmarks."""
     width = float(np.linalg.norm(lm[16] - lm[0]))
     offset = np.array(BOX_CENTRE_OFFSET) + (0.0, dy)
     cx, cy = lm[list(RIGID_POINTS)].mean(axis=0) + offset * width
     side = size * width
-    return (int(round(cx - side / 2)), int(round(cy - side / 2)), int(round(side)),
-            int(round(side)))  # fmt: skip
+    return (float(cx - side / 2), float(cy - side / 2), side, side)
+
+
+def box_from_landmarks(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> Box:
+    x, y, w, h = face_box(lm, size, dy)
+    return (int(round(x)), int(round(y)), int(round(w)), int(round(h)))
 
 
 def shape_residual(lm: np.ndarray, reference: np.ndarray) -> float:
@@ -110,6 +112,7 @@ class LandmarkTracker:
         self._reference = MEAN_FACE[:, :2]
         self._previous: np.ndarray | None = None
         self._since_detect = 0
+        self._missed = 0
 
     def reset(self) -> None:
         self._previous = None
@@ -124,26 +127,48 @@ class LandmarkTracker:
             return None
         return tuple(int(round(v / scale)) for v in box)  # type: ignore[return-value]
 
-    def _fit(self, gray: np.ndarray, box: Box) -> np.ndarray | None:
+    def _fit(self, gray: np.ndarray, box: tuple[float, ...]) -> np.ndarray | None:
         lm = self.landmarker.fit(gray, box)
         return lm if shape_residual(lm, self._reference) <= MAX_SHAPE_RESIDUAL else None
 
     def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
         """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
         sits, and the mean of several is steadier and follows expressions further."""
-        fits = [self._fit(gray, box_from_landmarks(previous, size, dy)) for size, dy in BOX_ENSEMBLE]
+        boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
+        fits = [self._fit(gray, box) for box in boxes]
         good = [f for f in fits if f is not None]
         return np.mean(good, axis=0).astype(np.float32) if good else None
 
     def track(self, gray: np.ndarray) -> Observation | None:
         self._since_detect += 1
-        if self._previous is not None and self._since_detect < self.redetect_every:
-            box = box_from_landmarks(self._previous)
+        detected: Box | None = None
+        if self._previous is not None and self._since_detect >= self.redetect_every:
+            # The background check: is the face still there, and still the one we follow? A
+            # frontal detector misses turned or tilted faces that the fit still follows, so
+            # only MAX_MISSED_CHECKS misses in a row end the track.
+            detected = self._detect(gray)
+            self._missed = 0 if detected is not None else self._missed + 1
+            if detected is not None and not _same_face(
+                detected, box_from_landmarks(self._previous)
+            ) or self._missed >= MAX_MISSED_CHECKS:
+                self._previous = None
+        if self._previous is not None:
             lm = self._fit_ensemble(gray, self._previous)
             if lm is not None:
                 self._previous = lm
-                return Observation(box, lm, detected=False)
-        detected = self._detect(gray)
-        lm = self._fit(gray, detected) if detected else None
-        self._previous = lm
-        return Observation(detected, lm, detected=True) if lm is not None and detected else None
+                return Observation(box_from_landmarks(lm), lm, detected=detected is not None)
+        if detected is None:
+            detected = self._detect(gray)
+        first = self._fit(gray, detected) if detected else None
+        # settle into the tracking-mode fit at once, so re-acquiring does not jump
+        lm = self._fit_ensemble(gray, first) if first is not None else None
+        self._previous = lm if lm is not None else first
+        if self._previous is None or detected is None:
+            return None
+        return Observation(detected, self._previous, detected=True)
+
+
+def _same_face(detected: Box, tracked: Box) -> bool:
+    dx = (detected[0] + detected[2] / 2) - (tracked[0] + tracked[2] / 2)
+    dy = (detected[1] + detected[3] / 2) - (tracked[1] + tracked[3] / 2)
+    return bool(np.hypot(dx, dy) < 0.5 * tracked[2] and 0.5 < detected[2] / tracked[2] < 2.0)

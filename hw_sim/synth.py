@@ -36,7 +36,7 @@ CROP = (7, 0, 427, 320)  # x, y, w, h of the astronaut photo: 4:3 around the fac
 # as a real lower lip drags the corners.
 JAW_LINE = {2: 0.05, 3: 0.2, 4: 0.4, 5: 0.65, 6: 0.85, 7: 0.95, 8: 1.0, 9: 0.95, 10: 0.85,
             11: 0.65, 12: 0.4, 13: 0.2, 14: 0.05}  # fmt: skip
-LOWER_LIP = {55: 0.85, 56: 1.0, 57: 1.0, 58: 1.0, 59: 0.85, 65: 1.0, 66: 1.0, 67: 1.0}
+LOWER_LIP = dict.fromkeys((55, 56, 57, 58, 59, 65, 66, 67), 1.0)
 CORNERS = {48: 0.5, 54: 0.5, 60: 0.5, 64: 0.5}
 JAW_DROP = {**JAW_LINE, **LOWER_LIP, **CORNERS}
 # A corner and its neighbours, upper and lower lip alike (so the lips keep their thickness).
@@ -106,7 +106,6 @@ def _pucker(lm: np.ndarray, a: float, hw: float) -> np.ndarray:
 
 
 JAW_SIDE = {**JAW_LINE, **LOWER_LIP, **CORNERS}
-LOWER_LIP_FULL = {55: 1.0, 56: 1.0, 57: 1.0, 58: 1.0, 59: 1.0, 65: 1.0, 66: 1.0, 67: 1.0}
 
 # ARKit name -> displacement of the 68 points (subject's Left = image right).
 EXPRESSIONS: dict[str, Move] = {
@@ -121,7 +120,7 @@ EXPRESSIONS: dict[str, Move] = {
     # beyond the seed
     "jawLeft": _shift(JAW_SIDE, 0.06, 0.0),
     "jawRight": _shift(JAW_SIDE, -0.06, 0.0),
-    "mouthClose": _shift({**LOWER_LIP_FULL, **CORNERS}, 0.0, -0.05),
+    "mouthClose": _shift({**LOWER_LIP, **CORNERS}, 0.0, -0.05),
     "mouthFunnel": _both(_shift({62: 1.0}, 0.0, -0.035), _shift({66: 1.0}, 0.0, 0.035)),
     "mouthPucker": _pucker,
     "mouthLeft": _shift(dict.fromkeys(MOUTH, 1.0), 0.08, 0.0),
@@ -480,7 +479,7 @@ def load_truth(path: str | Path) -> dict[str, Any]:
     return doc
 
 
-GENERATOR_VERSION = 3  # bump when the generator's output changes, to refresh caches
+GENERATOR_VERSION = 4  # bump when the generator's output changes, to refresh caches
 
 
 def cached_video(

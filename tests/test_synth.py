@@ -38,7 +38,7 @@ def test_roll_pose_rotates_the_truth(tmp_path):
     v = pts[15] - pts[16]
     v0 = face.landmarks[15] - face.landmarks[16]
     turned = np.degrees(np.arctan2(v[1], v[0]) - np.arctan2(v0[1], v0[0]))
-    assert abs(turned - 20) < 1e-6
+    assert abs(turned - 20) < 0.5  # the pinhole camera: 15 and 16 lie at slightly different depths
 
 
 def test_written_video_reads_back_with_its_truth(calib_test_video, calib_test_truth):

@@ -1,0 +1,34 @@
+import numpy as np
+
+from device.detect import make_detector
+from device.face3d import MEAN_FACE
+from device.landmarks import DlibLandmarker, Supersampled
+from device.tracker import LandmarkTracker, box_from_landmarks, shape_residual
+from hw_sim import synth
+
+
+def test_shape_check_accepts_faces_and_rejects_junk():
+    face = synth.base_face().landmarks
+    assert shape_residual(face, MEAN_FACE[:, :2]) < 0.05
+    opened = synth.expression_landmarks(face, {"jawOpen": 1.0, "mouthSmileLeft": 1.0})
+    assert shape_residual(opened, MEAN_FACE[:, :2]) < 0.12
+    junk = np.random.default_rng(0).uniform(0, 200, (68, 2))
+    assert shape_residual(junk, MEAN_FACE[:, :2]) > 0.12
+
+
+def test_tracker_follows_then_loses_then_finds_the_face():
+    face = synth.base_face()
+    gray = face.image.mean(axis=2).astype(np.uint8)
+    blank = np.full_like(gray, 128)
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 5)
+    seen = [tracker.track(gray) for _ in range(12)]
+    assert all(o is not None for o in seen)
+    assert [o.detected for o in seen].count(True) <= 3  # first frame + background checks
+    err = np.linalg.norm(seen[-1].landmarks - face.landmarks, axis=1).mean()
+    assert err < 2.0  # pixels, supersampled fit on the photo itself
+    box = box_from_landmarks(seen[-1].landmarks)
+    assert box[0] < face.landmarks[30, 0] < box[0] + box[2]
+    gone = [tracker.track(blank) for _ in range(30)]
+    assert gone[-1] is None  # the background checks stop following an empty picture
+    back = tracker.track(gray)
+    assert back is not None and back.detected
