@@ -27,8 +27,9 @@ def eye_contrast(gray: np.ndarray, landmarks: np.ndarray, outer: int, inner: int
     n = np.array([-u[1], u[0]])
     mid = (p + q) / 2
     half_w, half_h = u * width * PATCH_WIDTH / 2, n * width * PATCH_HEIGHT / 2
-    src = np.float32([mid - half_w - half_h, mid + half_w - half_h, mid - half_w + half_h])
-    dst = np.float32([[0, 0], [PATCH[0], 0], [0, PATCH[1]]])
+    src = np.array([mid - half_w - half_h, mid + half_w - half_h, mid - half_w + half_h],
+                   dtype=np.float32)  # fmt: skip
+    dst = np.array([[0, 0], [PATCH[0], 0], [0, PATCH[1]]], dtype=np.float32)
     patch = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), PATCH, flags=cv2.INTER_LINEAR)
     mean = float(patch.mean())
     return float(patch.std()) / mean if mean > 0 else 0.0

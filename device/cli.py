@@ -12,6 +12,7 @@ from .errors import FaceARError
 COMMANDS = (
     "device.cmd_run",
     "device.cmd_track",
+    "device.cmd_demo",
     "device.cmd_synth",
     "device.cmd_accuracy",
     "device.cmd_cameras",

@@ -36,8 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE.mkv",
         help="a `facear synth` calib-test video (default: generate one, cached)",
     )
-    p.add_argument("--scenario", choices=("calib-test", "all-shapes"), default="calib-test",
-                   help="generated video: the seed's 7 shapes, or all 31 scripted shapes")
+    p.add_argument(
+        "--scenario",
+        choices=("calib-test", "all-shapes"),
+        default="calib-test",
+        help="generated video: the seed's 7 shapes, or all 31 scripted shapes",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_tracking_args(p)
     p.set_defaults(func=run)

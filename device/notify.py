@@ -172,7 +172,9 @@ class NotifyListener:
                 if level == socket.SOL_SOCKET and kind == socket.SCM_CREDENTIALS:
                     pid = struct.unpack("3i", payload[: struct.calcsize("3i")])[0]
             fields = dict(
-                line.split("=", 1) for line in data.decode(errors="replace").split("\n") if "=" in line
+                line.split("=", 1)
+                for line in data.decode(errors="replace").split("\n")
+                if "=" in line
             )
             with self._cond:
                 self.messages.append(Message(time.monotonic(), fields, pid, data))
@@ -181,7 +183,9 @@ class NotifyListener:
     def with_key(self, key: str, value: str | None = None) -> list[Message]:
         with self._cond:
             return [
-                m for m in self.messages if key in m.fields and (value is None or m.fields[key] == value)
+                m
+                for m in self.messages
+                if key in m.fields and (value is None or m.fields[key] == value)
             ]
 
     def wait_for(self, key: str, value: str | None = None, timeout: float = 10.0,

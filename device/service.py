@@ -13,28 +13,42 @@
   serial outputs ramp to neutral within their shutdown time (at most 1 s), and the whole stop
   is bounded (about 2 s).
 
-Later issues extend it through `add_frame_hook`, `request_stop` and subclassing (systemd notify,
-calibration triggers, reload).
+For the service around it (systemd notify and watchdog, calibration triggers and persistence,
+SIGHUP reload) the loop also offers: `call_soon(fn)` (run on the processing thread between
+frames: the pipeline is not thread-safe), `calibration_hooks` (a take completed),
+`replace_outputs` / `replace_camera` (a reload), `health(stall_s)` (is every thread making
+progress or in a known wait?) and `camera_state`. `Service` below is `facear run`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import Any
 
+from .calibration import Calibration, load_calibration, stale_temp_files
+from .config import Config, Key, section
+from .control import ControlServer
+from .errors import CalibrationFileError, ConfigError, FaceARError
 from .frame import Camera, CameraLost, Frame
+from .notify import Notifier
 from .outputs.sample import Sample
 from .outputs.worker import Mailbox, Output
 from .pipeline import Pipeline, TrackResult
+from .triggers import build_led, build_triggers
 
 log = logging.getLogger("facear.run")
 
 FrameHook = Callable[[Frame, TrackResult, Sample], None]
+CalibrationHook = Callable[[Calibration], None]
 
 
 @dataclass
@@ -65,8 +79,10 @@ class RunLoop:
         reopen_max_s: float = 5.0,
         stop_timeout_s: float = 1.5,
         clock: Callable[[], float] = time.monotonic,
+        camera_required: bool = True,
     ) -> None:
         self.open_camera = open_camera
+        self.camera_required = camera_required  # False: a failed first open is retried
         self.pipeline = pipeline
         self.outputs = list(outputs)
         self.duration = duration
@@ -87,6 +103,17 @@ class RunLoop:
         self._latency_n = 0
         self._started = False
         self._closed = False
+        self.calibration_hooks: list[CalibrationHook] = []
+        self._calls: deque[Callable[[], None]] = deque()
+        self._switch_camera = threading.Event()
+        # liveness: when each thread last made progress or was in a known wait
+        self.beats = {"capture": clock(), "process": clock()}
+        # starting, opening, waiting (no frame yet), streaming, lost (re-open backoff), ended
+        self.camera_state = "starting"
+        self.camera_error: str | None = None
+        self.next_reopen_at: float | None = None
+        self.last_frame_at: float | None = None
+        self.last_face_at: float | None = None
 
     # -- control --
 
@@ -98,7 +125,15 @@ class RunLoop:
         """Open the camera (errors surface here, in the caller), start outputs and threads."""
         if self._started:
             return
-        self._camera = self._last_camera = self.open_camera()
+        self.camera_state = "opening"
+        try:
+            self._camera = self._last_camera = self.open_camera()
+            self.camera_state = "waiting"
+        except Exception as e:
+            if self.camera_required:
+                raise
+            self._camera_failed(e)  # the capture thread retries with backoff
+            log.warning("camera: %s; retrying with backoff", e)
         for out in self.outputs:
             out.start()
         for name, target in (("capture", self._capture), ("process", self._process)):
@@ -107,7 +142,7 @@ class RunLoop:
             self._threads.append(t)
         self._started = True
         until = f", for {self.duration:g} s" if self.duration else ""
-        name = getattr(self._camera, "name", "?")
+        name = getattr(self._camera, "name", "not open yet")
         log.info("running: camera %s, %d output(s)%s", name, len(self.outputs), until)
 
     def request_stop(self, reason: str) -> None:
@@ -124,6 +159,51 @@ class RunLoop:
     def wait(self, timeout: float | None = None) -> bool:
         """Wait until a stop is requested; True if it was."""
         return self._stop.wait(timeout)
+
+    def call_soon(self, fn: Callable[[], None]) -> None:
+        """Run `fn` on the processing thread before its next frame (within 0.2 s): the one
+        place where the pipeline may be changed (a take started, a new pipeline swapped in)."""
+        self._calls.append(fn)
+
+    def replace_outputs(self, outputs: Sequence[Output], close_timeout: float = 1.0) -> None:
+        """Swap in a new set of outputs: those not in it are closed first (a serial port is
+        released, its servos eased to neutral), then the new ones start."""
+        new, old = list(outputs), self.outputs
+        gone = [o for o in old if all(o is not n for n in new)]
+        closers = [threading.Thread(target=o.close, args=(close_timeout,)) for o in gone]
+        for c in closers:
+            c.start()
+        for c in closers:
+            c.join(close_timeout + 0.5)
+        for o in new:
+            if all(o is not k for k in old):
+                o.start()
+        self.outputs = new  # the processing thread picks up the new list at its next frame
+
+    def replace_camera(self, open_camera: Callable[[], Camera]) -> None:
+        """Use another camera opener: the current camera is closed and the new one opened."""
+        self.open_camera = open_camera
+        self._switch_camera.set()
+        with self._camera_lock:
+            if self._camera is not None:
+                self._camera.close()
+
+    def health(self, stall_s: float) -> str | None:
+        """None while every thread makes progress or waits on something known (a frame from
+        the camera, a re-open backoff); otherwise what is stuck."""
+        if not self._started or self.stopping:
+            return None
+        now = self.clock()
+        for name, t in self.beats.items():
+            if now - t > stall_s:
+                return f"{name} thread stalled for {now - t:.1f} s"
+        for t in self._threads:
+            if not t.is_alive():
+                return f"{t.name} thread ended"
+        return None
+
+    def _beat(self, name: str) -> None:
+        self.beats[name] = self.clock()
 
     def stop(self, reason: str = "stopped") -> None:
         """Stop everything within a bounded time; servos end at neutral."""
@@ -175,12 +255,18 @@ class RunLoop:
     def _capture(self) -> None:
         backoff = self.reopen_range[0]
         while not self.stopping:
+            self._beat("capture")
             camera = self._camera
+            if camera is None:  # not opened at start, or switched by replace_camera
+                backoff = self._reopen(backoff, wait_first=not self._take_switch())
+                continue
             try:
-                assert camera is not None
                 for frame in camera.frames():
                     if self.stopping:
                         return
+                    self._beat("capture")
+                    self.camera_state = "streaming"
+                    self.last_frame_at = self.clock()
                     self.stats.captured += 1
                     if self.stats.first_frame_timestamp is None:
                         self.stats.first_frame_timestamp = frame.timestamp
@@ -188,15 +274,23 @@ class RunLoop:
                     self._frames.put(frame)
                     self.stats.dropped += self._frames.replaced - before
                     backoff = self.reopen_range[0]
+                if self._switching():
+                    continue
                 if not self.stopping:
+                    self.camera_state = "ended"
                     self.request_stop("camera ended")
                 return
             except CameraLost as e:
                 if self.stopping:
                     return
+                if self._switching():
+                    continue
                 self.stats.camera_lost += 1
+                self._camera_failed(e)
                 log.warning("camera lost (%s); re-opening with backoff", e)
             except Exception as e:  # an unexpected camera error ends the run visibly
+                if self._switching():
+                    continue
                 if not self.stopping:
                     log.exception("camera failed")
                     self.error = e
@@ -204,18 +298,45 @@ class RunLoop:
                 return
             backoff = self._reopen(backoff)
 
-    def _reopen(self, backoff: float) -> float:
+    def _camera_failed(self, e: BaseException) -> None:
+        self.camera_state = "lost"
+        self.camera_error = str(e)
+
+    def _take_switch(self) -> bool:
+        if self._switch_camera.is_set():
+            self._switch_camera.clear()
+            return True
+        return False
+
+    def _switching(self) -> bool:
+        """The camera ended because replace_camera closed it: drop it, open the new one."""
+        if not self._take_switch():
+            return False
+        with self._camera_lock:
+            if self._camera is not None:
+                self._camera.close()
+            self._camera = None
+        self._switch_camera.set()  # seen again at the top: open at once, no backoff
+        return True
+
+    def _reopen(self, backoff: float, wait_first: bool = True) -> float:
         with self._camera_lock:
             if self._camera is not None:
                 self._camera.close()
                 self._camera = None
+        wait = backoff if wait_first else 0.0
+        count = wait_first and self._last_camera is not None  # a re-open after a loss
         while not self.stopping:
-            if self._stop.wait(backoff):
+            if self._wait_known(wait):
                 return backoff
+            self._beat("capture")
+            self.camera_state = "opening"
             try:
                 camera = self.open_camera()
             except Exception as e:
                 backoff = min(backoff * 2, self.reopen_range[1])
+                wait = backoff
+                self._camera_failed(e)
                 log.warning("camera re-open failed (%s); next try in %.1f s", e, backoff)
                 continue
             with self._camera_lock:
@@ -223,28 +344,54 @@ class RunLoop:
                     camera.close()
                     return backoff
                 self._camera = self._last_camera = camera
-            self.stats.camera_reopens += 1
-            log.info("camera re-opened")
+            self.next_reopen_at = None
+            self.camera_state = "waiting"
+            self.camera_error = None
+            if count:
+                self.stats.camera_reopens += 1
+            log.info("camera %s", "re-opened" if count else "opened")
             return backoff
         return backoff
 
+    def _wait_known(self, seconds: float) -> bool:
+        """A backoff wait that counts as progress (beats) and ends early for a stop or a
+        camera switch. True if the loop is stopping."""
+        self.next_reopen_at = self.clock() + seconds
+        end = self.next_reopen_at
+        while (left := end - self.clock()) > 0:
+            if self._stop.wait(min(left, 0.5)):
+                return True
+            self._beat("capture")
+            if self._switch_camera.is_set():
+                self._switch_camera.clear()
+                break
+        return self.stopping
+
     def _process(self) -> None:
         while not self.stopping:
+            self._beat("process")
+            self._run_calls()
             frame = self._frames.take(0.2)
             if frame is None:
                 continue
+            pipeline = self.pipeline
+            take = pipeline.take
             try:
-                result = self.pipeline.process(frame)
+                result = pipeline.process(frame)
             except Exception as e:
                 self.stats.pipeline_errors += 1
                 log.exception("pipeline failed on frame %d", frame.seq)
                 self.error = e
                 self.request_stop("pipeline error")
                 return
-            sample = Sample.from_result(result, calibrating=self.pipeline.take is not None)
+            sample = Sample.from_result(result, calibrating=pipeline.take is not None)
             self.stats.processed += 1
             self.stats.faces += result.face
+            if result.face:
+                self.last_face_at = self.clock()
             self._note_latency(frame)
+            if take is not None and pipeline.take is None and pipeline.calibration is not None:
+                self._calibrated(pipeline.calibration)
             for hook in self.hooks:
                 try:
                     hook(frame, result, sample)
@@ -253,6 +400,23 @@ class RunLoop:
                     log.exception("frame hook %r failed", hook)
             for out in self.outputs:
                 out.send(sample)
+
+    def _run_calls(self) -> None:
+        while self._calls:
+            fn = self._calls.popleft()
+            try:
+                fn()
+            except Exception:
+                self.stats.hook_errors += 1
+                log.exception("call %r failed", fn)
+
+    def _calibrated(self, calibration: Calibration) -> None:
+        for hook in self.calibration_hooks:
+            try:
+                hook(calibration)
+            except Exception:
+                self.stats.hook_errors += 1
+                log.exception("calibration hook %r failed", hook)
 
     def _note_latency(self, frame: Frame) -> None:
         lat = self.clock() - frame.timestamp
@@ -293,3 +457,735 @@ class RunLoop:
                 f"reconnects {st['reconnects']}"
             )
         return "; ".join(parts)
+
+
+# ================================================================ the service
+
+
+def _check_file_name(value: Any, key: str) -> str:
+    if not isinstance(value, str) or not value or "/" in value or value in (".", ".."):
+        raise ConfigError(key, value, "a file name (no folder: it lives in service.state_dir)")
+    return value
+
+
+section(
+    "service",
+    "`facear run` as the device's service: persistence, control socket, watchdog.\n"
+    "See docs/service.md.",
+    (
+        Key("state_dir", None, "folder of the persisted calibration (default: $STATE_DIRECTORY,\n"
+            "which systemd's StateDirectory= sets; neither = calibrations are not saved)",
+            optional=True),
+        Key("calibration_file", "calibration.json", "the calibration's file name in state_dir",
+            check=_check_file_name),
+        Key("calibrate_at_start", "if_missing", "if_missing: with no calibration (persisted or\n"
+            "--calibration), the first calibration.samples samples are a take; never: run on\n"
+            "the profile's defaults until a trigger; always: a take at every start",
+            choices=("if_missing", "never", "always")),
+        Key("control_socket", None, "unix socket for `facear calibrate` (default:\n"
+            "$RUNTIME_DIRECTORY/control.sock, from systemd's RuntimeDirectory=; neither = none)",
+            optional=True),
+        Key("wait_for_camera", True, "a camera that cannot be opened at start is retried with\n"
+            "backoff (a USB camera may enumerate after the service starts); false = exit 2"),
+        Key("camera_reopen_min_s", 0.5, "first wait before re-opening a lost camera",
+            minimum=0.05, maximum=60.0),
+        Key("camera_reopen_max_s", 5.0, "the wait doubles up to this", minimum=0.1,
+            maximum=600.0),
+        Key("stall_s", 10.0, "a loop thread that makes no progress (and is in no known wait) for\n"
+            "this long is hung: WATCHDOG=1 stops, systemd restarts the service (at least\n"
+            "camera.timeout_s + 1 is used)", minimum=1.0, maximum=600.0),
+        Key("status_interval_s", 2.0, "how often STATUS= and the calibration progress log update",
+            minimum=0.2, maximum=60.0),
+    ),
+)  # fmt: skip
+
+
+def resolve_state_dir(cfg: Config, environ: Mapping[str, str]) -> Path | None:
+    folder = cfg["service"]["state_dir"] or environ.get("STATE_DIRECTORY", "").split(":")[0]
+    return Path(folder) if folder else None
+
+
+def resolve_control_socket(cfg: Config, environ: Mapping[str, str]) -> Path | None:
+    if cfg["service"]["control_socket"]:
+        return Path(cfg["service"]["control_socket"])
+    runtime = environ.get("RUNTIME_DIRECTORY", "").split(":")[0]
+    return Path(runtime) / "control.sock" if runtime else None
+
+
+class CalibrationStore:
+    """The persisted calibration: one JSON file in the state folder, written atomically
+    (temp file, fsync, rename, fsync of the folder). A file that is corrupt, truncated or of
+    another schema is reported and ignored; temp files of a save that was killed are removed."""
+
+    def __init__(self, folder: Path | None, name: str = "calibration.json") -> None:
+        self.path = folder / name if folder is not None else None
+        self.error: str | None = None  # why the last load or save failed
+        self.saved_at: str | None = None
+
+    def load(self, profile: str) -> Calibration | None:
+        if self.path is None:
+            return None
+        for leftover in stale_temp_files(self.path):
+            log.warning("removing %s (left by a save that did not finish)", leftover)
+            with contextlib.suppress(OSError):
+                leftover.unlink()
+        if not self.path.exists():
+            log.info("no saved calibration at %s", self.path)
+            return None
+        try:
+            calibration = load_calibration(self.path, profile)
+        except CalibrationFileError as e:
+            self.error = str(e)
+            log.warning("ignoring the saved calibration: %s", e)
+            return None
+        log.info("calibration loaded from %s (%s)", self.path, calibration.created)
+        return calibration
+
+    def save(self, calibration: Calibration) -> bool:
+        if self.path is None:
+            return False
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            calibration.save(self.path)
+        except OSError as e:
+            self.error = f"{self.path}: {e.strerror or e}"
+            log.error("calibration not saved: %s", self.error)
+            return False
+        self.error = None
+        self.saved_at = calibration.created
+        log.info("calibration saved to %s", self.path)
+        return True
+
+
+def status_line(snap: Mapping[str, Any]) -> str:
+    """The one line systemd shows (STATUS=): fps, face, camera, calibration, problems."""
+    cam = snap["camera"]
+    camera = "ok" if cam["state"] == "streaming" else cam["state"]
+    if cam["state"] == "lost" and cam.get("retry_in_s") is not None:
+        camera = f"lost, retry in {cam['retry_in_s']:.1f} s"
+    cal = snap["calibration"]
+    if cal["state"] == "calibrating":
+        calibration = f"calibrating {cal['collected']}/{cal['needed']}"
+    else:
+        calibration = cal["state"]
+    parts = [f"{snap['fps']:.1f} fps", f"face {'yes' if snap['face'] else 'no'}",
+             f"camera {camera}", calibration]  # fmt: skip
+    if snap.get("health") not in (None, "ok"):
+        parts.append(f"STALLED: {snap['health']}")
+    if snap["config"].get("error"):
+        parts.append("reload rejected")
+    if cal.get("error"):
+        parts.append("calibration not saved" if cal["state"] != "defaults" else "bad saved file")
+    return ", ".join(parts)
+
+
+class _StartAborted(Exception):
+    """SIGTERM/SIGINT while starting (loading models can take long)."""
+
+
+class _Render:
+    """The renderer and its sinks (and the HTTP server for the MJPEG sink), when
+    render.sinks names any; fed from a frame hook, never blocking the loop."""
+
+    def __init__(self, cfg: Config) -> None:
+        from .http_server import from_config  # noqa: PLC0415
+        from .outputs.sinks import build_render_loop, build_sinks  # noqa: PLC0415
+
+        names = cfg["render"]["sinks"]
+        self.server = from_config(cfg) if "mjpeg" in names else None
+        self.loop = build_render_loop(cfg, build_sinks(cfg, self.server))
+        self.stream_path = cfg["render"]["stream_path"]
+
+    def start(self) -> None:
+        try:
+            self.loop.start()
+        except RuntimeError:
+            self.loop.stop(1.0)
+            raise
+        if self.server is not None:
+            try:
+                self.server.start()
+            except OSError:
+                self.loop.stop(1.0)
+                raise
+            log.info("rendered face streamed at %s", self.server.url(self.stream_path))
+
+    def submit(self, sample: Sample) -> None:
+        self.loop.submit(sample.weights, sample.rotation)
+
+    def stop(self) -> None:
+        self.loop.stop(1.0)
+        if self.server is not None:
+            self.server.stop()
+
+    def stats(self) -> dict[str, Any]:
+        st = self.loop.stats()
+        if self.server is not None:
+            st["url"] = self.server.url(self.stream_path)
+        return st
+
+
+def changed_sections(old: Config, new: Config) -> list[str]:
+    return sorted(n for n in set(old) | set(new) if old.get(n) != new.get(n))
+
+
+class Service:
+    """`facear run`: the run loop plus what a device service needs around it.
+
+    - systemd: READY=1 once initialised (config valid, models loaded, outputs started, the
+      camera open or its re-open loop running), WATCHDOG=1 while the loop is healthy
+      (RunLoop.health), STATUS= every status_interval_s, RELOADING=1 / READY=1 around a
+      reload, STOPPING=1 on the way out.
+    - calibration: loaded from the state folder (or --calibration); a take starts on SIGUSR1,
+      a GPIO or evdev button or the control socket; each completed take is saved atomically.
+    - signals: SIGTERM/SIGINT stop (servos to neutral), SIGHUP reloads the config (a bad one
+      is rejected and the running one kept), SIGUSR1 starts a take.
+
+    Everything that changes the pipeline runs on the loop's processing thread (call_soon);
+    everything else (signals, reloads, saves, notifications) on the main thread, which wakes
+    every 0.2 s or when a trigger or signal wakes it.
+    """
+
+    def __init__(
+        self,
+        cfg: Config,
+        make_opener: Callable[[Config], Callable[[], Camera]],
+        *,
+        load_config: Callable[[], Config] | None = None,
+        make_pipeline: Callable[[Config, Calibration | None], Pipeline] | None = None,
+        make_outputs: Callable[[Config], list[Output]] | None = None,
+        calibration: Calibration | None = None,
+        notifier: Notifier | None = None,
+        duration: float | None = None,
+        environ: Mapping[str, str] | None = None,
+        gpiod_module: Any | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        from .factory import build_pipeline  # noqa: PLC0415
+        from .outputs import build_outputs  # noqa: PLC0415
+
+        self.cfg = cfg
+        self.make_opener = make_opener
+        self.load_config = load_config
+        self.make_pipeline = make_pipeline or build_pipeline
+        self.make_outputs = make_outputs or build_outputs
+        self.explicit_calibration = calibration
+        self.notifier = notifier or Notifier(None)
+        self.duration = duration
+        self.environ = dict(os.environ if environ is None else environ)
+        self.gpiod_module = gpiod_module
+        self.clock = clock
+        self.store = CalibrationStore(
+            resolve_state_dir(cfg, self.environ), cfg["service"]["calibration_file"]
+        )
+        self.frame_hooks: list[FrameHook] = []  # added to the loop at start (record, ...)
+        self.loop: RunLoop | None = None
+        self.render: _Render | None = None
+        self.render_error: str | None = None
+        self.control: ControlServer | None = None
+        self.control_path: Path | None = None
+        self.triggers: list[Any] = []
+        self.led: Any = None
+        self.state = "created"
+        self.started_at = clock()
+        self.ready_at: float | None = None
+        self.reloads = 0
+        self.reloads_rejected = 0
+        self.reload_error: str | None = None
+        self.takes = 0  # completed takes
+        self.take_started_at: float | None = None
+        self.take_source: str | None = None
+        self.last_take_s: float | None = None
+        self.calibration_source: str | None = None
+        self._pending_take = False
+        self._has_defaults = False
+        self._wake = threading.Event()
+        self._requests: deque[str] = deque()
+        self._completed: deque[Calibration] = deque()
+        self._reload_requested = False
+        self._stop_reason: str | None = None
+        self._starting = False
+        self._fps = 0.0
+        self._fps_mark: tuple[float, int] | None = None
+        self._last_status = 0.0
+        self._last_status_text = ""
+        self._last_ping = 0.0
+        self._stall_logged: str | None = None
+        self._pinger_stop = threading.Event()
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def run(self, handle_signals: bool = True) -> str:
+        """Start, serve until --duration, a signal, the end of a video or a fatal error,
+        stop. Returns the reason it stopped."""
+        previous: dict[int, Any] = {}
+        if handle_signals and threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT, signal.SIGHUP, signal.SIGUSR1):
+                previous[sig] = signal.signal(sig, self._on_signal)
+        try:
+            try:
+                self.start()
+            except _StartAborted:
+                return self._stop_reason or "stopped"
+            self._serve()
+        finally:
+            self.stop()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+        return self.reason
+
+    @property
+    def reason(self) -> str:
+        if self.loop is not None and self.loop.reason:
+            return self.loop.reason
+        return self._stop_reason or "stopped"
+
+    def start(self) -> None:
+        self.state = "starting"
+        self._starting = True
+        pinger = self._start_pinger()
+        try:
+            self._start_parts()
+        finally:
+            self._pinger_stop.set()
+            if pinger is not None:
+                pinger.join(1.0)
+            self._starting = False
+        self.state = "running"
+        self.ready_at = self.clock()
+        self._tick(force_status=True)
+        self.notifier.ready(self._last_status_text)
+        log.info("ready in %.1f s: %s", self.ready_at - self.started_at, self._last_status_text)
+
+    def _start_parts(self) -> None:
+        cfg = self.cfg
+        self.notifier.status("starting: loading the tracker")
+        calibration = self.explicit_calibration
+        if calibration is not None:
+            self.calibration_source = "--calibration"
+        else:
+            calibration = self.store.load(cfg["tracking"]["profile"])
+            if calibration is not None:
+                self.calibration_source = str(self.store.path)
+        pipeline = self._new_pipeline(cfg, calibration)
+        policy = cfg["service"]["calibrate_at_start"]
+        if policy == "always" or (policy == "if_missing" and calibration is None):
+            pipeline.start_calibration(cfg["calibration"]["samples"])
+            self.take_started_at, self.take_source = self.clock(), "start"
+        outputs = self.make_outputs(cfg)
+        if not outputs:
+            log.warning("no output configured (set --serial and/or --osc): tracking only")
+        self.loop = loop = RunLoop(
+            self.make_opener(cfg),
+            pipeline,
+            outputs,
+            reopen_min_s=cfg["service"]["camera_reopen_min_s"],
+            reopen_max_s=cfg["service"]["camera_reopen_max_s"],
+            clock=self.clock,
+            camera_required=not cfg["service"]["wait_for_camera"],
+        )
+        loop.calibration_hooks.append(self._on_calibrated)
+        loop.add_frame_hook(self._render_hook)
+        for hook in self.frame_hooks:
+            loop.add_frame_hook(hook)
+        self.notifier.status("starting: opening the camera and the outputs")
+        self._start_render(cfg)
+        loop.start()
+        self._start_control(cfg)
+        self._start_triggers(cfg)
+
+    def _new_pipeline(self, cfg: Config, calibration: Calibration | None) -> Pipeline:
+        pipeline = self.make_pipeline(cfg, calibration)
+        self._has_defaults = pipeline.profile.default_calibration() is not None
+        return pipeline
+
+    def _start_pinger(self) -> threading.Thread | None:
+        """WATCHDOG=1 while starting: loading the models is a known wait (TimeoutStartSec
+        bounds it), which may be longer than WatchdogSec on a small board."""
+        interval = self.notifier.watchdog_interval
+        if interval is None:
+            return None
+        self._pinger_stop.clear()
+
+        def ping() -> None:
+            while not self._pinger_stop.wait(interval):
+                self.notifier.watchdog()
+
+        self.notifier.watchdog()
+        t = threading.Thread(target=ping, name="start-watchdog", daemon=True)
+        t.start()
+        return t
+
+    def stop(self, reason: str | None = None) -> None:
+        """Servos to neutral and everything closed, within about 2 s."""
+        if self.state == "stopped":
+            return
+        self.state = "stopping"
+        why = reason or self.reason
+        self.notifier.stopping(f"stopping ({why})")
+        if self.loop is not None:
+            self.loop.stop(reason or self._stop_reason or "stopped")
+        for part in (*self.triggers, self.control, self.led):
+            if part is not None:
+                with contextlib.suppress(Exception):
+                    part.close()
+        if self.render is not None:
+            self.render.stop()
+        self.notifier.close()
+        self.state = "stopped"
+
+    def request_stop(self, reason: str) -> None:
+        self._stop_reason = self._stop_reason or reason
+        if self.loop is not None:
+            self.loop.request_stop(reason)
+        self._wake.set()
+
+    # ------------------------------------------------------------------ the main thread
+
+    def _serve(self) -> None:
+        assert self.loop is not None
+        deadline = self.clock() + self.duration if self.duration else None
+        while not self.loop.stopping:
+            self._wake.wait(0.2)
+            self._wake.clear()
+            if deadline is not None and self.clock() >= deadline:
+                self.loop.request_stop("duration")
+                break
+            if self._reload_requested:
+                self._reload_requested = False
+                self.reload()
+            while self._requests:
+                self._begin_take(self._requests.popleft())
+            while self._completed:
+                self._persist(self._completed.popleft())
+            self._tick()
+
+    def _on_signal(self, signum: int, _frame: Any) -> None:
+        name = signal.Signals(signum).name
+        if signum in (signal.SIGTERM, signal.SIGINT):
+            self.request_stop(name)
+            if self._starting:
+                raise _StartAborted(name)
+        elif signum == signal.SIGHUP:
+            self._reload_requested = True
+            self._wake.set()
+        elif signum == signal.SIGUSR1:
+            if self.cfg["triggers"]["signal"]:
+                self.request_calibration("SIGUSR1")
+            else:
+                log.info("SIGUSR1 ignored (triggers.signal = false)")
+
+    def _tick(self, force_status: bool = False) -> None:
+        assert self.loop is not None
+        now = self.clock()
+        health = self.loop.health(self._stall_s())
+        interval = self.notifier.watchdog_interval
+        if health is None:
+            if self._stall_logged:
+                log.info("loop healthy again")
+            self._stall_logged = None
+            if interval is not None and now - self._last_ping >= interval:
+                self.notifier.watchdog()
+                self._last_ping = now
+        elif health != self._stall_logged:
+            log.error("loop stalled (%s): not sending WATCHDOG=1", health)
+            self._stall_logged = health
+        if force_status or now - self._last_status >= self.cfg["service"]["status_interval_s"]:
+            self._update_fps(now)
+            self._last_status = now
+            snap = self.snapshot()
+            text = status_line(snap)
+            if text != self._last_status_text or force_status:
+                self.notifier.status(text)
+                self._last_status_text = text
+            cal = snap["calibration"]
+            if cal["state"] == "calibrating" and not force_status:
+                log.info("calibration: %d/%d samples", cal["collected"], cal["needed"])
+        if self.led is not None:
+            self.led.set(self._led_pattern())
+
+    def _stall_s(self) -> float:
+        return max(self.cfg["service"]["stall_s"], self.cfg["camera"]["timeout_s"] + 1.0)
+
+    def _update_fps(self, now: float) -> None:
+        assert self.loop is not None
+        processed = self.loop.stats.processed
+        if self._fps_mark is not None and now > self._fps_mark[0]:
+            self._fps = (processed - self._fps_mark[1]) / (now - self._fps_mark[0])
+        self._fps_mark = (now, processed)
+
+    def _led_pattern(self) -> str:
+        assert self.loop is not None
+        if self.calibrating:
+            return "blink"
+        return "on" if self.loop.camera_state == "streaming" else "slow"
+
+    # ------------------------------------------------------------------ calibration
+
+    @property
+    def calibrating(self) -> bool:
+        return self._pending_take or (self.loop is not None and self.loop.pipeline.take is not None)
+
+    def request_calibration(self, source: str) -> bool:
+        """Ask for a take (any thread, a signal handler too). False if one is running."""
+        if self.calibrating:
+            progress = self.loop.pipeline.calibration_progress if self.loop else None
+            at = f"{progress[0]}/{progress[1]}" if progress else "starting"
+            log.info("%s: a calibration take is already running (%s)", source, at)
+            return False
+        self._pending_take = True
+        self._requests.append(source)
+        self._wake.set()
+        return True
+
+    def _begin_take(self, source: str) -> None:
+        assert self.loop is not None
+        samples = self.cfg["calibration"]["samples"]
+
+        def begin() -> None:
+            pipeline = self.loop.pipeline  # type: ignore[union-attr]
+            if pipeline.take is None:
+                pipeline.start_calibration(samples)
+                self.take_started_at, self.take_source = self.clock(), source
+            self._pending_take = False
+
+        log.info("calibration requested (%s): look at the camera and pull faces; %d samples",
+                 source, samples)  # fmt: skip
+        self.loop.call_soon(begin)
+
+    def _on_calibrated(self, calibration: Calibration) -> None:  # the processing thread
+        self._completed.append(calibration)
+        self._wake.set()
+
+    def _persist(self, calibration: Calibration) -> None:
+        self.takes += 1
+        took = self.clock() - self.take_started_at if self.take_started_at else None
+        self.last_take_s = took
+        log.info("calibration complete (%s): %d samples%s", self.take_source, calibration.samples,
+                 f" in {took:.1f} s" if took is not None else "")  # fmt: skip
+        if self.store.save(calibration):
+            self.calibration_source = str(self.store.path)
+        elif self.store.path is None:
+            log.info("calibration not persisted: no service.state_dir or $STATE_DIRECTORY")
+
+    # ------------------------------------------------------------------ parts
+
+    def _render_hook(self, _frame: Frame, _result: TrackResult, sample: Sample) -> None:
+        if self.render is not None:
+            self.render.submit(sample)
+
+    def _start_render(self, cfg: Config) -> None:
+        if not cfg["render"]["sinks"]:
+            return
+        try:
+            render = _Render(cfg)
+            render.start()
+        except (FaceARError, RuntimeError, OSError) as e:
+            self.render_error = str(e)
+            log.error("rendering off: %s", e)
+            return
+        self.render, self.render_error = render, None
+
+    def _start_control(self, cfg: Config) -> None:
+        path = resolve_control_socket(cfg, self.environ)
+        self.control_path = path
+        if path is not None:
+            self.control = ControlServer(path, self.handle_control).start()
+
+    def _start_triggers(self, cfg: Config) -> None:
+        self.triggers = build_triggers(cfg, self.request_calibration, self.gpiod_module)
+        for t in self.triggers:
+            t.start()
+        led = build_led(cfg, self.gpiod_module)
+        if led is not None:
+            try:
+                self.led = led.start()
+            except (OSError, ValueError, ImportError) as e:
+                log.warning("status LED off: %s", e)
+
+    def handle_control(self, doc: dict[str, Any]) -> dict[str, Any]:
+        """A control-socket request (the control thread)."""
+        cmd = doc.get("cmd")
+        if cmd == "status":
+            return {"ok": True, "status": self.snapshot()}
+        if cmd == "calibrate":
+            accepted = self.request_calibration("control")
+            return {"ok": True, "accepted": accepted,
+                    "calibration": self.snapshot()["calibration"]}  # fmt: skip
+        return {"ok": False, "error": f"unknown command {cmd!r}; expected calibrate or status"}
+
+    # ------------------------------------------------------------------ reload
+
+    def request_reload(self) -> None:
+        self._reload_requested = True
+        self._wake.set()
+
+    def reload(self) -> bool:
+        """Re-read the config; apply what changed. A config that does not validate (or whose
+        parts cannot be built) is rejected whole and the running one kept."""
+        assert self.loop is not None
+        self.notifier.reloading()
+        try:
+            if self.load_config is None:
+                raise ConfigError("--config", None, "a config file to reload")
+            new = self.load_config()
+            changes = changed_sections(self.cfg, new)
+            plan = self._prepare(new, changes)
+        except (FaceARError, ValueError, OSError) as e:
+            self.reloads_rejected += 1
+            self.reload_error = str(e)
+            log.error("reload rejected, keeping the running config: %s", e)
+            self._tick(force_status=True)
+            self.notifier.ready(self._last_status_text)
+            return False
+        self._apply(new, plan)
+        self.reloads += 1
+        self.reload_error = None
+        log.info("config reloaded from %s: %s", new.source,
+                 "changed " + ", ".join(changes) if changes else "nothing changed")  # fmt: skip
+        self._tick(force_status=True)
+        self.notifier.ready(self._last_status_text)
+        return True
+
+    def _prepare(self, new: Config, changes: list[str]) -> dict[str, Any]:
+        """Build the parts the change needs, without touching the running ones."""
+        assert self.loop is not None
+        plan: dict[str, Any] = {"changes": changes}
+        if {"tracking", "calibration"} & set(changes):
+            current = self.loop.pipeline.calibration
+            profile = new["tracking"]["profile"]
+            if current is not None and current.profile != profile:
+                log.warning("the calibration was made with profile %r, tracking with %r now",
+                            current.profile, profile)  # fmt: skip
+            plan["pipeline"] = self.make_pipeline(new, current)
+        if {"serial", "osc", "tracking"} & set(changes):
+            plan["outputs"] = self._merge_outputs(new, changes)
+        if {"camera", "service"} & set(changes):
+            plan["opener"] = self.make_opener(new)
+        return plan
+
+    def _merge_outputs(self, new: Config, changes: list[str]) -> list[Output]:
+        """Fresh outputs for the sections that changed, the running ones for the others."""
+        assert self.loop is not None
+        mirror = self.cfg["tracking"]["mirror"] != new["tracking"]["mirror"]
+        osc_changed = "osc" in changes or mirror
+        changed = {"serial": "serial" in changes, "osc": osc_changed}
+        merged: list[Output] = []
+        running = {_output_kind(o): o for o in self.loop.outputs}
+        for fresh in self.make_outputs(new):
+            kind = _output_kind(fresh)
+            keep = running.get(kind)
+            merged.append(keep if keep is not None and not changed.get(kind, True) else fresh)
+        return merged
+
+    def _apply(self, new: Config, plan: dict[str, Any]) -> None:
+        assert self.loop is not None
+        loop = self.loop
+        changes = plan["changes"]
+        if "pipeline" in plan:
+            pipeline = plan["pipeline"]
+            self._has_defaults = pipeline.profile.default_calibration() is not None
+
+            def swap() -> None:
+                if loop.pipeline.take is not None:
+                    log.warning("the running calibration take ends with the reload")
+                loop.pipeline = pipeline
+
+            loop.call_soon(swap)
+        if "outputs" in plan:
+            loop.replace_outputs(plan["outputs"])
+        if "opener" in plan:
+            loop.reopen_range = (new["service"]["camera_reopen_min_s"],
+                                 new["service"]["camera_reopen_max_s"])  # fmt: skip
+            if "camera" in changes:
+                loop.replace_camera(plan["opener"])
+        self.cfg = new
+        if {"render", "http"} & set(changes):
+            if self.render is not None:
+                self.render.stop()
+                self.render = None
+            self._start_render(new)
+        if "service" in changes and resolve_control_socket(new, self.environ) != self.control_path:
+            if self.control is not None:
+                self.control.close()
+                self.control = None
+            self._start_control(new)
+        if "triggers" in changes:
+            for part in (*self.triggers, self.led):
+                if part is not None:
+                    part.close()
+            self.triggers, self.led = [], None
+            self._start_triggers(new)
+
+    # ------------------------------------------------------------------ reporting
+
+    def snapshot(self) -> dict[str, Any]:
+        """What the service is doing, for STATUS=, `facear calibrate --status` and logs."""
+        loop = self.loop
+        now = self.clock()
+        camera: dict[str, Any] = {"state": "starting"}
+        calibration: dict[str, Any] = {"state": "uncalibrated"}
+        run: dict[str, Any] = {}
+        outputs: dict[str, Any] = {}
+        health = None
+        face = False
+        if loop is not None:
+            s = loop.stats
+            retry = loop.next_reopen_at - now if loop.next_reopen_at is not None else None
+            camera = {
+                "state": loop.camera_state, "name": getattr(loop._last_camera, "name", None),
+                "lost": s.camera_lost, "reopens": s.camera_reopens, "error": loop.camera_error,
+                "retry_in_s": round(max(retry, 0.0), 2) if retry is not None and
+                loop.camera_state == "lost" else None,
+            }  # fmt: skip
+            calibration = self._calibration_state(loop)
+            run = asdict(s)
+            outputs = {o.name: o.stats() for o in loop.outputs}
+            health = loop.health(self._stall_s())
+            face = loop.last_face_at is not None and now - loop.last_face_at < 1.0
+        return {
+            "state": self.state,
+            "pid": os.getpid(),
+            "uptime_s": round(now - self.started_at, 2),
+            "ready_after_s": round(self.ready_at - self.started_at, 2) if self.ready_at else None,
+            "fps": round(self._fps, 2),
+            "face": face,
+            "camera": camera,
+            "calibration": calibration,
+            "health": health or "ok",
+            "run": run,
+            "outputs": outputs,
+            "triggers": [t.describe() for t in self.triggers],
+            "render": self.render.stats() if self.render else {"error": self.render_error},
+            "config": {"source": self.cfg.source, "reloads": self.reloads,
+                       "rejected": self.reloads_rejected, "error": self.reload_error},
+            "control_socket": str(self.control_path) if self.control_path else None,
+        }  # fmt: skip
+
+    def _calibration_state(self, loop: RunLoop) -> dict[str, Any]:
+        pipeline = loop.pipeline
+        progress = pipeline.calibration_progress
+        if progress is not None or self._pending_take:
+            collected, needed = progress or (0, self.cfg["calibration"]["samples"])
+            state = "calibrating"
+        else:
+            collected = needed = 0
+            state = ("calibrated" if pipeline.calibration is not None
+                     else "defaults" if self._has_defaults else "uncalibrated")  # fmt: skip
+        return {
+            "state": state, "collected": collected, "needed": needed, "takes": self.takes,
+            "source": self.calibration_source, "file": str(self.store.path or "") or None,
+            "saved": self.store.saved_at, "error": self.store.error,
+            "last_take_s": round(self.last_take_s, 2) if self.last_take_s else None,
+            "take_source": self.take_source,
+        }  # fmt: skip
+
+
+def _output_kind(output: Output) -> str:
+    from .outputs import OscOutput, SerialOutput  # noqa: PLC0415
+
+    if isinstance(output, SerialOutput):
+        return "serial"
+    if isinstance(output, OscOutput):
+        return "osc"
+    return output.name

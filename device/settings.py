@@ -2,12 +2,14 @@
 theirs in their own modules and are imported from here so the config knows every key."""
 
 from . import http_server as _http_settings  # noqa: F401  ([http])
+from . import service as _service_settings  # noqa: F401  ([service])
 from .config import Key, section
 from .detect import DETECTORS
 from .landmarks import LANDMARKERS
 from .outputs import settings as _outputs_settings  # noqa: F401  ([serial], [osc])
 from .outputs.sinks import settings as _render_settings  # noqa: F401  ([render])
 from .profiles import PROFILES
+from .triggers import settings as _trigger_settings  # noqa: F401  ([triggers])
 from .v4l2 import settings as _v4l2_settings  # noqa: F401  ([camera])
 
 section(

@@ -148,9 +148,11 @@ class LandmarkTracker:
             # only MAX_MISSED_CHECKS misses in a row end the track.
             detected = self._detect(gray)
             self._missed = 0 if detected is not None else self._missed + 1
-            if detected is not None and not _same_face(
-                detected, box_from_landmarks(self._previous)
-            ) or self._missed >= MAX_MISSED_CHECKS:
+            if (
+                detected is not None
+                and not _same_face(detected, box_from_landmarks(self._previous))
+                or self._missed >= MAX_MISSED_CHECKS
+            ):
                 self._previous = None
         if self._previous is not None:
             lm = self._fit_ensemble(gray, self._previous)

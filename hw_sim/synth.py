@@ -355,14 +355,11 @@ def posed(
     from device.face3d import rotation_matrix
 
     focal = float(SIZE[0])
-    xyz = np.column_stack([points - centre, depths * hw])
+    z = depths[:, None] * hw
+    xyz = np.hstack([(points - centre) * (focal + z) / focal, z])  # back-projected photo
     pivot = np.array([0.0, 0.0, 0.5 * hw])
     turned = (xyz - pivot) @ rotation_matrix(pose.pitch, pose.yaw, pose.roll).T + pivot
-
-    def project(p: np.ndarray) -> np.ndarray:
-        return focal * p[:, :2] / (focal + p[:, 2:3])
-
-    moved = xyz[:, :2] + project(turned) - project(xyz)
+    moved = focal * turned[:, :2] / (focal + turned[:, 2:3])
     return centre + pose.scale * moved + (pose.tx, pose.ty)
 
 
@@ -479,7 +476,7 @@ def load_truth(path: str | Path) -> dict[str, Any]:
     return doc
 
 
-GENERATOR_VERSION = 4  # bump when the generator's output changes, to refresh caches
+GENERATOR_VERSION = 5  # bump when the generator's output changes, to refresh caches
 
 
 def cached_video(

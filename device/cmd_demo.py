@@ -1,0 +1,67 @@
+"""`facear demo`: the pipeline live on the built-in synthetic camera, bars in the terminal."""
+
+import argparse
+import logging
+import time
+
+from hw_sim import synth
+from hw_sim.file_camera import FileCamera
+
+from . import config
+from .cli_args import add_tracking_args, tracking_overrides
+from .factory import build_pipeline
+from .terminal_view import TerminalView, render
+
+log = logging.getLogger("facear.demo")
+SHOWN = 14  # the most active shapes shown (the seed's seven always)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "demo",
+        help="track the built-in synthetic face camera live, weights as bars in the terminal",
+        description="Plays the synthetic face video (generated once and cached) as a live "
+        "camera in real time, calibrates on its calibration take, and shows every frame's "
+        "weights and head rotation.",
+    )
+    p.add_argument("--scenario", choices=sorted(synth.SCENARIOS), default="calib-test")
+    p.add_argument("--loops", type=int, default=1, help="times to play the video (default 1)")
+    add_tracking_args(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config.load(args.config, tracking_overrides(args))
+    print("demo: preparing the synthetic face camera (generated once, then cached)...",
+          flush=True)  # fmt: skip
+    video = synth.cached_video(args.scenario)
+    truth = synth.load_truth(synth.truth_path(video))
+    calib_end = truth["takes"].get("calibration", (0, 0))[1]
+    pipeline = build_pipeline(cfg)
+    view = TerminalView()
+    seed_shapes = list(synth.SEED_EXPRESSIONS)
+    started = time.monotonic()
+    for loop in range(max(1, args.loops)):
+        camera = FileCamera(video, realtime=True)
+        if calib_end:
+            pipeline.start_calibration(10**9)
+        try:
+            for i, frame in enumerate(camera.frames()):
+                if calib_end and i == calib_end:
+                    pipeline.finish_calibration()
+                result = pipeline.process(frame)
+                others = [k for k in result.weights if k not in seed_shapes]
+                others.sort(key=lambda k: -result.weights[k])
+                extra = others[: SHOWN - len(seed_shapes)]
+                phase = "calibrating" if pipeline.take else "uncalibrated"
+                if result.calibrated:
+                    phase = "calibrated"
+                fps = (i + 1) / max(1e-6, time.monotonic() - started)
+                status = (
+                    f"facear demo [{cfg['tracking']['profile']}] loop {loop + 1} "
+                    f"frame {frame.seq} t={result.t:5.2f}s {fps:4.1f} fps, {phase}"
+                )
+                view.show(render(result, seed_shapes + extra, status), result.t)
+        finally:
+            camera.close()
+    return 0
