@@ -40,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenario",
         choices=("calib-test", "all-shapes"),
         default="calib-test",
-        help="generated video: the seed's 7 shapes, or all 31 scripted shapes",
+        help="generated video: the seed's 7 shapes, or all 29 scripted shapes",
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_tracking_args(p)

@@ -111,7 +111,7 @@ class SeedProfile:
 
 class DefaultProfile:
     """Beyond the seed: head pose from solvePnP against the mean face, expression features
-    measured in the head's own frame (so head motion does not move the weights), 31 ARKit
+    measured in the head's own frame (so head motion does not move the weights), 29 ARKit
     shapes, a neutral-face calibration with robust percentiles, sensible defaults before any
     calibration, and One Euro smoothing on the features and the pose."""
 

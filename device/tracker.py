@@ -35,9 +35,8 @@ class DetectEveryFrame:
         """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
         sits, and the mean of several is steadier and follows expressions further."""
         boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
-        fits = [self._fit(gray, box) for box in boxes]
-        good = [f for f in fits if f is not None]
-        return np.mean(good, axis=0).astype(np.float32) if good else None
+        mean = np.mean([self.landmarker.fit(gray, box) for box in boxes], axis=0)
+        return self._checked(mean.astype(np.float32))
 
     def track(self, gray: np.ndarray) -> Observation | None:
         box = largest(self.detector.detect(gray))
@@ -128,16 +127,17 @@ class LandmarkTracker:
         return tuple(int(round(v / scale)) for v in box)  # type: ignore[return-value]
 
     def _fit(self, gray: np.ndarray, box: tuple[float, ...]) -> np.ndarray | None:
-        lm = self.landmarker.fit(gray, box)
+        return self._checked(self.landmarker.fit(gray, box))
+
+    def _checked(self, lm: np.ndarray) -> np.ndarray | None:
         return lm if shape_residual(lm, self._reference) <= MAX_SHAPE_RESIDUAL else None
 
     def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
         """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
         sits, and the mean of several is steadier and follows expressions further."""
         boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
-        fits = [self._fit(gray, box) for box in boxes]
-        good = [f for f in fits if f is not None]
-        return np.mean(good, axis=0).astype(np.float32) if good else None
+        mean = np.mean([self.landmarker.fit(gray, box) for box in boxes], axis=0)
+        return self._checked(mean.astype(np.float32))
 
     def track(self, gray: np.ndarray) -> Observation | None:
         self._since_detect += 1

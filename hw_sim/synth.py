@@ -228,7 +228,7 @@ def script_calib_test(seed: int = 0) -> Script:
 
 
 def script_all_shapes(seed: int = 0) -> Script:
-    """Every scripted expression (31 ARKit shapes): calibration take, then 2 amounts each."""
+    """Every scripted expression (29 ARKit shapes): calibration take, then 2 amounts each."""
     return _calibration_then_test(tuple(EXPRESSIONS), 2, seed)
 
 
