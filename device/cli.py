@@ -11,6 +11,7 @@ from .errors import FaceARError
 # Subcommand modules, in the order `facear --help` lists them.
 COMMANDS = (
     "device.cmd_run",
+    "device.cmd_calibrate",
     "device.cmd_track",
     "device.cmd_demo",
     "device.cmd_synth",
@@ -20,6 +21,7 @@ COMMANDS = (
     "device.cmd_check",
     "device.cmd_bench",
     "device.cmd_config",
+    "device.cmd_install_service",
 )
 
 

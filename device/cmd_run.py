@@ -1,33 +1,40 @@
 """`facear run`: the live service. Camera -> pipeline -> servos over serial and engines over
-OSC/UDP, until --duration, SIGTERM/SIGINT or the end of a (non-looping) video file."""
+OSC/UDP (and the renderer's sinks), until --duration, SIGTERM/SIGINT or the end of a
+(non-looping) video file. Under systemd (Type=notify) it reports READY/WATCHDOG/STATUS/
+STOPPING; SIGHUP reloads the config, SIGUSR1 starts a calibration take (docs/service.md)."""
 
 import argparse
 import json
 import logging
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
 from . import config
 from .atomicio import write_atomic
-from .calibration import Calibration
+from .calibration import load_calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
-from .factory import build_pipeline
-from .frame import Camera, Frame
-from .outputs import build_outputs
+from .frame import Camera, CameraLost, Frame
+from .notify import Notifier
 from .outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
 from .outputs.sample import Sample
 from .outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
-from .service import RunLoop
+from .service import Service, check_config
 
 log = logging.getLogger("facear.run")
 
-EXIT_CODES = """exit status:
+EXIT_CODES = """signals:
+  SIGTERM, SIGINT  stop: servos ease to neutral, exit within 2 s
+  SIGHUP           reload the config (a bad one is rejected, the running one kept)
+  SIGUSR1          start a calibration take (triggers.signal)
+
+exit status:
   0   stopped by --duration, SIGTERM or the end of the video (servos left at neutral)
   1   unexpected error (camera or pipeline failure)
-  2   --camera missing or unreadable
+  2   --camera missing or unreadable (a V4L2 node only with service.wait_for_camera = false)
   3   detector or landmark model missing, unreadable or not 68 points
   4   --calibration file corrupt, truncated, of another schema or profile
   78  bad config key or flag value (the message names it and what is accepted)
@@ -39,9 +46,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "run",
         help="run the service: camera to servos (serial) and engines (OSC/UDP)",
         description="Track the camera live and send the weights and head rotation to a servo "
-        "controller over serial and to an engine over OSC/UDP. Without --calibration, the "
-        "first calibration.samples smoothed samples are the calibration take. A video file "
-        "plays as if it were a live camera (real-time paced).",
+        "controller over serial and to an engine over OSC/UDP (and the renderer's sinks). "
+        "The calibration comes from --calibration, else the state folder's saved one; without "
+        "either (service.calibrate_at_start = if_missing) the first calibration.samples "
+        "smoothed samples are the calibration take. A video file plays as if it were a live "
+        "camera (real-time paced); removing the file unplugs it. Under systemd it sends "
+        "READY/WATCHDOG/STATUS/STOPPING (docs/service.md).",
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -76,6 +86,17 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=1.0,
         help="play a video file at FACTOR times real time (default 1)",
     )
+    p.add_argument(
+        "--state-dir",
+        metavar="DIR",
+        help="where the calibration is persisted (service.state_dir; default $STATE_DIRECTORY)",
+    )
+    p.add_argument(
+        "--control-socket",
+        metavar="PATH",
+        help="unix socket for `facear calibrate` (service.control_socket; default "
+        "$RUNTIME_DIRECTORY/control.sock)",
+    )
     p.add_argument("--stats", metavar="FILE", help="write the run's counters as JSON on exit")
     p.add_argument(
         "--record",
@@ -109,6 +130,8 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
             "serial.port": args.serial,
             "serial.protocol": args.serial_protocol,
             "osc.protocol": args.osc_protocol,
+            "service.state_dir": args.state_dir,
+            "service.control_socket": args.control_socket,
         }
     )
     if args.osc:
@@ -127,12 +150,40 @@ def camera_opener(source: str, cfg: Any, loop: bool = False, speed: float = 1.0)
         return lambda: open_v4l2_camera(source, settings)
     if not Path(source).is_file():
         raise InputError(f"--camera {source}: no such video file (or a /dev/videoN node)")
-    from hw_sim.file_camera import FileCamera
 
     def open_file() -> Camera:
-        return FileCamera(source, realtime=True, loop=loop, speed=speed)
+        return VideoAsCamera(source, loop=loop, speed=speed)
 
     return open_file
+
+
+class VideoAsCamera:
+    """A video file played as a live camera (hw_sim.file_camera.FileCamera), whose file is
+    its device node: while the file is gone (renamed, deleted) the camera is unplugged:
+    frames() raises CameraLost and opening fails, until the file is back."""
+
+    def __init__(self, path: str, loop: bool = False, speed: float = 1.0) -> None:
+        from hw_sim.file_camera import FileCamera  # noqa: PLC0415
+
+        if not os.path.isfile(path):
+            raise InputError(f"{path}: no such video file (unplugged)")
+        self.path = path
+        self.camera = FileCamera(path, realtime=True, loop=loop, speed=speed)
+        self.name = self.camera.name
+        self.frame_count = self.camera.frame_count
+
+    def frames(self) -> Iterator[Frame]:
+        for frame in self.camera.frames():
+            if not os.path.exists(self.path):
+                self.camera.close()
+                raise CameraLost(f"{self.path}: video file gone (unplugged)")
+            yield frame
+
+    def close(self) -> None:
+        self.camera.close()
+
+    def stats(self) -> dict[str, Any]:
+        return self.camera.stats()
 
 
 def _open_record(path: str) -> IO[str]:
@@ -161,37 +212,45 @@ def _recorder(out: IO[str]) -> Callable[[Frame, Any, Sample], None]:
 
 
 def run(args: argparse.Namespace) -> int:
-    cfg = config.load(args.config, _overrides(args))
+    overrides = _overrides(args)
+    cfg = config.load(args.config, overrides)
     if args.duration is not None and args.duration <= 0:
         raise ConfigError("--duration", args.duration, "a number of seconds > 0")
     if args.video_speed <= 0:
         raise ConfigError("--video-speed", args.video_speed, "a factor > 0")
-    calibration = Calibration.load(args.calibration) if args.calibration else None
-    if calibration is not None and calibration.profile != cfg["tracking"]["profile"]:
-        log.warning(
-            "%s was made with profile %r, tracking with %r: ranges may not fit",
-            args.calibration,
-            calibration.profile,
-            cfg["tracking"]["profile"],
-        )
-    opener = camera_opener(args.camera or cfg["camera"]["device"], cfg, args.loop, args.video_speed)
-    pipeline = build_pipeline(cfg, calibration)
-    if calibration is None:  # as on the live device: the first samples are the take
-        pipeline.start_calibration(cfg["calibration"]["samples"])
-    outputs = build_outputs(cfg)
-    if not outputs:
-        log.warning("no output configured (set --serial and/or --osc): tracking only")
-    loop = RunLoop(opener, pipeline, outputs, duration=args.duration)
+    check_config(cfg)  # across keys, before any device or file is opened
+    profile = cfg["tracking"]["profile"]
+    calibration = load_calibration(args.calibration, profile) if args.calibration else None
+
+    def make_opener(c: config.Config) -> Callable[[], Camera]:
+        return camera_opener(args.camera or c["camera"]["device"], c, args.loop, args.video_speed)
+
+    make_opener(cfg)  # a missing video file is an error now (exit 2), not a retry loop
+    service = Service(
+        cfg,
+        make_opener,
+        load_config=lambda: config.load(args.config, overrides),
+        calibration=calibration,
+        notifier=Notifier.from_env(),
+        duration=args.duration,
+    )
     record = _open_record(args.record) if args.record else None
     if record is not None:
-        loop.add_frame_hook(_recorder(record))
+        service.frame_hooks.append(_recorder(record))
     try:
-        reason = loop.run()
+        reason = service.run()
     finally:
         if record is not None:
             record.close()
+    loop = service.loop
+    if loop is None:  # stopped while starting
+        print(f"run: {reason} while starting", flush=True)
+        return 130 if reason == "SIGINT" else 0
     if args.stats:
-        write_atomic(args.stats, (json.dumps(loop.report(), indent=2) + "\n").encode())
+        report = loop.report()
+        snap = service.snapshot()
+        report["service"] = {k: snap[k] for k in ("calibration", "config", "ready_after_s")}
+        write_atomic(args.stats, (json.dumps(report, indent=2) + "\n").encode())
     print(f"run: {reason}: {loop.summary()}", flush=True)
     if loop.error is not None:
         return 1

@@ -6,6 +6,8 @@
     n.watchdog()                     # WATCHDOG=1, every n.watchdog_interval seconds
     n.status("12.5 fps, face yes")   # STATUS=
     n.stopping()                     # STOPPING=1
+    n.extend_watchdog(180)           # WATCHDOG_USEC=180000000 for a long known wait ...
+    n.restore_watchdog()             # ... and back to $WATCHDOG_USEC
 
 A leading '@' in $NOTIFY_SOCKET is the abstract namespace. $WATCHDOG_USEC (with
 $WATCHDOG_PID, when set, naming this process) enables the watchdog; the interval returned is
@@ -98,6 +100,18 @@ class Notifier:
     def reloading(self) -> bool:
         usec = time.clock_gettime_ns(time.CLOCK_MONOTONIC) // 1000
         return self.notify(RELOADING=1, MONOTONIC_USEC=usec)
+
+    def extend_watchdog(self, seconds: float) -> bool:
+        """Raise the watchdog timeout for a long known wait (WATCHDOG_USEC=, systemd >= 236),
+        with a ping; restore_watchdog() sets WatchdogSec back."""
+        if self.watchdog_interval is None:
+            return False
+        return self.notify(WATCHDOG=1, WATCHDOG_USEC=int(seconds * 1e6))
+
+    def restore_watchdog(self) -> bool:
+        if self.watchdog_interval is None:
+            return False
+        return self.notify(WATCHDOG=1, WATCHDOG_USEC=self.watchdog_usec)
 
     def stopping(self, status: str | None = None) -> bool:
         return self.notify(STOPPING=1, **({"STATUS": status} if status else {}))

@@ -44,6 +44,7 @@ from .outputs.sample import Sample
 from .outputs.worker import Mailbox, Output
 from .pipeline import Pipeline, TrackResult
 from .triggers import build_led, build_triggers
+from .triggers import check_config as check_trigger_config
 
 log = logging.getLogger("facear.run")
 
@@ -103,6 +104,7 @@ class RunLoop:
         self._latency_n = 0
         self._started = False
         self._closed = False
+        self._signalled: str | None = None
         self.calibration_hooks: list[CalibrationHook] = []
         self._calls: deque[Callable[[], None]] = deque()
         self._switch_camera = threading.Event()
@@ -239,8 +241,15 @@ class RunLoop:
             except BaseException:
                 self.request_stop("start failed")
                 raise
-            if not self.wait(self.duration):
-                self.request_stop("duration")
+            deadline = self.clock() + self.duration if self.duration else None
+            # sleep, not Event.wait: a signal handler must not need a lock this thread holds
+            while not self.stopping and self._signalled is None:
+                if deadline is not None and self.clock() >= deadline:
+                    self.request_stop("duration")
+                    break
+                time.sleep(0.05)
+            if self._signalled is not None:
+                self.request_stop(self._signalled)
         finally:
             self.stop()
             for sig, handler in previous.items():
@@ -248,7 +257,7 @@ class RunLoop:
         return self.reason or "stopped"
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
-        self.request_stop(signal.Signals(signum).name)
+        self._signalled = signal.Signals(signum).name  # acted on by run(), outside the handler
 
     # -- threads --
 
@@ -494,10 +503,23 @@ section(
         Key("stall_s", 10.0, "a loop thread that makes no progress (and is in no known wait) for\n"
             "this long is hung: WATCHDOG=1 stops, systemd restarts the service (at least\n"
             "camera.timeout_s + 1 is used)", minimum=1.0, maximum=600.0),
+        Key("start_watchdog_s", 180.0, "while starting or reloading (models load, which can\n"
+            "hold the interpreter for longer than WatchdogSec on a small board) the watchdog\n"
+            "timeout is raised to this (sd_notify WATCHDOG_USEC=), then set back",
+            minimum=1.0, maximum=3600.0),
         Key("status_interval_s", 2.0, "how often STATUS= and the calibration progress log update",
             minimum=0.2, maximum=60.0),
     ),
 )  # fmt: skip
+
+
+def check_config(cfg: Config) -> None:
+    """Checks across keys, before anything is opened (ConfigError: exit 78)."""
+    check_trigger_config(cfg)
+    s = cfg["service"]
+    if s["camera_reopen_min_s"] > s["camera_reopen_max_s"]:
+        limit = f"at most service.camera_reopen_max_s ({s['camera_reopen_max_s']})"
+        raise ConfigError("service.camera_reopen_min_s", s["camera_reopen_min_s"], limit)
 
 
 def resolve_state_dir(cfg: Config, environ: Mapping[str, str]) -> Path | None:
@@ -579,8 +601,9 @@ def status_line(snap: Mapping[str, Any]) -> str:
     return ", ".join(parts)
 
 
-class _StartAborted(Exception):
-    """SIGTERM/SIGINT while starting (loading models can take long)."""
+class _StartAborted(BaseException):
+    """SIGTERM/SIGINT while starting (loading models can take long); a BaseException, so
+    that no `except Exception` on the way swallows it."""
 
 
 class _Render:
@@ -643,7 +666,8 @@ class Service:
 
     Everything that changes the pipeline runs on the loop's processing thread (call_soon);
     everything else (signals, reloads, saves, notifications) on the main thread, which wakes
-    every 0.2 s or when a trigger or signal wakes it.
+    every 0.2 s or when a trigger or the control socket wakes it (signal handlers only set
+    flags: they must not take a lock the interrupted main thread may hold).
     """
 
     def __init__(
@@ -664,6 +688,7 @@ class Service:
         from .factory import build_pipeline  # noqa: PLC0415
         from .outputs import build_outputs  # noqa: PLC0415
 
+        check_config(cfg)
         self.cfg = cfg
         self.make_opener = make_opener
         self.load_config = load_config
@@ -711,7 +736,6 @@ class Service:
         self._last_status_text = ""
         self._last_ping = 0.0
         self._stall_logged: str | None = None
-        self._pinger_stop = threading.Event()
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -743,18 +767,19 @@ class Service:
     def start(self) -> None:
         self.state = "starting"
         self._starting = True
-        pinger = self._start_pinger()
+        # loading the models can hold Python's GIL in C code for longer than WatchdogSec on a
+        # small board: a known wait, bounded by TimeoutStartSec, so the watchdog is relaxed
+        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])
         try:
             self._start_parts()
         finally:
-            self._pinger_stop.set()
-            if pinger is not None:
-                pinger.join(1.0)
             self._starting = False
         self.state = "running"
         self.ready_at = self.clock()
         self._tick(force_status=True)
         self.notifier.ready(self._last_status_text)
+        self.notifier.restore_watchdog()
+        self._last_ping = self.clock()
         log.info("ready in %.1f s: %s", self.ready_at - self.started_at, self._last_status_text)
 
     def _start_parts(self) -> None:
@@ -799,23 +824,6 @@ class Service:
         self._has_defaults = pipeline.profile.default_calibration() is not None
         return pipeline
 
-    def _start_pinger(self) -> threading.Thread | None:
-        """WATCHDOG=1 while starting: loading the models is a known wait (TimeoutStartSec
-        bounds it), which may be longer than WatchdogSec on a small board."""
-        interval = self.notifier.watchdog_interval
-        if interval is None:
-            return None
-        self._pinger_stop.clear()
-
-        def ping() -> None:
-            while not self._pinger_stop.wait(interval):
-                self.notifier.watchdog()
-
-        self.notifier.watchdog()
-        t = threading.Thread(target=ping, name="start-watchdog", daemon=True)
-        t.start()
-        return t
-
     def stop(self, reason: str | None = None) -> None:
         """Servos to neutral and everything closed, within about 2 s."""
         if self.state == "stopped":
@@ -834,11 +842,12 @@ class Service:
         self.notifier.close()
         self.state = "stopped"
 
-    def request_stop(self, reason: str) -> None:
+    def request_stop(self, reason: str, wake: bool = True) -> None:
         self._stop_reason = self._stop_reason or reason
         if self.loop is not None:
             self.loop.request_stop(reason)
-        self._wake.set()
+        if wake:  # not from a signal handler: the main thread may hold _wake's lock
+            self._wake.set()
 
     # ------------------------------------------------------------------ the main thread
 
@@ -861,19 +870,20 @@ class Service:
             self._tick()
 
     def _on_signal(self, signum: int, _frame: Any) -> None:
+        """Flags only (and the loop's stop, whose locks this thread never holds); the main
+        loop acts within 0.2 s. No _wake.set() here: this thread may be inside _wake.wait()."""
         name = signal.Signals(signum).name
         if signum in (signal.SIGTERM, signal.SIGINT):
-            self.request_stop(name)
+            self.request_stop(name, wake=False)
             if self._starting:
                 raise _StartAborted(name)
         elif signum == signal.SIGHUP:
             self._reload_requested = True
-            self._wake.set()
         elif signum == signal.SIGUSR1:
             if self.cfg["triggers"]["signal"]:
-                self.request_calibration("SIGUSR1")
+                self.request_calibration("SIGUSR1", wake=False)
             else:
-                log.info("SIGUSR1 ignored (triggers.signal = false)")
+                self._requests.append("ignored:SIGUSR1")
 
     def _tick(self, force_status: bool = False) -> None:
         assert self.loop is not None
@@ -884,7 +894,7 @@ class Service:
             if self._stall_logged:
                 log.info("loop healthy again")
             self._stall_logged = None
-            if interval is not None and now - self._last_ping >= interval:
+            if interval is not None and now - self._last_ping >= max(interval - 0.2, interval / 2):
                 self.notifier.watchdog()
                 self._last_ping = now
         elif health != self._stall_logged:
@@ -926,20 +936,28 @@ class Service:
     def calibrating(self) -> bool:
         return self._pending_take or (self.loop is not None and self.loop.pipeline.take is not None)
 
-    def request_calibration(self, source: str) -> bool:
-        """Ask for a take (any thread, a signal handler too). False if one is running."""
+    def request_calibration(self, source: str, wake: bool = True) -> bool:
+        """Ask for a take (any thread; a signal handler with wake=False). False if one is
+        already running."""
         if self.calibrating:
-            progress = self.loop.pipeline.calibration_progress if self.loop else None
-            at = f"{progress[0]}/{progress[1]}" if progress else "starting"
-            log.info("%s: a calibration take is already running (%s)", source, at)
+            self._requests.append(f"busy:{source}")  # logged by the main thread
             return False
         self._pending_take = True
         self._requests.append(source)
-        self._wake.set()
+        if wake:
+            self._wake.set()
         return True
 
     def _begin_take(self, source: str) -> None:
         assert self.loop is not None
+        if source.startswith("ignored:"):
+            log.info("%s ignored (triggers.signal = false)", source.split(":", 1)[1])
+            return
+        if source.startswith("busy:"):
+            progress = self.loop.pipeline.calibration_progress
+            at = f"{progress[0]}/{progress[1]}" if progress else "starting"
+            log.info("%s: a calibration take is already running (%s)", source[5:], at)
+            return
         samples = self.cfg["calibration"]["samples"]
 
         def begin() -> None:
@@ -1025,6 +1043,7 @@ class Service:
         parts cannot be built) is rejected whole and the running one kept."""
         assert self.loop is not None
         self.notifier.reloading()
+        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])  # models load
         try:
             if self.load_config is None:
                 raise ConfigError("--config", None, "a config file to reload")
@@ -1032,6 +1051,7 @@ class Service:
             changes = changed_sections(self.cfg, new)
             plan = self._prepare(new, changes)
         except (FaceARError, ValueError, OSError) as e:
+            self.notifier.restore_watchdog()
             self.reloads_rejected += 1
             self.reload_error = str(e)
             log.error("reload rejected, keeping the running config: %s", e)
@@ -1039,6 +1059,7 @@ class Service:
             self.notifier.ready(self._last_status_text)
             return False
         self._apply(new, plan)
+        self.notifier.restore_watchdog()
         self.reloads += 1
         self.reload_error = None
         log.info("config reloaded from %s: %s", new.source,
@@ -1050,6 +1071,7 @@ class Service:
     def _prepare(self, new: Config, changes: list[str]) -> dict[str, Any]:
         """Build the parts the change needs, without touching the running ones."""
         assert self.loop is not None
+        check_config(new)
         plan: dict[str, Any] = {"changes": changes}
         if {"tracking", "calibration"} & set(changes):
             current = self.loop.pipeline.calibration

@@ -61,6 +61,7 @@ BOX_SIZE = 1.05
 # alignment is not a face: the fit is lost. Strong expressions stay well below it.
 MAX_SHAPE_RESIDUAL = 0.12
 MAX_MISSED_CHECKS = 3
+RECHECK_AFTER_MISS = 5  # frames
 # (size, extra upward shift) of the boxes whose fits are averaged, jaw widths
 BOX_ENSEMBLE = ((0.95, 0.0), (1.1, -0.03), (1.2, -0.06))
 
@@ -148,6 +149,8 @@ class LandmarkTracker:
             # only MAX_MISSED_CHECKS misses in a row end the track.
             detected = self._detect(gray)
             self._missed = 0 if detected is not None else self._missed + 1
+            if self._missed:  # look again soon: the face may really have gone
+                self._since_detect = self.redetect_every - RECHECK_AFTER_MISS
             if (
                 detected is not None
                 and not _same_face(detected, box_from_landmarks(self._previous))

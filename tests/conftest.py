@@ -45,6 +45,24 @@ def vm(tmp_path_factory: pytest.TempPathFactory):
     return run
 
 
+@pytest.fixture(scope="session")
+def vm_systemd(tmp_path_factory: pytest.TempPathFactory):
+    """The second boot, with systemd as PID 1 on what `facear install-service --root` made
+    (hw_sim/vm/systemd_boot.py): its "systemd" guest checks' results, one boot per session."""
+    from hw_sim import vm as harness
+    from hw_sim.vm.systemd_boot import run_systemd_checks
+
+    reason = harness.unavailable_reason()
+    if reason:
+        pytest.skip(f"VM harness cannot run here: {reason}")
+    try:
+        run = run_systemd_checks(tmp_path_factory.mktemp("vm-systemd"))
+    except harness.VMFailed as e:
+        pytest.fail(str(e), pytrace=False)
+    _vm_runs.append(run)
+    return run
+
+
 def pytest_terminal_summary(terminalreporter) -> None:
     for run in _vm_runs:
         terminalreporter.section("VM harness")

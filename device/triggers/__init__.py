@@ -26,6 +26,13 @@ class Trigger(Protocol):
     def describe(self) -> dict[str, object]: ...
 
 
+def check_config(cfg: Any) -> None:
+    """What the per-key validation cannot see: a chip needs its line, and the other way."""
+    t = cfg["triggers"]
+    _pair(t, "gpio_chip", "gpio_line")
+    _pair(t, "led_chip", "led_line")
+
+
 def build_triggers(
     cfg: Any, on_press: Callable[[str], None], gpiod_module: Any | None = None
 ) -> list[Trigger]:
@@ -81,5 +88,6 @@ __all__ = [
     "Trigger",
     "build_led",
     "build_triggers",
+    "check_config",
     "key_code",
 ]

@@ -164,10 +164,10 @@ class EvdevKey:
             try:
                 fd = os.open(self.path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
             except OSError as e:
-                self.state = "waiting"
                 if not warned:
                     log.warning("%s: cannot open (%s); retrying", self.path, e.strerror)
                     warned = True
+                self.state = "waiting"
                 self._stop.wait(backoff)
                 backoff = min(backoff * 2, self.backoff_range[1])
                 continue
@@ -185,6 +185,7 @@ class EvdevKey:
             if not self._stop.is_set():
                 self.state = "waiting"
                 log.warning("%s: input device gone; waiting for it to come back", self.path)
+                self._stop.wait(backoff)
         self.state = "stopped"
 
     def _setup(self, fd: int) -> None:

@@ -135,10 +135,10 @@ class GpioButton:
             try:
                 request = self._request(gpiod)
             except (OSError, ValueError) as e:
-                self.state = "waiting"
                 if not warned:
                     log.warning("%s: cannot request the line (%s); retrying", self.name, e)
                     warned = True
+                self.state = "waiting"
                 self._stop.wait(self.retry_s)
                 continue
             warned = False

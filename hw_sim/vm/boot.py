@@ -185,12 +185,15 @@ def run_checks(
     memory_mb: int = 2048,
     cpus: int = 2,
     init: Path = GUEST_INIT,
+    shares: dict[str, Path] | None = None,
 ) -> VMRun:
     """Boot once, run `checks` in order inside the guest, return every result.
 
     accel: "kvm", "tcg" or "auto" (default: $FACEAR_VM_ACCEL or auto).
     init: the guest's PID 1 (another init, e.g. one that starts systemd, must in the end run
-    `python -m hw_sim.vm.guest RESULTS/plan.json` and print the FACEAR-VM-DONE marker)."""
+    `python -m hw_sim.vm.guest RESULTS/plan.json` and print the FACEAR-VM-DONE marker).
+    shares: more host folders for the guest, read-only 9p shares by mount tag (an image tree
+    the systemd boot overlays on the root, say)."""
     reason = unavailable_reason()
     if reason:
         raise VMUnavailable(reason)
@@ -227,8 +230,9 @@ def run_checks(
             )
         else:
             run = _boot(
-                kernel, initrd, results_dir, "kvm", budget, memory_mb, cpus, KVM_PROBE_S, init
-            )
+                kernel, initrd, results_dir, "kvm", budget, memory_mb, cpus, KVM_PROBE_S, init,
+                shares,
+            )  # fmt: skip
             if run is not None:
                 return _collect(run, checks, version, notes)
             _record_kvm_hang()
@@ -238,7 +242,7 @@ def run_checks(
             )
     elif mode == "kvm":
         notes.append("KVM: /dev/kvm not usable: fell back to TCG")
-    run = _boot(kernel, initrd, results_dir, "tcg", budget, memory_mb, cpus, None, init)
+    run = _boot(kernel, initrd, results_dir, "tcg", budget, memory_mb, cpus, None, init, shares)
     assert run is not None
     return _collect(run, checks, version, notes)
 
@@ -298,6 +302,7 @@ def _boot(
     cpus: int,
     probe_s: float | None,
     init: Path,
+    shares: dict[str, Path] | None = None,
 ) -> _Boot | None:
     """One qemu run; None if `probe_s` passed with no console output (KVM hang)."""
     console_path = results_dir / f"console-{accel}.log"
@@ -354,6 +359,14 @@ def _boot(
         "-device",
         "virtio-9p-pci,fsdev=results,mount_tag=results",
     ]
+    for tag, folder in (shares or {}).items():
+        cmd += [
+            "-fsdev",
+            f"local,id={tag},path={_qemu_path_arg(folder)},security_model=none,readonly=on,"
+            "multidevs=remap",
+            "-device",
+            f"virtio-9p-pci,fsdev={tag},mount_tag={tag}",
+        ]
     (results_dir / f"qemu-{accel}.cmd").write_text(" ".join(cmd) + "\n")
     started = time.monotonic()
     stderr_path = results_dir / f"qemu-{accel}.stderr"

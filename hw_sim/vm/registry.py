@@ -26,6 +26,8 @@ KERNEL_MODULES: dict[str, str] = {
     "bochs": "",
     # /dev/uinput for synthetic input events
     "uinput": "",
+    # the event interface: /dev/input/eventN for each input device (udev loads it elsewhere)
+    "evdev": "",
 }
 
 
@@ -37,6 +39,7 @@ class GuestCheck:
     modules: tuple[str, ...]  # kernel modules to load first
     timeout_s: float  # the guest kills the check after this long
     doc: str
+    boot: str = "plain"  # which boot runs it: "plain" (guest_init.sh) or "systemd"
 
     @property
     def target(self) -> str:
@@ -46,8 +49,17 @@ class GuestCheck:
 CHECKS: dict[str, GuestCheck] = {}
 
 
-def guest_check(name: str, *, modules: tuple[str, ...] = (), timeout_s: float = 120.0):
-    """Register `fn(ctx) -> dict` as the guest check `name` (see the module doc)."""
+BOOTS = ("plain", "systemd")
+
+
+def guest_check(
+    name: str, *, modules: tuple[str, ...] = (), timeout_s: float = 120.0, boot: str = "plain"
+):
+    """Register `fn(ctx) -> dict` as the guest check `name` (see the module doc). `boot`:
+    "plain" checks share the boot with guest_init.sh as PID 1; "systemd" checks run in the
+    second boot, with systemd as PID 1 (hw_sim/vm/systemd_boot.py)."""
+    if boot not in BOOTS:
+        raise ValueError(f"check {name}: boot {boot!r}; expected one of {', '.join(BOOTS)}")
 
     def register(fn: Callable) -> Callable:
         unknown = [m for m in modules if m not in KERNEL_MODULES]
@@ -65,16 +77,18 @@ def guest_check(name: str, *, modules: tuple[str, ...] = (), timeout_s: float = 
             tuple(modules),
             float(timeout_s),
             (fn.__doc__ or "").strip(),
+            boot,
         )
         return fn
 
     return register
 
 
-def discover() -> dict[str, GuestCheck]:
-    """Import every module of hw_sim.vm.checks, so that all checks are registered."""
+def discover(boot: str | None = "plain") -> dict[str, GuestCheck]:
+    """Import every module of hw_sim.vm.checks, so that all checks are registered; return
+    those of the `boot` ("plain": the shared checks boot, "systemd", None: all)."""
     from . import checks  # noqa: PLC0415
 
     for info in sorted(pkgutil.iter_modules(checks.__path__), key=lambda m: m.name):
         importlib.import_module(f"{checks.__name__}.{info.name}")
-    return CHECKS
+    return {n: c for n, c in CHECKS.items() if boot is None or c.boot == boot}

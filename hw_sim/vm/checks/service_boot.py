@@ -1,0 +1,209 @@
+"""Guest check of the systemd boot (hw_sim/vm/systemd_boot.py): the unit that
+`facear install-service` installed and enabled starts at boot on vivid's camera and reaches
+READY; the udev names appear; the evdev button (a uinput device) starts a take; vivid's
+Disconnect control does not get the service restarted and it tracks again after vivid
+reconnects; a hung loop (SIGSTOP) is killed by the watchdog and restarted. Times are the
+guest's CLOCK_MONOTONIC (seconds since boot), the clock systemd stamps units with.
+tests/test_vm_boot.py asserts on what it returns."""
+
+from ..registry import guest_check
+
+UNIT = "facear.service"
+SOCKET = "/run/facear/control.sock"
+
+
+def _show(unit: str | None, *props: str) -> dict:
+    """`systemctl show` of a unit (None: the manager itself)."""
+    import subprocess
+
+    cmd = ["systemctl", "show", *([unit] if unit else []), "-p", ",".join(props)]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=30).stdout
+    return dict(line.split("=", 1) for line in out.splitlines() if "=" in line)
+
+
+def _mono(value: str) -> float | None:
+    return int(value) / 1e6 if value and value != "0" else None
+
+
+def _wait(pred, timeout: float, step: float = 0.25):
+    import time
+
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        got = pred()
+        if got:
+            return got
+        time.sleep(step)
+    return pred()
+
+
+def _status() -> dict | None:
+    from device.control import ControlError, request
+
+    try:
+        return request(SOCKET, {"cmd": "status"}, timeout=10)["status"]
+    except (ControlError, OSError, KeyError):
+        return None
+
+
+def _running(old_pid: str | None = None) -> dict | None:
+    """The unit's properties once it is active (READY) with a main process other than
+    `old_pid`."""
+    p = _show(UNIT, "ActiveState", "SubState", "MainPID", "NRestarts", "Result",
+              "ExecMainStartTimestampMonotonic", "ActiveEnterTimestampMonotonic", "StatusText",
+              "WatchdogUSec")  # fmt: skip
+    ok = p.get("ActiveState") == "active" and p.get("SubState") == "running"
+    return p if ok and p.get("MainPID") not in ("0", old_pid) else None
+
+
+def _journal(since_usec: int = 0) -> list[dict]:
+    import json
+    import subprocess
+
+    out = subprocess.run(["journalctl", "-b", "-o", "json", "--no-pager",
+                          f"_SYSTEMD_UNIT={UNIT}", "+", f"UNIT={UNIT}"],
+                         capture_output=True, text=True, timeout=60).stdout  # fmt: skip
+    lines = []
+    for line in out.splitlines():
+        try:
+            doc = json.loads(line)
+        except ValueError:
+            continue
+        t = int(doc.get("__MONOTONIC_TIMESTAMP", 0))
+        if t >= since_usec:
+            msg = doc.get("MESSAGE")
+            lines.append({"t": round(t / 1e6, 3), "message": msg if isinstance(msg, str) else ""})
+    return lines
+
+
+def _proc_status(pid: str) -> dict:
+    out = {}
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            key, _, value = line.partition(":")
+            if key in ("Uid", "Gid", "Groups", "NoNewPrivs", "Seccomp", "CapEff"):
+                out[key] = value.split()
+    return out
+
+
+@guest_check("service_boot", modules=(), timeout_s=560, boot="systemd")
+def service_boot(ctx) -> dict:
+    """The installed unit under systemd: READY, button, camera disconnect, watchdog."""
+    import grp
+    import os
+    import pwd
+    import signal
+    import subprocess
+    import time
+
+    out: dict = {"timeline": {}}
+    tl = out["timeline"]
+    manager = _show(None, "UserspaceTimestampMonotonic", "FinishTimestampMonotonic")
+    tl["systemd_started"] = _mono(manager.get("UserspaceTimestampMonotonic", ""))
+    tl["check_started"] = time.monotonic()
+    out["enabled"] = subprocess.run(["systemctl", "is-enabled", UNIT], capture_output=True,
+                                    text=True).stdout.strip()  # fmt: skip
+    ctx.log(f"systemd up at {tl['systemd_started']} s; {UNIT} is {out['enabled']}")
+
+    # 1. started at boot, READY=1
+    p = _wait(_running, timeout=300)
+    if not p:
+        out["unit"] = _show(UNIT, "ActiveState", "SubState", "Result", "NRestarts", "StatusText")
+        out["journal"] = _journal()[-80:]
+        raise RuntimeError(f"{UNIT} did not become ready: {out['unit']}")
+    tl["service_exec"] = _mono(p["ExecMainStartTimestampMonotonic"])
+    tl["service_ready"] = _mono(p["ActiveEnterTimestampMonotonic"])
+    tl["multi_user_reached"] = _mono(_show(None, "FinishTimestampMonotonic").get(
+        "FinishTimestampMonotonic", ""))  # fmt: skip
+    pid = p["MainPID"]
+    out["ready"] = {k: p[k] for k in ("MainPID", "NRestarts", "StatusText", "WatchdogUSec")}
+    facear = pwd.getpwnam("facear")
+    out["user"] = {
+        "uid": facear.pw_uid, "groups": sorted(g.gr_name for g in grp.getgrall()
+                                               if "facear" in g.gr_mem),
+        "process": _proc_status(pid),
+    }  # fmt: skip
+    ctx.log(f"READY at {tl['service_ready']:.1f} s (exec at {tl['service_exec']:.1f} s), "
+            f"pid {pid}: {p['StatusText']}")  # fmt: skip
+    out["dev_facear"] = {n: os.path.realpath(f"/dev/facear/{n}")
+                         for n in sorted(os.listdir("/dev/facear"))}  # fmt: skip
+    verify = subprocess.run(["systemd-analyze", "verify", f"/etc/systemd/system/{UNIT}"],
+                            capture_output=True, text=True, timeout=120)  # fmt: skip
+    out["verify"] = {"rc": verify.returncode, "output": (verify.stdout + verify.stderr)[-2000:]}
+    st = _wait(lambda: (s := _status()) and s["run"]["processed"] > 5 and s, timeout=120)
+    tl["tracking"] = time.monotonic()
+    out["status_tracking"] = {"camera": st["camera"], "fps": st["fps"],
+                              "processed": st["run"]["processed"]}  # fmt: skip
+    ctx.log(f"tracking: {st['fps']} fps, camera {st['camera']['state']}")
+
+    # 2. the evdev button: a uinput device, linked by our udev rule, starts a take
+    from hw_sim.button import UinputButton
+
+    button = UinputButton("FaceAR button", keys=("KEY_F12",))
+    try:
+        linked = _wait(lambda: os.path.exists("/dev/facear/button"), timeout=30)
+        out["button"] = {"event_path": button.event_path, "udev_link": bool(linked)}
+        opened = _wait(lambda: (s := _status()) and any(
+            t["state"] == "open" for t in s["triggers"]), timeout=30)  # fmt: skip
+        out["button"]["trigger_open"] = bool(opened)
+        tl["button_pressed"] = time.monotonic()
+        button.press()
+        st = _wait(lambda: (s := _status()) and s["calibration"]["state"] == "calibrating" and s,
+                   timeout=20, step=0.05)  # fmt: skip
+        tl["calibrating_seen"] = time.monotonic()
+        out["button"]["calibration"] = st["calibration"] if st else None
+        out["button"]["triggers"] = st["triggers"] if st else None
+        ctx.log(f"button: calibration {st['calibration'] if st else None}")
+    finally:
+        button.close()
+
+    # 3. vivid's Disconnect control: CameraLost, re-open with backoff, no restart
+    from device.v4l2 import VideoNode
+
+    before = _status()
+    tl["disconnect_pressed"] = time.monotonic()
+    with VideoNode("/dev/video0") as node:
+        cid = next(c.id for c in node.controls() if c.name.lower() == "disconnect")
+        node.set_control(cid, 1)
+    lost = _wait(lambda: (s := _status()) and s["camera"]["lost"] > before["camera"]["lost"]
+                 and s, timeout=60, step=0.1)  # fmt: skip
+    tl["camera_lost_seen"] = time.monotonic()
+    back = _wait(lambda: (s := _status()) and s["camera"]["reopens"] > before["camera"]["reopens"]
+                 and s["camera"]["state"] == "streaming" and s, timeout=120, step=0.1)  # fmt: skip
+    tl["camera_streaming_again"] = time.monotonic()
+    mark = back["run"]["processed"] if back else 0
+    again = _wait(lambda: (s := _status()) and s["run"]["processed"] > mark + 10 and s,
+                  timeout=60)  # fmt: skip
+    tl["tracking_again"] = time.monotonic()
+    p2 = _running()
+    out["disconnect"] = {
+        "lost_status": lost["camera"] if lost else None,
+        "back_status": back["camera"] if back else None,
+        "processed_before": before["run"]["processed"],
+        "processed_after": again["run"]["processed"] if again else None,
+        "main_pid_before": pid, "main_pid_after": p2["MainPID"] if p2 else None,
+        "restarts_after": p2["NRestarts"] if p2 else None,
+        "camera_link": os.path.realpath("/dev/facear/camera"),
+    }  # fmt: skip
+    ctx.log(f"disconnect: {out['disconnect']}")
+
+    # 4. a hung loop: SIGSTOP; the watchdog kills it, Restart=on-failure starts it again
+    tl["sigstop"] = time.monotonic()
+    os.kill(int(pid), signal.SIGSTOP)
+    p3 = _wait(lambda: _running(old_pid=pid), timeout=300)
+    tl["ready_after_restart"] = _mono(p3["ActiveEnterTimestampMonotonic"]) if p3 else None
+    tl["exec_after_restart"] = _mono(p3["ExecMainStartTimestampMonotonic"]) if p3 else None
+    journal = _journal()
+    watchdog = [x for x in journal if "watchdog timeout" in x["message"].lower()]
+    tl["watchdog_timeout"] = watchdog[0]["t"] if watchdog else None
+    exited = [x for x in journal if "Main process exited" in x["message"]]
+    tl["main_process_exited"] = exited[0]["t"] if exited else None
+    out["watchdog"] = {
+        "restarts": p3["NRestarts"] if p3 else None, "new_pid": p3["MainPID"] if p3 else None,
+        "journal": [x for x in journal if x["t"] >= tl["sigstop"] - 1][:40],
+    }  # fmt: skip
+    ctx.log(f"watchdog: {out['watchdog']['restarts']} restart(s), "
+            f"timeout logged at {tl['watchdog_timeout']}, ready again at "
+            f"{tl['ready_after_restart']}")  # fmt: skip
+    out["journal_tail"] = [f"{x['t']:.1f} {x['message']}" for x in journal[-60:]]
+    return out

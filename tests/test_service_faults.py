@@ -1,0 +1,454 @@
+"""Faults the service recovers from, each with real parts: the synthetic face video as a live
+camera, the real pipeline, a pty serial pair with the simulated servo controller, real UDP
+sockets, a NOTIFY_SOCKET listener, and for SIGHUP the real `facear run` process.
+
+Camera and serial loss, SIGUSR1, the control socket and SIGTERM run end to end in
+tests/test_service_e2e.py; here: a hung loop vs. a camera in backoff (watchdog), face lost,
+OSC unreachable, SIGHUP reload, a bad saved calibration, a camera missing at start, rendering,
+and config errors."""
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from device import cli, config
+from device.cmd_run import camera_opener
+from device.notify import Notifier, NotifyListener
+from device.service import Service, status_line
+from device.sources import VideoFile
+from hw_sim.file_camera import FileCamera
+from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
+
+ROOT = Path(__file__).resolve().parent.parent
+CHANNELS = """
+[[serial.channels]]
+channel = 0
+source = "jawOpen"
+min_us = 1000
+max_us = 2000
+[[serial.channels]]
+channel = 1
+source = "yaw"
+min_us = 1200
+max_us = 1800
+"""
+
+
+def wait_until(pred, timeout=10.0, step=0.02):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(step)
+    return pred()
+
+
+class Running:
+    """A Service on a background thread (signals stay with pytest)."""
+
+    def __init__(self, service: Service) -> None:
+        self.service = service
+        self.reason: str | None = None
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        try:
+            self.reason = self.service.run(handle_signals=False)
+        except BaseException as e:  # noqa: BLE001 - reported by the test
+            self.error = e
+
+    def ready(self, timeout: float = 60.0) -> None:
+        assert wait_until(lambda: self.service.state == "running" or self.error, timeout)
+        assert self.error is None, self.error
+
+    def stop(self) -> str:
+        self.service.request_stop("test")
+        self.thread.join(10)
+        assert not self.thread.is_alive()
+        if self.error:
+            raise self.error
+        return self.reason or ""
+
+
+def make_service(cfg_text: str, opener, listener=None, watchdog_usec=None, **kw) -> Service:
+    cfg = config.validate(__import__("tomllib").loads(cfg_text), "test config")
+    env = {}
+    if listener is not None:
+        env = {"NOTIFY_SOCKET": listener.path}
+        if watchdog_usec:
+            env["WATCHDOG_USEC"] = str(watchdog_usec)
+    return Service(cfg, lambda c: opener, notifier=Notifier.from_env(env), environ={}, **kw)
+
+
+@pytest.fixture(scope="module")
+def face_gap_video(calib_test_video, tmp_path_factory) -> Path:
+    """3 s of the synthetic face, 6 s of an empty grey frame, 3 s of the face again (the
+    tracker keeps following the last face for a while after it is gone)."""
+    path = tmp_path_factory.mktemp("gap") / "face-gap-face.mkv"
+    src = VideoFile(calib_test_video)
+    frames = [f.gray for _, f in zip(range(180), src.frames(), strict=False)]
+    src.close()
+    h, w = frames[0].shape
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (w, h))
+    blank = np.full((h, w), 128, np.uint8)
+    for g in frames[:90] + [blank] * 180 + frames[90:]:
+        out.write(cv2.cvtColor(g, cv2.COLOR_GRAY2BGR))
+    out.release()
+    return path
+
+
+# ---------------------------------------------------------------- watchdog
+
+
+def test_watchdog_goes_on_through_camera_backoff_and_stops_for_a_hung_loop(
+    calib_test_video, tmp_path
+):
+    listener = NotifyListener(str(tmp_path / "notify.sock"))
+    unplugged = threading.Event()
+
+    def opener():
+        if unplugged.is_set():
+            raise OSError("camera unplugged (simulated)")
+        return FileCamera(calib_test_video, loop=True)
+
+    hang, hung = threading.Event(), threading.Event()
+
+    def maybe_hang(frame, result, sample):
+        if hang.is_set():
+            hung.set()
+            while hang.is_set():
+                time.sleep(0.05)  # the processing thread is stuck in here
+
+    cfg = """
+[camera]
+timeout_s = 0.5
+[service]
+stall_s = 1.5
+camera_reopen_min_s = 0.2
+camera_reopen_max_s = 0.4
+status_interval_s = 0.3
+"""
+    service = make_service(cfg, opener, listener, watchdog_usec=600_000)
+    service.frame_hooks.append(maybe_hang)
+    run = Running(service)
+    try:
+        run.ready()
+        ready = listener.wait_for("READY", "1", timeout=10)
+        assert ready
+        # starting (models load, holding the GIL) ran under a longer watchdog, then back
+        overrides = [m for m in listener.with_key("WATCHDOG_USEC")]
+        assert overrides[0].fields["WATCHDOG_USEC"] == "180000000" and overrides[0].t < ready.t
+        assert overrides[1].fields["WATCHDOG_USEC"] == "600000" and overrides[1].t >= ready.t
+
+        # the camera goes away for 3 s (twice stall_s): a known wait, WATCHDOG=1 goes on
+        unplugged.set()
+        service.loop.replace_camera(opener)
+        t0 = time.monotonic()
+        time.sleep(3.0)
+        pings = [m.t for m in listener.with_key("WATCHDOG") if m.t > t0]
+        assert len(pings) >= 8 and max(np.diff([t0, *pings])) < 0.8
+        assert service.loop.camera_state == "lost"
+        unplugged.clear()
+        assert wait_until(lambda: service.loop.camera_state == "streaming", timeout=5)
+
+        # the processing thread hangs: after stall_s, no more WATCHDOG=1 (systemd kills us)
+        hang.set()
+        assert hung.wait(5)
+        t_hang = time.monotonic()
+        time.sleep(3.0)
+        late = [m.t for m in listener.with_key("WATCHDOG") if m.t > t_hang + 1.5 + 0.7]
+        assert late == []
+        assert service.snapshot()["health"].startswith("process thread stalled")
+        assert any("STALLED" in m.fields["STATUS"] for m in listener.with_key("STATUS")
+                   if m.t > t_hang)  # fmt: skip
+        hang.clear()  # it comes back: pings resume
+        t_back = time.monotonic()
+        assert listener.wait_for("WATCHDOG", "1", timeout=3, after=t_back) is not None
+    finally:
+        hang.clear()
+        run.stop()
+        listener.close()
+    assert listener.with_key("STOPPING", "1")
+
+
+# ---------------------------------------------------------------- face lost
+
+
+def test_face_lost_holds_then_eases_to_neutral_then_tracks_again(face_gap_video, tmp_path):
+    port = VirtualSerialPort(tmp_path, "ttyS")
+    sim = ServoControllerSim(port, "facear").start()
+    cfg = f"""
+[serial]
+port = "{port.path}"
+failsafe_hold_s = 0.5
+failsafe_ease_s = 1.0
+{CHANNELS}
+[calibration]
+samples = 30
+"""
+    faces: list[tuple[float, bool]] = []
+    service = make_service(cfg, lambda: FileCamera(face_gap_video))
+    service.frame_hooks.append(lambda f, r, s: faces.append((time.monotonic(), r.face)))
+    run = Running(service)
+    try:
+        run.ready()
+        assert wait_until(lambda: run.thread.is_alive() is False, timeout=60)  # video ends
+    finally:
+        run.stop()
+        sim.stop()
+        port.close()
+    assert run.reason == "camera ended"
+    # the grey stretch: the longest time between two frames with a face
+    with_face = [t for t, f in faces if f]
+    gap = int(np.argmax(np.diff(with_face)))
+    last_face, back = with_face[gap], with_face[gap + 1]
+    assert back - last_face > 2.5, (last_face, back)
+
+    def targets_between(a, b):
+        return [r.targets for r in sim.received if a <= r.t < b]
+
+    held = targets_between(last_face + 0.1, last_face + 0.45)
+    moving = [tg for tg in targets_between(last_face - 1.5, last_face) if tg[0] > 1050]
+    assert moving, "the jaw servo moved while the face was there"
+    assert held and all(tg == held[0] for tg in held)  # hold: the last pose, unchanged
+    easing = targets_between(last_face + 0.6, last_face + 1.4)
+    assert len({tg[0] for tg in easing}) > 3 or len({tg[1] for tg in easing}) > 3  # a ramp
+    assert all(tg == {0: 1000.0, 1: 1500.0} for tg in targets_between(last_face + 1.7, back))
+    assert any(tg != {0: 1000.0, 1: 1500.0} for tg in targets_between(back, back + 3.0))
+
+
+# ---------------------------------------------------------------- OSC unreachable
+
+
+def test_osc_to_nobody_does_not_stall_the_pipeline_or_the_servos(calib_test_video, tmp_path):
+    closed = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    closed.bind(("127.0.0.1", 0))
+    dead_port = closed.getsockname()[1]
+    closed.close()  # nothing listens there: every datagram draws an ICMP port unreachable
+    deaf = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    deaf.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+    deaf.bind(("127.0.0.1", 0))  # and a peer that never reads: its queue is full at once
+    port = VirtualSerialPort(tmp_path, "ttyS")
+    sim = ServoControllerSim(port, "facear").start()
+    results = {}
+    for name, osc_port in (("closed port", dead_port), ("deaf peer", deaf.getsockname()[1])):
+        cfg = f"""
+[serial]
+port = "{port.path}"
+{CHANNELS}
+[osc]
+host = "127.0.0.1"
+port = {osc_port}
+protocol = "vmc"
+bundle = false
+"""
+        service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+        run = Running(service)
+        run.ready()
+        t0 = time.monotonic()
+        time.sleep(4.0)
+        stats = service.loop.stats
+        osc = next(o.stats() for o in service.loop.outputs if o.name.startswith("vmc"))
+        run.stop()
+        arrivals = [r.t for r in sim.received if r.t > t0 + 0.5]
+        results[name] = {
+            "processed": stats.processed, "captured": stats.captured,
+            "serial_max_gap_s": max(np.diff(arrivals)), "osc": osc,
+        }  # fmt: skip
+    deaf.close()
+    sim.stop()
+    port.close()
+    for name, r in results.items():
+        assert r["processed"] >= 0.8 * r["captured"] > 50, (name, r)
+        assert r["serial_max_gap_s"] < 0.25, (name, r)  # 50 Hz frames went on
+        assert r["osc"]["sent"] + r["osc"]["write_errors"] > 1000, (name, r)
+
+
+# ---------------------------------------------------------------- SIGHUP
+
+
+def reload_config(osc_port: int, serial: str, extra: str = "") -> str:
+    return f"""
+[serial]
+port = "{serial}"
+{CHANNELS}
+[osc]
+host = "127.0.0.1"
+port = {osc_port}
+protocol = "plain"
+{extra}
+"""
+
+
+class Peer:
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.1)
+        self.port = self.sock.getsockname()[1]
+        self.times: list[float] = []
+        self._stop = threading.Event()
+        threading.Thread(target=self._run, daemon=True).start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.sock.recv(65536)
+            except (TimeoutError, OSError):
+                continue
+            self.times.append(time.monotonic())
+
+    def after(self, t: float) -> int:
+        return sum(x > t for x in self.times)
+
+    def close(self) -> None:
+        self._stop.set()
+        self.sock.close()
+
+
+@pytest.mark.slow
+def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path):
+    a, b = Peer(), Peer()
+    port = VirtualSerialPort(tmp_path, "ttyS")
+    sim = ServoControllerSim(port, "facear").start()
+    listener = NotifyListener(str(tmp_path / "notify.sock"))
+    conf = tmp_path / "config.toml"
+    conf.write_text(reload_config(a.port, port.path))
+    log = tmp_path / "run.log"
+    env = {**os.environ, "NOTIFY_SOCKET": listener.path}
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",
+             "--config", str(conf)], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    try:
+        assert listener.wait_for("READY", "1", timeout=120), log.read_text()
+        assert wait_until(lambda: a.after(0) > 20, timeout=30)
+        # a good new config: the engine moved to another port
+        conf.write_text(reload_config(b.port, port.path))
+        t1 = time.monotonic()
+        proc.send_signal(signal.SIGHUP)
+        assert listener.wait_for("RELOADING", "1", timeout=10, after=t1)
+        assert listener.wait_for("READY", "1", timeout=10, after=t1)
+        assert wait_until(lambda: b.after(t1) > 20, timeout=10)
+        time.sleep(0.3)
+        quiet_from = time.monotonic()
+        time.sleep(0.5)
+        assert a.after(quiet_from) == 0  # the old target gets nothing any more
+        # [serial] did not change: the servo stream went on through the reload, no reconnect
+        arrivals = [r.t for r in sim.received if t1 - 1 < r.t < t1 + 2]
+        assert max(np.diff(arrivals)) < 0.25
+        # a bad config: rejected, naming the key; the running one (port b) is kept
+        conf.write_text(reload_config(a.port, port.path, "[service]\nstall_s = -1\n"))
+        t2 = time.monotonic()
+        proc.send_signal(signal.SIGHUP)
+        assert listener.wait_for("READY", "1", timeout=10, after=t2)
+        assert wait_until(lambda: "reload rejected" in log.read_text(), timeout=5)
+        status = [m.fields["STATUS"] for m in listener.with_key("STATUS") if m.t > t2]
+        assert any("reload rejected" in s for s in status), status
+        time.sleep(1.0)
+        assert b.after(t2 + 0.5) > 5 and a.after(t2) == 0
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for x in (a, b, listener):
+            x.close()
+        sim.stop()
+        port.close()
+    text = log.read_text()
+    assert proc.returncode == 0, text
+    assert "config reloaded from" in text and "changed osc" in text
+    assert "service.stall_s = -1.0 is not accepted" in text
+    assert "keeping the running config" in text
+
+
+# ---------------------------------------------------------------- start-up
+
+
+def test_a_corrupt_saved_calibration_is_reported_and_the_service_runs(calib_test_video, tmp_path):
+    (tmp_path / "calibration.json").write_text('{"kind": "facear-calibration", "schema": 1, "sh')
+    cfg = f'[service]\nstate_dir = "{tmp_path}"\ncalibrate_at_start = "never"\n'
+    service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+    run = Running(service)
+    try:
+        run.ready()
+        assert wait_until(lambda: service.loop.stats.faces > 5, timeout=30)
+        snap = service.snapshot()
+    finally:
+        run.stop()
+    cal = snap["calibration"]
+    assert cal["state"] == "defaults" and "corrupt or truncated" in cal["error"]
+    assert "bad saved file" in status_line(snap)
+
+
+def test_a_missing_v4l2_camera_is_waited_for_or_an_error(tmp_path, capsys):
+    cfg = config.validate({"camera": {"device": "/dev/video-none"}}, "test")
+    opener = camera_opener("/dev/video-none", cfg)
+    service = Service(cfg, lambda c: opener, environ={})
+    run = Running(service)
+    try:
+        run.ready()  # READY with the re-open loop running
+        assert wait_until(lambda: service.loop.stats.camera_lost == 0 and
+                          service.loop.camera_state == "lost")  # fmt: skip
+        assert "no such device" in service.snapshot()["camera"]["error"]
+    finally:
+        run.stop()
+    (tmp_path / "c.toml").write_text("[service]\nwait_for_camera = false\n")
+    rc = cli.main(["run", "--camera", "/dev/video-none", "--config", str(tmp_path / "c.toml")])
+    assert rc == 2 and "/dev/video-none: no such device" in capsys.readouterr().err
+
+
+def test_config_errors_exit_78_naming_the_key(tmp_path, capsys):
+    for text, key in (
+        ('[service]\ncalibrate_at_start = "sometimes"\n', "service.calibrate_at_start"),
+        ('[triggers]\nevdev_key = "KEY_NOPE"\n', "triggers.evdev_key"),
+        ('[triggers]\ngpio_chip = "gpiochip0"\n', "triggers.gpio_line"),
+        ('[service]\ncalibration_file = "../x.json"\n', "service.calibration_file"),
+    ):
+        (tmp_path / "c.toml").write_text(text)
+        rc = cli.main(["run", "--camera", str(tmp_path), "--config", str(tmp_path / "c.toml")])
+        err = capsys.readouterr().err
+        assert rc == 78 and key in err and "expected" in err, err
+
+
+def test_the_service_renders_into_its_sinks(calib_test_video, tmp_path):
+    out = tmp_path / "face.png"
+    cfg = f"""
+[render]
+sinks = ["file"]
+file = "{out}"
+size = "160x120"
+fps = 10.0
+"""
+    service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+    run = Running(service)
+    try:
+        run.ready()
+        assert wait_until(out.exists, timeout=30), service.render_error
+        assert wait_until(lambda: service.render.stats()["rendered"] > 3, timeout=30)
+    finally:
+        run.stop()
+    assert cv2.imread(str(out)).shape == (120, 160, 3)
+
+
+def test_default_config_lists_the_service_sections():
+    text = config.default_toml()
+    assert "[service]" in text and "[triggers]" in text
+    assert config.validate(__import__("tomllib").loads(text), "default")["service"]["stall_s"] == 10
+    doc = json.loads(json.dumps(config.load(ROOT / "systemd" / "config.toml")))
+    assert doc["service"]["calibrate_at_start"] == "never"
