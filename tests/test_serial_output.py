@@ -6,6 +6,7 @@ import socket
 import threading
 import time
 
+import helpers
 import pytest
 
 from device.outputs.channels import ChannelSpec
@@ -23,12 +24,7 @@ SPECS = [
 
 
 def wait_until(pred, timeout=5.0, step=0.01):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
+    return helpers.wait_until(pred, timeout, step)
 
 
 def sample(jaw=0.5, yaw=0.0, blink=0.0, seq=0):

@@ -20,6 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from helpers import wait_until
 
 from device import cli, config
 from device.cmd_run import camera_opener
@@ -42,15 +43,6 @@ source = "yaw"
 min_us = 1200
 max_us = 1800
 """
-
-
-def wait_until(pred, timeout=10.0, step=0.02):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(step)
-    return pred()
 
 
 class Running:

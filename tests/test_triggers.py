@@ -14,6 +14,7 @@ import threading
 import time
 from pathlib import Path
 
+import helpers
 import pytest
 
 from device import config
@@ -36,12 +37,7 @@ HEADER = Path("/usr/include/linux/input-event-codes.h")
 
 
 def wait_until(pred, timeout=5.0):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if pred():
-            return True
-        time.sleep(0.01)
-    return pred()
+    return helpers.wait_until(pred, timeout, 0.01)
 
 
 # ---------------------------------------------------------------- evdev
