@@ -10,6 +10,7 @@ from hw_sim.file_camera import FileCamera
 from . import config
 from .cli_args import add_tracking_args, tracking_overrides
 from .factory import build_pipeline
+from .pipeline import track_frames
 from .terminal_view import TerminalView, render
 
 log = logging.getLogger("facear.demo")
@@ -41,25 +42,22 @@ def run(args: argparse.Namespace) -> int:
     view = TerminalView()
     seed_shapes = list(synth.SEED_EXPRESSIONS)
     started = time.monotonic()
+    shown = 0
     for loop in range(max(1, args.loops)):
         camera = FileCamera(video, realtime=True)
-        if calib_end:
-            pipeline.start_calibration(10**9)
         try:
-            for i, frame in enumerate(camera.frames()):
-                if calib_end and i == calib_end:
-                    pipeline.finish_calibration()
-                result = pipeline.process(frame)
+            for result in track_frames(pipeline, camera.frames(), calib_end or None):
+                shown += 1
                 others = [k for k in result.weights if k not in seed_shapes]
                 others.sort(key=lambda k: -result.weights[k])
                 extra = others[: SHOWN - len(seed_shapes)]
                 phase = "calibrating" if pipeline.take else "uncalibrated"
                 if result.calibrated:
                     phase = "calibrated"
-                fps = (i + 1) / max(1e-6, time.monotonic() - started)
+                fps = shown / max(1e-6, time.monotonic() - started)
                 status = (
                     f"facear demo [{cfg['tracking']['profile']}] loop {loop + 1} "
-                    f"frame {frame.seq} t={result.t:5.2f}s {fps:4.1f} fps, {phase}"
+                    f"frame {result.frame} t={result.t:5.2f}s {fps:4.1f} fps, {phase}"
                 )
                 view.show(render(result, seed_shapes + extra, status), result.t)
         finally:
