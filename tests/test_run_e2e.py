@@ -15,7 +15,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import wait_until
+from helpers import JAW_YAW_CHANNELS, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
@@ -29,21 +29,7 @@ from hw_sim.file_camera import FileCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent
-JAW_CONFIG = """
-[serial]
-failsafe_hold_s = 0.5
-[[serial.channels]]
-channel = 0
-source = "jawOpen"
-min_us = 1000
-max_us = 2000
-slew_us_per_s = 8000
-[[serial.channels]]
-channel = 1
-source = "yaw"
-min_us = 1200
-max_us = 1800
-"""
+JAW_CONFIG = "\n[serial]\nfailsafe_hold_s = 0.5\n" + JAW_YAW_CHANNELS
 
 
 # ---------------------------------------------------------------- the file camera

@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import wait_until
+from helpers import JAW_YAW_CHANNELS, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
@@ -26,7 +26,8 @@ from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent
 NEUTRAL = {0: 1000.0, 1: 1500.0}
-CONFIG = """
+CONFIG = (
+    """
 [calibration]
 samples = 60
 [serial]
@@ -34,18 +35,9 @@ failsafe_hold_s = 0.3
 failsafe_ease_s = 0.5
 reconnect_min_s = 0.1
 reconnect_max_s = 0.4
-[[serial.channels]]
-channel = 0
-source = "jawOpen"
-min_us = 1000
-max_us = 2000
-slew_us_per_s = 8000
-[[serial.channels]]
-channel = 1
-source = "yaw"
-min_us = 1200
-max_us = 1800
-[osc]
+"""
+    + JAW_YAW_CHANNELS
+    + """[osc]
 host = "127.0.0.1"
 port = {osc_port}
 protocol = "plain"
@@ -57,6 +49,7 @@ camera_reopen_min_s = 0.25
 camera_reopen_max_s = 2.0
 status_interval_s = 0.5
 """
+)
 
 
 class OscPeer:
