@@ -12,6 +12,7 @@ from .errors import FaceARError
 COMMANDS = (
     "device.cmd_run",
     "device.cmd_calibrate",
+    "device.cmd_web_token",
     "device.cmd_track",
     "device.cmd_demo",
     "device.cmd_synth",

@@ -78,6 +78,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="OSC/UDP receiver (osc.host, osc.port; port defaults per protocol)",
     )
     p.add_argument("--osc-protocol", choices=OSC_PROTOCOLS, help="osc.protocol")
+    p.add_argument(
+        "--web",
+        metavar="HOST:PORT",
+        help="serve the web console (web.enabled, http.host, http.port; HOST alone keeps "
+        "the port, 8080 by default). Anything but 127.0.0.1 needs the token of "
+        "`facear web-token`",
+    )
     p.add_argument("--loop", action="store_true", help="loop a video file")
     p.add_argument(
         "--video-speed",
@@ -137,6 +144,9 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     if args.osc:
         host, port = parse_host_port(args.osc)
         o.update({"osc.host": host, "osc.port": port})
+    if args.web:
+        host, port = parse_host_port(args.web, "--web")
+        o.update({"web.enabled": True, "http.host": host, "http.port": port})
     return o
 
 

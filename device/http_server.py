@@ -298,22 +298,36 @@ class MjpegStream:
 
     BOUNDARY = "facearframe"
 
-    def __init__(self, quality: int = 85, max_fps: float = 0.0, keepalive: float = 5.0) -> None:
+    def __init__(
+        self,
+        quality: int = 85,
+        max_fps: float = 0.0,
+        keepalive: float = 5.0,
+        prepare: Callable[[Any], np.ndarray] | None = None,
+    ) -> None:
         self.quality = quality
+        self.prepare = prepare  # published item -> RGB frame, on the client thread
         self.max_fps = max_fps
         self.keepalive = keepalive
         self._cond = threading.Condition()
         self._seq = 0
-        self._frame: np.ndarray | bytes | None = None
+        self._frame: Any = None
         self._jpeg: tuple[int, bytes] | None = None
         self._encode_lock = threading.Lock()
         self.clients = 0
         self.sent = 0
         self.dropped = 0
         self.published = 0
+        self.last_snapshot = 0.0  # monotonic time of the last /frame.jpg
 
-    def publish(self, frame: np.ndarray | bytes) -> None:
-        """An RGB (H, W, 3) uint8 frame or ready JPEG bytes."""
+    @property
+    def watched(self) -> bool:
+        """A client streams, or fetched a snapshot in the last few seconds."""
+        return self.clients > 0 or time.monotonic() - self.last_snapshot < 5.0
+
+    def publish(self, frame: Any) -> None:
+        """An RGB (H, W, 3) uint8 frame, ready JPEG bytes, or what `prepare` turns into a
+        frame (drawn only when a client needs it: nothing is drawn while nobody watches)."""
         with self._cond:
             self._frame = frame
             self._seq += 1
@@ -333,7 +347,11 @@ class MjpegStream:
         with self._encode_lock:
             if self._jpeg is not None and self._jpeg[0] >= seq:
                 return self._jpeg
-            data = frame if isinstance(frame, bytes) else encode_jpeg(frame, self.quality)
+            if isinstance(frame, bytes):
+                data = frame
+            else:
+                rgb = self.prepare(frame) if self.prepare is not None else frame
+                data = encode_jpeg(rgb, self.quality)
             self._jpeg = (seq, data)
             return self._jpeg
 
@@ -378,6 +396,7 @@ class MjpegStream:
 
     def handle_snapshot(self, req: Request) -> None:
         """The /frame.jpg route: the newest frame as one JPEG."""
+        self.last_snapshot = time.monotonic()
         got = self.jpeg()
         if got is None:
             raise HttpError(503, "no frame rendered yet")

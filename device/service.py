@@ -32,7 +32,7 @@ from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .calibration import Calibration, load_calibration, stale_temp_files
 from .config import Config, Key, section
@@ -45,6 +45,10 @@ from .outputs.worker import Mailbox, Output
 from .pipeline import Pipeline, TrackResult
 from .triggers import build_led, build_triggers
 from .triggers import check_config as check_trigger_config
+
+if TYPE_CHECKING:
+    from .http_server import HttpServer
+    from .web.console import WebConsole
 
 log = logging.getLogger("facear.run")
 
@@ -65,6 +69,7 @@ class RunStats:
     first_frame_timestamp: float | None = None  # the camera's clock (monotonic for live ones)
     latency_s_mean: float | None = None  # monotonic now - frame timestamp, when handed out
     latency_s_max: float | None = None
+    latency_s_recent: float | None = None  # the same, averaged over the last ~20 frames
     calibrated: bool = False
 
 
@@ -435,6 +440,8 @@ class RunLoop:
         self._latency_n += 1
         self.stats.latency_s_mean = self._latency_sum / self._latency_n
         self.stats.latency_s_max = max(self.stats.latency_s_max or 0.0, lat)
+        recent = self.stats.latency_s_recent
+        self.stats.latency_s_recent = lat if recent is None else recent + 0.05 * (lat - recent)
 
     # -- reporting --
 
@@ -563,6 +570,16 @@ class CalibrationStore:
         log.info("calibration loaded from %s (%s)", self.path, calibration.created)
         return calibration
 
+    def set_aside(self) -> Path | None:
+        """Move the saved file to NAME.previous (a reset keeps the person's last take)."""
+        if self.path is None or not self.path.exists():
+            return None
+        previous = self.path.with_name(self.path.name + ".previous")
+        os.replace(self.path, previous)
+        self.saved_at = None
+        log.info("saved calibration moved to %s", previous)
+        return previous
+
     def save(self, calibration: Calibration) -> bool:
         if self.path is None:
             return False
@@ -607,16 +624,15 @@ class _StartAborted(BaseException):
 
 
 class _Render:
-    """The renderer and its sinks (and the HTTP server for the MJPEG sink), when
-    render.sinks names any; fed from a frame hook, never blocking the loop."""
+    """The renderer and its sinks, fed from a frame hook, never blocking the loop. The mjpeg
+    sink's routes go on the service's HTTP server."""
 
-    def __init__(self, cfg: Config) -> None:
-        from .http_server import from_config  # noqa: PLC0415
+    def __init__(self, cfg: Config, server: Any, names: list[str]) -> None:
         from .outputs.sinks import build_render_loop, build_sinks  # noqa: PLC0415
 
-        names = cfg["render"]["sinks"]
-        self.server = from_config(cfg) if "mjpeg" in names else None
-        self.loop = build_render_loop(cfg, build_sinks(cfg, self.server))
+        self.server = server if "mjpeg" in names else None
+        self.sinks = build_sinks(cfg, self.server, names)
+        self.loop = build_render_loop(cfg, self.sinks)
         self.stream_path = cfg["render"]["stream_path"]
 
     def start(self) -> None:
@@ -625,27 +641,33 @@ class _Render:
         except RuntimeError:
             self.loop.stop(1.0)
             raise
-        if self.server is not None:
-            try:
-                self.server.start()
-            except OSError:
-                self.loop.stop(1.0)
-                raise
-            log.info("rendered face streamed at %s", self.server.url(self.stream_path))
+
+    def show_overlay(self, image: Any) -> None:
+        """An image (the console's QR code) in a corner of the sinks that show one."""
+        for sink in self.sinks:
+            if hasattr(sink, "overlay"):
+                sink.overlay = image
 
     def submit(self, sample: Sample) -> None:
         self.loop.submit(sample.weights, sample.rotation)
 
     def stop(self) -> None:
         self.loop.stop(1.0)
-        if self.server is not None:
-            self.server.stop()
 
     def stats(self) -> dict[str, Any]:
         st = self.loop.stats()
         if self.server is not None:
             st["url"] = self.server.url(self.stream_path)
         return st
+
+
+def render_sinks(cfg: Config) -> list[str]:
+    """render.sinks, plus the mjpeg sink when the web console shows the rendered face."""
+    names = list(cfg["render"]["sinks"])
+    web = cfg["web"]
+    if web["enabled"] and web["face_stream"] and "mjpeg" not in names:
+        names.append("mjpeg")
+    return names
 
 
 def changed_sections(old: Config, new: Config) -> list[str]:
@@ -707,6 +729,9 @@ class Service:
         self.loop: RunLoop | None = None
         self.render: _Render | None = None
         self.render_error: str | None = None
+        self.http: HttpServer | None = None  # the one HTTP server: console and face stream
+        self.http_error: str | None = None
+        self.web: WebConsole | None = None
         self.control: ControlServer | None = None
         self.control_path: Path | None = None
         self.triggers: list[Any] = []
@@ -811,10 +836,11 @@ class Service:
         )
         loop.calibration_hooks.append(self._on_calibrated)
         loop.add_frame_hook(self._render_hook)
+        loop.add_frame_hook(self._web_hook)
         for hook in self.frame_hooks:
             loop.add_frame_hook(hook)
         self.notifier.status("starting: opening the camera and the outputs")
-        self._start_render(cfg)
+        self._start_http(cfg)
         loop.start()
         self._start_control(cfg)
         self._start_triggers(cfg)
@@ -837,8 +863,7 @@ class Service:
             if part is not None:
                 with contextlib.suppress(Exception):
                     part.close()
-        if self.render is not None:
-            self.render.stop()
+        self._stop_http()
         self.notifier.close()
         self.state = "stopped"
 
@@ -971,6 +996,48 @@ class Service:
                  source, samples)  # fmt: skip
         self.loop.call_soon(begin)
 
+    def reset_calibration(self, source: str) -> tuple[bool, str]:
+        """Back to the profile's built-in defaults (any thread); the saved file is moved to
+        NAME.previous, not deleted. Refused while a take runs."""
+        if self.loop is None or self.calibrating:
+            return False, "a calibration take is running"
+        loop = self.loop
+
+        def reset() -> None:
+            loop.pipeline.calibration = None
+
+        loop.call_soon(reset)
+        try:
+            kept = self.store.set_aside()
+        except OSError as e:
+            kept = None
+            log.error("calibration reset: could not move %s aside: %s", self.store.path, e)
+        self.calibration_source = None
+        what = "defaults" if self._has_defaults else "uncalibrated (this profile has no defaults)"
+        log.info("calibration reset (%s): %s%s", source, what,
+                 f"; the saved one kept as {kept}" if kept else "")  # fmt: skip
+        return True, what
+
+    def calibration_progress(self) -> dict[str, Any]:
+        """State and samples collected / needed: cheap, for every weight update."""
+        if self.loop is None:
+            return {"state": "starting", "collected": 0, "needed": 0}
+        cal = self._calibration_state(self.loop)
+        return {k: cal[k] for k in ("state", "collected", "needed", "takes")}
+
+    def calibration_doc(self) -> dict[str, Any]:
+        """The calibration in use: its per-shape ranges, or the profile's defaults."""
+        state = self.calibration_progress()
+        pipeline = self.loop.pipeline if self.loop is not None else None
+        current = pipeline.calibration if pipeline is not None else None
+        defaults = pipeline.profile.default_calibration() if pipeline is not None else None
+        used = current or defaults
+        return {
+            **state,
+            "source": self.calibration_source if current is not None else "defaults",
+            "calibration": used.to_json() if used is not None else None,
+        }
+
     def _on_calibrated(self, calibration: Calibration) -> None:  # the processing thread
         self._completed.append(calibration)
         self._wake.set()
@@ -992,17 +1059,77 @@ class Service:
         if self.render is not None:
             self.render.submit(sample)
 
-    def _start_render(self, cfg: Config) -> None:
-        if not cfg["render"]["sinks"]:
+    def _web_hook(self, frame: Frame, result: TrackResult, sample: Sample) -> None:
+        if self.web is not None:
+            self.web.frame_hook(frame, result, sample)
+
+    def _start_http(self, cfg: Config) -> None:
+        """The HTTP server when the console or the mjpeg sink needs it, the renderer, the
+        console. A part that cannot start is logged and reported; tracking goes on."""
+        from .http_server import from_config  # noqa: PLC0415
+
+        names = render_sinks(cfg)
+        server = from_config(cfg) if cfg["web"]["enabled"] or "mjpeg" in names else None
+        self._start_render(cfg, server, names)
+        if server is None:
+            return
+        if cfg["web"]["enabled"]:
+            from .web.console import WebConsole  # noqa: PLC0415
+
+            face = cfg["render"]["stream_path"] if self.render and "mjpeg" in names else None
+            try:
+                self.web = WebConsole(self, server, cfg, face)
+            except (OSError, ValueError) as e:
+                self.http_error = f"web console off: {e}"
+                log.error("%s", self.http_error)
+        try:
+            self.http = server.start()
+        except OSError as e:
+            where = f"{server.host}:{server.requested_port}"
+            self.http_error = f"http server on {where}: {e.strerror or e}"
+            log.error("%s (web console and face stream off)", self.http_error)
+            self.web = None
+            return
+        self.http_error = None
+        if self.render is not None and "mjpeg" in names:
+            log.info("rendered face streamed at %s", server.url(cfg["render"]["stream_path"]))
+        if self.web is not None:
+            self._announce_console(cfg)
+
+    def _announce_console(self, cfg: Config) -> None:
+        web = self.web
+        assert web is not None
+        if web.token is None:
+            log.info("web console at %s (loopback only: no token needed)", web.url())
+        else:
+            where = f"saved in {web.token_path}" if web.token_path else "not saved: no state_dir"
+            log.info("web console at %s (token %s; `facear web-token --qr` shows it)",
+                     web.url(), where)  # fmt: skip
+        if self.render is not None and cfg["web"]["qr_on_display"]:
+            from .web.qr import image  # noqa: PLC0415
+
+            self.render.show_overlay(image(web.url(), web.url(with_token=False)))
+
+    def _start_render(self, cfg: Config, server: HttpServer | None, names: list[str]) -> None:
+        if not names:
             return
         try:
-            render = _Render(cfg)
+            render = _Render(cfg, server, names)
             render.start()
         except (FaceARError, RuntimeError, OSError) as e:
             self.render_error = str(e)
             log.error("rendering off: %s", e)
             return
         self.render, self.render_error = render, None
+
+    def _stop_http(self) -> None:
+        if self.render is not None:
+            self.render.stop()
+            self.render = None
+        if self.http is not None:
+            self.http.stop()
+            self.http = None
+        self.web = None
 
     def _start_control(self, cfg: Config) -> None:
         path = resolve_control_socket(cfg, self.environ)
@@ -1122,11 +1249,9 @@ class Service:
             if "camera" in changes:
                 loop.replace_camera(plan["opener"])
         self.cfg = new
-        if {"render", "http"} & set(changes):
-            if self.render is not None:
-                self.render.stop()
-                self.render = None
-            self._start_render(new)
+        if {"render", "http", "web"} & set(changes):
+            self._stop_http()
+            self._start_http(new)
         if "service" in changes and resolve_control_socket(new, self.environ) != self.control_path:
             if self.control is not None:
                 self.control.close()
@@ -1179,6 +1304,8 @@ class Service:
             "outputs": outputs,
             "triggers": [t.describe() for t in self.triggers],
             "render": self.render.stats() if self.render else {"error": self.render_error},
+            "web": {"enabled": self.cfg["web"]["enabled"], "error": self.http_error,
+                    "url": self.web.url(with_token=False) if self.web else None},
             "config": {"source": self.cfg.source, "reloads": self.reloads,
                        "rejected": self.reloads_rejected, "error": self.reload_error},
             "control_socket": str(self.control_path) if self.control_path else None,

@@ -11,6 +11,7 @@ from .outputs.sinks import settings as _render_settings  # noqa: F401  ([render]
 from .profiles import PROFILES
 from .triggers import settings as _trigger_settings  # noqa: F401  ([triggers])
 from .v4l2 import settings as _v4l2_settings  # noqa: F401  ([camera])
+from .web import settings as _web_settings  # noqa: F401  ([web])
 
 section(
     "tracking",

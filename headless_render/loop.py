@@ -24,6 +24,9 @@ log = logging.getLogger(__name__)
 
 
 class Sink(Protocol):
+    """A sink may also have `wants_frames() -> bool` (a stream nobody watches says False:
+    the renderer then idles); one without it always wants frames."""
+
     name: str
 
     def write(self, frame: np.ndarray, index: int) -> None: ...
@@ -82,6 +85,10 @@ class SinkRunner:
 
     def offer(self, frame: np.ndarray, index: int) -> None:
         self.slot.put((frame, index))
+
+    def wants_frames(self) -> bool:
+        wants = getattr(self.sink, "wants_frames", None)
+        return bool(wants()) if callable(wants) else True
 
     def _run(self) -> None:
         seen = 0
@@ -152,6 +159,7 @@ class RenderLoop:
         self.runners = [SinkRunner(s) for s in sinks]
         self.pose = LatestSlot()
         self.rendered = 0
+        self.idle_skips = 0  # periods skipped because no sink wanted a frame
         self.gl_description: str | None = None
         self.error: str | None = None
         self.exception: BaseException | None = None
@@ -204,7 +212,9 @@ class RenderLoop:
             while not self._stop.is_set():
                 seq, pose = self.pose.peek()
                 now = time.monotonic()
-                if seq != seen or frame is None:
+                if frame is not None and not any(r.wants_frames() for r in self.runners):
+                    self.idle_skips += 1  # nobody watches: no GPU (or llvmpipe CPU) spent
+                elif seq != seen or frame is None:
                     p = pose or Pose({}, (0.0, 0.0, 0.0))
                     seen = seq
                     frame = renderer.render(p.weights, p.rotation)
@@ -244,6 +254,7 @@ class RenderLoop:
     def stats(self) -> dict[str, Any]:
         return {
             "rendered": self.rendered,
+            "idle_skips": self.idle_skips,
             "poses_replaced": self.pose.replaced,
             "gl": self.gl_description,
             "error": self.error,

@@ -28,3 +28,53 @@ source = "yaw"
 min_us = 1200
 max_us = 1800
 """
+
+
+class WebService:
+    """`facear run --web` as a real process on a video played as a live camera, with its
+    web console on a free port; `url(path)`, `token` (None on loopback), `log()`."""
+
+    def __init__(self, folder, video, host: str = "127.0.0.1", config: str = "") -> None:
+        import socket
+        import subprocess
+        import sys
+        from pathlib import Path
+
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.folder = Path(folder)
+        self.state = self.folder / "state"
+        self.config = self.folder / "config.toml"
+        self.config.write_text(
+            f'[service]\nstate_dir = "{self.state}"\ncalibrate_at_start = "never"\n'
+            f'control_socket = "{self.folder / "control.sock"}"\n'
+            "[calibration]\nsamples = 60\n"
+            f'[http]\nhost = "{host}"\nport = {self.port}\n' + config
+        )
+        self.log_path = self.folder / "service.log"
+        root = Path(__file__).resolve().parent.parent
+        cmd = [sys.executable, "-m", "device", "run", "--config", str(self.config),
+               "--camera", str(video), "--loop", "--web", f"{host}:{self.port}"]  # fmt: skip
+        with open(self.log_path, "w") as out:
+            self.proc = subprocess.Popen(cmd, cwd=root, stdout=out, stderr=subprocess.STDOUT)
+        self.token: str | None = None
+        token_file = self.state / "web-token"
+        if host != "127.0.0.1" or "always" in config:
+            assert wait_until(token_file.exists, 60), self.log()
+            self.token = token_file.read_text().strip()
+        assert wait_until(lambda: "web console at" in self.log(), 60), self.log()
+        assert wait_until(lambda: "ready in" in self.log(), 60), self.log()
+
+    def url(self, path: str = "/") -> str:
+        return f"http://127.0.0.1:{self.port}{path}"
+
+    def log(self) -> str:
+        return self.log_path.read_text()
+
+    def stop(self) -> int:
+        import signal
+
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        return self.proc.wait(20)

@@ -30,6 +30,10 @@ class MjpegSink:
     def write(self, frame: Any, index: int = 0) -> None:
         self.stream.publish(frame)
 
+    def wants_frames(self) -> bool:
+        """Only while a client watches (or fetched /frame.jpg lately): rendering costs."""
+        return bool(self.stream.watched)
+
     def close(self) -> None:
         pass
 

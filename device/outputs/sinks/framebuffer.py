@@ -198,11 +198,25 @@ def fit(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
     return canvas
 
 
+def corner(rgb: np.ndarray, image: np.ndarray, margin: int = 8) -> np.ndarray:
+    """`image` pasted into the bottom-right corner of a copy of `rgb` (cropped to fit)."""
+    out = rgb.copy()
+    h = min(image.shape[0], out.shape[0] - margin)
+    w = min(image.shape[1], out.shape[1] - margin)
+    if h > 0 and w > 0:
+        y0, x0 = out.shape[0] - margin - h, out.shape[1] - margin - w
+        out[y0 : y0 + h, x0 : x0 + w] = image[:h, :w]
+    return out
+
+
 class FramebufferSink:
     """Writes frames to /dev/fbN (or, with `geometry`, to any file laid out like one)."""
 
     def __init__(self, device: str = "/dev/fb0", geometry: FbGeometry | None = None) -> None:
         self.device = device
+        # an RGB image drawn in the bottom-right corner of every frame (the web console's
+        # address as a QR code, for a phone); None = none
+        self.overlay: np.ndarray | None = None
         self.name = f"framebuffer:{device}"
         try:
             self.fd = os.open(device, os.O_RDWR)
@@ -228,7 +242,10 @@ class FramebufferSink:
 
     def write(self, frame: np.ndarray, index: int = 0) -> None:
         geo = self.geometry
-        packed = pack_pixels(fit(frame, geo.xres, geo.yres), geo)
+        shown = fit(frame, geo.xres, geo.yres)
+        if self.overlay is not None:
+            shown = corner(shown, self.overlay)
+        packed = pack_pixels(shown, geo)
         self._rows[:, self._x0 : self._x1] = packed
 
     def clear(self) -> None:

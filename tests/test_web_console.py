@@ -1,0 +1,284 @@
+"""The web console over plain HTTP, as scripts and browsers use it: the real `facear run
+--web 0.0.0.0:PORT` process on the synthetic face video (reachable from the network, so a
+token is required), its API, its SSE weights, its camera view and rendered-face streams,
+calibration and reset, and the refusals: missing or wrong tokens, cross-site POSTs, foreign
+Host headers (DNS rebinding), path traversal."""
+
+import http.client
+import json
+import os
+import socket
+import stat
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from helpers import WebService, wait_until
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory, calib_test_video):
+    svc = WebService(tmp_path_factory.mktemp("web"), calib_test_video, host="0.0.0.0")
+    yield svc
+    assert svc.stop() == 0, svc.log()
+
+
+def request(svc, method, path, body=None, headers=None, token=True):
+    h = {"Host": f"127.0.0.1:{svc.port}", **(headers or {})}
+    if token and svc.token:
+        h.setdefault("Authorization", f"Bearer {svc.token}")
+    conn = http.client.HTTPConnection("127.0.0.1", svc.port, timeout=10)
+    conn.request(method, path, body=body, headers=h)
+    r = conn.getresponse()
+    data = r.read()
+    conn.close()
+    return r.status, dict(r.getheaders()), data
+
+
+def raw(svc, text: bytes) -> bytes:
+    """A request sent byte for byte (no client normalising the path)."""
+    with socket.create_connection(("127.0.0.1", svc.port), timeout=10) as s:
+        s.sendall(text)
+        chunks = []
+        while chunk := s.recv(65536):
+            chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def stream(svc, path, seconds, token=True):
+    """Read a streaming response for `seconds`; (status, headers, bytes)."""
+    s = socket.create_connection(("127.0.0.1", svc.port), timeout=5)
+    auth = f"Authorization: Bearer {svc.token}\r\n" if token and svc.token else ""
+    s.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{svc.port}\r\n{auth}\r\n".encode())
+    data = b""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        try:
+            chunk = s.recv(65536)
+        except TimeoutError:
+            break
+        if not chunk:
+            break
+        data += chunk
+    s.close()
+    head, _, body = data.partition(b"\r\n\r\n")
+    status = int(head.split(b" ")[1])
+    return status, head.decode(), body
+
+
+def status(svc):
+    code, _, body = request(svc, "GET", "/api/status")
+    assert code == 200, body
+    return json.loads(body)
+
+
+def first_jpeg(body: bytes) -> np.ndarray:
+    start = body.index(b"\xff\xd8")
+    end = body.index(b"\xff\xd9", start) + 2
+    image = cv2.imdecode(np.frombuffer(body[start:end], np.uint8), cv2.IMREAD_COLOR)
+    assert image is not None
+    return image
+
+
+def test_page_is_public_and_the_api_needs_the_token(service):
+    code, headers, body = request(service, "GET", "/", token=False)
+    assert code == 200 and b"FaceAR device" in body and b"/static/app.js" in body
+    assert headers["X-Frame-Options"] == "DENY"
+    for path in ("/static/app.js", "/static/app.css", "/favicon.ico"):
+        assert request(service, "GET", path, token=False)[0] == 200, path
+    for path in ("/api/status", "/api/events", "/camera.mjpg", "/stream.mjpg", "/api/health"):
+        code, headers, body = request(service, "GET", path, token=False)
+        assert code == 401 and b"facear web-token" in body, path
+        assert headers["WWW-Authenticate"].startswith("Bearer")
+    code, _, body = request(service, "GET", "/api/status",
+                            headers={"Authorization": "Bearer not-the-token"})  # fmt: skip
+    assert code == 403 and body == b"wrong token\n"
+    doc = status(service)
+    assert doc["state"] == "running" and doc["web"]["token_required"] is True
+    assert doc["camera"]["state"] == "streaming"
+
+
+def test_token_file_log_and_web_token_command(service):
+    path = service.state / "web-token"
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert f"?token={service.token}" in service.log()  # the log shows the address
+    cmd = [sys.executable, "-m", "device", "web-token", "--config", str(service.config)]
+    out = subprocess.run([*cmd, "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
+    doc = json.loads(out.stdout)
+    assert doc["token"] == service.token and doc["url"].endswith(f":{service.port}/?token={service.token}")
+    qr = subprocess.run([*cmd, "--qr"], cwd=ROOT, capture_output=True, text=True, check=True)
+    assert service.token in qr.stdout and "\u2588" in qr.stdout  # block characters
+    missing = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing")],
+                             cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    assert missing.returncode == 2 and "no token yet" in missing.stderr
+
+
+def test_token_in_the_address_becomes_a_cookie(service):
+    code, headers, _ = request(service, "GET", f"/?token={service.token}", token=False)
+    assert code == 303 and headers["Location"] == "/"
+    cookie = headers["Set-Cookie"]
+    assert "HttpOnly" in cookie and "SameSite=Strict" in cookie
+    jar = cookie.split(";")[0]
+    code, _, body = request(service, "GET", "/api/status", headers={"Cookie": jar}, token=False)
+    assert code == 200 and json.loads(body)["state"] == "running"
+    assert request(service, "GET", "/?token=wrong", token=False)[0] == 403
+
+
+def test_events_carry_moving_weights_at_10_hz(service):
+    code, head, body = stream(service, "/api/events", 3.0)
+    assert code == 200 and "text/event-stream" in head
+    samples = [json.loads(block.split("data: ", 1)[1]) for block in body.decode().split("\n\n")
+               if block.startswith("event: sample")]  # fmt: skip
+    statuses = [b for b in body.decode().split("\n\n") if b.startswith("event: status")]
+    rate = len(samples) / 3.0
+    print(f"SSE: {rate:.1f} weight updates/s, {len(statuses)} status events in 3 s")
+    assert len(statuses) >= 2
+    assert rate >= 5, "weights must stream continuously (web.events_hz = 15)"
+    faces = [s["weights"] for s in samples if s["face"]]
+    moved = {n: max(w[n] for w in faces) - min(w[n] for w in faces) for n in faces[0]}
+    assert max(moved.values()) > 0.05, f"the synthetic face pulls faces: bars must move {moved}"
+    assert set(samples[-1]["rotation"]) == {"pitch", "yaw", "roll"}
+    assert samples[-1]["calibration"]["state"] in ("defaults", "calibrated", "calibrating")
+
+
+def test_camera_view_has_the_landmarks_drawn(service):
+    code, head, body = stream(service, "/camera.mjpg", 1.5)
+    assert code == 200 and "multipart/x-mixed-replace" in head
+    frame = first_jpeg(body)  # BGR
+    assert frame.shape[:2] == (480, 640)
+    b, g, r = (frame[:, :, i].astype(int) for i in range(3))
+    green = (g > 150) & (g > r + 60) & (g > b + 40)  # landmark dots and contours
+    assert green.sum() > 200, "landmarks are drawn over the grey camera frame"
+
+
+def test_rendered_face_stream(service):
+    doc = status(service)
+    if doc["render"].get("error"):
+        pytest.skip(f"no OpenGL here: {doc['render']['error']}")
+    assert doc["web"]["face_stream"] == "/stream.mjpg"
+    code, _, body = stream(service, "/stream.mjpg", 2.0)
+    assert code == 200
+    face = first_jpeg(body)
+    assert face.shape[:2] == (480, 640) and face.std() > 10  # a shaded face, not blank
+
+
+def test_calibrate_from_a_script_then_reset(service):
+    before = status(service)["calibration"]
+    assert request(service, "GET", "/api/calibrate")[0] == 405  # changes happen by POST only
+    assert request(service, "POST", "/api/calibrate", b"{}", token=False,
+                   headers={"Content-Type": "application/json"})[0] == 401  # fmt: skip
+    code, _, body = request(service, "POST", "/api/calibrate", b"{}",
+                            headers={"Content-Type": "application/json"})  # fmt: skip
+    assert code == 202 and json.loads(body)["accepted"] is True
+    code, _, body = request(service, "POST", "/api/calibrate")  # a token header, no body
+    assert code == 409 and json.loads(body)["accepted"] is False
+    seen = []
+    assert wait_until(lambda: seen.append(status(service)["calibration"]) or
+                      seen[-1]["takes"] > before["takes"], 60, 0.3), seen[-1]  # fmt: skip
+    progress = [c["collected"] for c in seen if c["state"] == "calibrating"]
+    assert progress == sorted(progress) and seen[-1]["state"] == "calibrated"
+    saved = service.state / "calibration.json"
+    assert wait_until(saved.exists, 5)
+    code, _, body = request(service, "GET", "/api/calibration")
+    doc = json.loads(body)
+    assert code == 200 and doc["state"] == "calibrated" and doc["calibration"]["samples"] == 60
+    assert "jaw_drop" in doc["calibration"]["shapes"] or "jawOpen" in doc["calibration"]["shapes"]
+
+    code, _, body = request(service, "POST", "/api/calibration/reset")
+    assert code == 200 and json.loads(body)["reset"] is True
+    assert wait_until(lambda: status(service)["calibration"]["state"] == "defaults", 5)
+    assert not saved.exists() and (service.state / "calibration.json.previous").exists()
+    assert json.loads(request(service, "GET", "/api/calibration")[2])["source"] == "defaults"
+
+
+def test_cross_site_posts_are_refused(service):
+    jar = {"Cookie": f"facear_token={service.token}"}
+    cases = {
+        "Origin": {"Origin": "http://evil.example", "Content-Type": "application/json", **jar},
+        "Sec-Fetch-Site": {"Sec-Fetch-Site": "cross-site", "Content-Type": "application/json",
+                           **jar},
+        "form": {"Content-Type": "application/x-www-form-urlencoded", **jar},
+    }  # fmt: skip
+    for name, headers in cases.items():
+        code, _, body = request(service, "POST", "/api/calibrate", b"a=1", headers, token=False)
+        assert code in (403, 415), (name, code, body)
+    assert status(service)["calibration"]["state"] != "calibrating"
+
+
+def test_foreign_host_header_is_refused_even_with_the_token(service):
+    code, _, body = request(service, "GET", "/api/status", headers={"Host": "rebind.evil:80"})
+    assert code == 403 and b"web.allowed_hosts" in body
+    assert request(service, "GET", "/api/status", headers={"Host": "localhost"})[0] == 200
+
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/static/../../../../etc/passwd",
+        "/static/..%2f..%2f..%2fetc%2fpasswd",
+        "/static/%2e%2e/%2e%2e/etc/passwd",
+        "/static/",
+        "/static",
+        "/../device/web/console.py",
+        "/static/app.js/../../console.py",
+    ],
+)
+def test_no_traversal_no_listing(service, path):
+    reply = raw(service, f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+                .encode())  # fmt: skip
+    assert reply.split(b" ")[1] in (b"401", b"404"), reply[:200]  # refused, nothing listed
+    assert b"root:" not in reply and b"import" not in reply
+
+
+def test_bad_requests_get_short_answers_not_tracebacks(service):
+    code, _, body = request(service, "POST", "/api/calibrate", b"{not json",
+                            headers={"Content-Type": "application/json"})  # fmt: skip
+    assert code == 400 and b"Traceback" not in body and len(body) < 200
+    code, _, body = request(service, "GET", "/nowhere")
+    assert code == 404 and b"Traceback" not in body
+    assert request(service, "GET", "/api/health")[0] == 200
+
+
+def test_loopback_console_needs_no_token(tmp_path, calib_test_video):
+    svc = WebService(tmp_path, calib_test_video, config="[web]\nface_stream = false\n")
+    try:
+        assert svc.token is None and not (svc.state / "web-token").exists()
+        doc = status(svc)
+        assert doc["web"]["token_required"] is False and doc["web"]["face_stream"] is None
+        code, _, _ = request(svc, "POST", "/api/calibrate", b"{}",
+                             headers={"Content-Type": "application/json"})  # fmt: skip
+        assert code == 202
+        # a page on another site still cannot make the browser post to it
+        code, _, _ = request(svc, "POST", "/api/calibration/reset", b"{}",
+                             headers={"Origin": "http://evil.example",
+                                      "Content-Type": "application/json"})  # fmt: skip
+        assert code == 403
+    finally:
+        assert svc.stop() == 0, svc.log()
+    assert "loopback only: no token needed" in svc.log()
+
+
+def test_port_in_use_keeps_tracking(tmp_path, calib_test_video):
+    """A console that cannot bind is reported; the service tracks on."""
+    blocker = socket.socket()
+    blocker.bind(("127.0.0.1", 0))
+    blocker.listen()
+    port = blocker.getsockname()[1]
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f"[web]\nenabled = true\nface_stream = false\n[http]\nport = {port}\n")
+    out = subprocess.run(
+        [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera",
+         str(calib_test_video), "--duration", "4", "--stats", str(tmp_path / "s.json")],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )  # fmt: skip
+    blocker.close()
+    assert out.returncode == 0, out.stderr
+    assert f"http server on 127.0.0.1:{port}" in out.stderr and "web console" in out.stderr
+    assert json.loads((tmp_path / "s.json").read_text())["run"]["processed"] > 0
