@@ -184,9 +184,14 @@ class _Server6(_Server):
 
 class HttpServer:
     def __init__(
-        self, host: str = "127.0.0.1", port: int = 8080, client_timeout: float = 10.0
+        self,
+        host: str = "127.0.0.1",
+        port: int = 8080,
+        client_timeout: float = 10.0,
+        nice: int = 0,
     ) -> None:
         self.host = host
+        self.nice = nice  # added to the server's threads' nice value: tracking comes first
         self.requested_port = port
         self.client_timeout = client_timeout
         self.routes: list[Route] = []
@@ -239,12 +244,16 @@ class HttpServer:
         httpd.timeout = 0.5
         self._httpd = httpd
         self.stopping.clear()
-        self._thread = threading.Thread(
-            target=httpd.serve_forever, kwargs={"poll_interval": 0.2}, name="http", daemon=True
-        )
+        self._thread = threading.Thread(target=self._serve, args=(httpd,), name="http", daemon=True)
         self._thread.start()
         log.info("http server on %s", self.url("/"))
         return self
+
+    def _serve(self, httpd: _Server) -> None:
+        from .priority import lower_this_thread  # noqa: PLC0415
+
+        lower_this_thread(self.nice)  # each request's thread starts from this one
+        httpd.serve_forever(poll_interval=0.2)
 
     @property
     def port(self) -> int:
@@ -269,8 +278,8 @@ class HttpServer:
             self._thread = None
 
 
-def from_config(cfg: dict[str, Any]) -> HttpServer:
-    return HttpServer(cfg["http"]["host"], cfg["http"]["port"])
+def from_config(cfg: dict[str, Any], nice: int = 0) -> HttpServer:
+    return HttpServer(cfg["http"]["host"], cfg["http"]["port"], nice=nice)
 
 
 # -- MJPEG --------------------------------------------------------------------------------

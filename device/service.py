@@ -514,6 +514,9 @@ section(
             "hold the interpreter for longer than WatchdogSec on a small board) the watchdog\n"
             "timeout is raised to this (sd_notify WATCHDOG_USEC=), then set back",
             minimum=1.0, maximum=3600.0),
+        Key("background_nice", 10, "nice value added to the renderer's and the HTTP server's\n"
+            "threads (0..19): on a small board the tracking loop keeps its share of the CPU\n"
+            "while a browser watches", minimum=0, maximum=19),
         Key("status_interval_s", 2.0, "how often STATUS= and the calibration progress log update",
             minimum=0.2, maximum=60.0),
     ),
@@ -632,7 +635,7 @@ class _Render:
 
         self.server = server if "mjpeg" in names else None
         self.sinks = build_sinks(cfg, self.server, names)
-        self.loop = build_render_loop(cfg, self.sinks)
+        self.loop = build_render_loop(cfg, self.sinks, cfg["service"]["background_nice"])
         self.stream_path = cfg["render"]["stream_path"]
 
     def start(self) -> None:
@@ -1069,7 +1072,8 @@ class Service:
         from .http_server import from_config  # noqa: PLC0415
 
         names = render_sinks(cfg)
-        server = from_config(cfg) if cfg["web"]["enabled"] or "mjpeg" in names else None
+        needed = cfg["web"]["enabled"] or "mjpeg" in names
+        server = from_config(cfg, cfg["service"]["background_nice"]) if needed else None
         self._start_render(cfg, server, names)
         if server is None:
             return

@@ -146,6 +146,7 @@ class RenderLoop:
         antialias: str = "auto",
         resend_interval: float = 1.0,
         renderer_factory: Callable[..., Any] | None = None,
+        nice: int = 0,
     ) -> None:
         if fps <= 0:
             raise ValueError("fps must be > 0")
@@ -166,6 +167,7 @@ class RenderLoop:
         self._ready = threading.Event()
         self._stop = threading.Event()
         self._renderer_factory = renderer_factory
+        self.nice = nice  # added to the render thread's (and its GL workers') nice value
         self._thread = threading.Thread(target=self._run, name="renderer", daemon=True)
 
     def start(self, wait: float | None = 30.0) -> RenderLoop:
@@ -192,6 +194,9 @@ class RenderLoop:
         )
 
     def _run(self) -> None:
+        from device.priority import lower_this_thread  # noqa: PLC0415
+
+        lower_this_thread(self.nice)  # before the GL context: llvmpipe's threads inherit it
         try:
             renderer = self._make_renderer()
         except Exception as e:
@@ -212,7 +217,11 @@ class RenderLoop:
             while not self._stop.is_set():
                 seq, pose = self.pose.peek()
                 now = time.monotonic()
-                if frame is not None and not any(r.wants_frames() for r in self.runners):
+                if (
+                    frame is not None
+                    and self.runners
+                    and not any(r.wants_frames() for r in self.runners)
+                ):
                     self.idle_skips += 1  # nobody watches: no GPU (or llvmpipe CPU) spent
                 elif seq != seen or frame is None:
                     p = pose or Pose({}, (0.0, 0.0, 0.0))

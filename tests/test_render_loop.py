@@ -154,3 +154,50 @@ def test_real_renderer_in_its_thread():
     assert stats["error"] is None and stats["rendered"] >= 1
     assert stats["gl"].startswith("osmesa")
     assert sink.frames
+
+
+class Watched(Sink):
+    """A sink that wants frames only while `watching` is set (an MJPEG stream's clients)."""
+
+    def __init__(self) -> None:
+        super().__init__("watched")
+        self.watching = threading.Event()
+
+    def wants_frames(self):
+        return self.watching.is_set()
+
+
+def test_renderer_idles_while_no_sink_wants_frames():
+    fake = FakeRenderer()
+    sink = Watched()
+    loop = RenderLoop(lambda: None, [sink], fps=50, renderer_factory=lambda: fake)
+    loop.start()
+    try:
+        for i in range(10):  # new poses keep coming, nobody watches
+            loop.submit({"jawOpen": i / 10})
+            time.sleep(0.03)
+        idle_renders = len(fake.poses)
+        sink.watching.set()
+        for i in range(10):
+            loop.submit({"jawOpen": i / 10})
+            time.sleep(0.03)
+    finally:
+        loop.stop()
+    assert idle_renders == 1  # the first frame only, so a late viewer has something
+    assert len(fake.poses) >= 5 and loop.stats()["idle_skips"] > 5
+
+
+def test_render_thread_runs_at_a_lower_priority():
+    import os
+
+    seen = {}
+
+    class Probe(FakeRenderer):
+        def __init__(self):
+            super().__init__()
+            seen["nice"] = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+
+    loop = RenderLoop(lambda: None, [], fps=50, renderer_factory=Probe, nice=5)
+    loop.start()
+    loop.stop()
+    assert seen["nice"] == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5)

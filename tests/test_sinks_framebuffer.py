@@ -173,3 +173,25 @@ def test_geometry_from_the_structs():
     var.red.msb_right = 1
     with pytest.raises(ValueError, match="msb_right"):
         FbGeometry.from_structs(var, fix)
+
+
+def test_console_qr_code_in_the_corner_decodes_to_its_address(tmp_path):
+    import cv2
+
+    from device.web.qr import image
+
+    url = "http://192.168.1.23:8080/?token=abcdefghijklmnopqrstuvwx"
+    geo = FbGeometry(480, 320, **XRGB8888)
+    path = fake_fb(tmp_path, geo)
+    sink = FramebufferSink(path, geometry=geo)
+    sink.overlay = image(url, "http://192.168.1.23:8080/")
+    try:
+        sink.write(np.full((320, 480, 3), 90, np.uint8))
+    finally:
+        sink.close()
+    shown = read_back(path, geo)
+    h, w = sink.overlay.shape[:2]
+    assert (shown[-8 - h : -8, -8 - w : -8] == sink.overlay).all()  # bottom-right, 8 px margin
+    assert (shown[:50, :50] == 90).all()  # the face elsewhere
+    text, _, _ = cv2.QRCodeDetector().detectAndDecode(shown[:, :, ::-1].copy())
+    assert text == url

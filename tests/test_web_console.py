@@ -111,7 +111,9 @@ def test_token_file_log_and_web_token_command(service):
     cmd = [sys.executable, "-m", "device", "web-token", "--config", str(service.config)]
     out = subprocess.run([*cmd, "--json"], cwd=ROOT, capture_output=True, text=True, check=True)
     doc = json.loads(out.stdout)
-    assert doc["token"] == service.token and doc["url"].endswith(f":{service.port}/?token={service.token}")
+    assert doc["token"] == service.token and doc["url"].endswith(
+        f":{service.port}/?token={service.token}"
+    )
     qr = subprocess.run([*cmd, "--qr"], cwd=ROOT, capture_output=True, text=True, check=True)
     assert service.token in qr.stdout and "\u2588" in qr.stdout  # block characters
     missing = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing")],

@@ -90,6 +90,7 @@ class WebConsole:
         )  # fmt: skip
         self.static = load_static()
         self._sample: Sample | None = None
+        self._url: str | None = None
         self._status: tuple[float, dict[str, Any]] | None = None
         self.event_clients = 0
         self.events_sent = 0
@@ -100,10 +101,13 @@ class WebConsole:
         return self.guard.token
 
     def url(self, with_token: bool = True) -> str:
+        """The address a browser elsewhere uses (worked out once: it may look up the
+        machine's own address)."""
         from ..cmd_web_token import console_url  # noqa: PLC0415
 
-        return console_url(self.server.host, self.server.port,
-                           self.token if with_token else None)  # fmt: skip
+        if self._url is None or not self._url.endswith(f":{self.server.port}/"):
+            self._url = console_url(self.server.host, self.server.port)
+        return self._url + (f"?token={self.token}" if with_token and self.token else "")
 
     def _register(self, server: HttpServer) -> None:
         server.add_check(self.guard.check)

@@ -103,9 +103,10 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
     return sinks
 
 
-def build_render_loop(cfg: Any, sinks: list[Any]) -> Any:
+def build_render_loop(cfg: Any, sinks: list[Any], nice: int = 0) -> Any:
     """A headless_render.loop.RenderLoop for the config's rig, size, rate and backend
-    (not started). The service feeds it with loop.submit(result.weights, result.rotation)."""
+    (not started). The service feeds it with loop.submit(result.weights, result.rotation)
+    and lowers its priority by `nice`."""
     from headless_render.loop import RenderLoop  # noqa: PLC0415
     from headless_render.names import parse_table  # noqa: PLC0415
     from headless_render.rig import load_rig  # noqa: PLC0415
@@ -120,4 +121,5 @@ def build_render_loop(cfg: Any, sinks: list[Any]) -> Any:
         r["backend"],
         r["samples"],
         r["antialias"],
+        nice=nice,
     )

@@ -1,0 +1,211 @@
+"""`facear bench web`: what an open console page costs the tracking loop.
+
+It runs the real service (`facear run --web`) on the synthetic face video played as a live
+camera and reads its own counters over the control socket (not over HTTP, so measuring adds
+no web traffic) in consecutive windows:
+
+    no client      nothing connected
+    page streams   plain HTTP clients reading what the page reads: the camera view, the
+                   rendered face and the SSE weights (the cost to the device of a phone)
+    chromium       headless chromium showing the page on this machine (also pays for the
+                   browser's own rendering: an upper bound)
+    no client      again, to show the loop recovers
+
+Per window: the loop's frames per second, frames dropped, recent latency, and the service's
+CPU use (per cent of one core, from /proc); plus what the streams delivered.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+from .cmd_bench import Bench, register_bench
+
+
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class _Reader(threading.Thread):
+    """Reads a streaming HTTP response and discards it, counting bytes."""
+
+    def __init__(self, port: int, path: str) -> None:
+        super().__init__(daemon=True, name=f"bench-{path}")
+        self.port, self.path = port, path
+        self.bytes = 0
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        with socket.create_connection(("127.0.0.1", self.port), timeout=5) as s:
+            s.sendall(f"GET {self.path} HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n".encode())
+            while not self.stop.is_set():
+                try:
+                    chunk = s.recv(65536)
+                except TimeoutError:
+                    continue
+                if not chunk:
+                    return
+                self.bytes += len(chunk)
+
+
+class _Service:
+    def __init__(self, folder: Path, video: Path, port: int, speed: float) -> None:
+        self.socket = folder / "control.sock"
+        cfg = folder / "config.toml"
+        cfg.write_text(
+            f'[service]\ncalibrate_at_start = "never"\ncontrol_socket = "{self.socket}"\n'
+        )
+        cmd = [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera", str(video),
+               "--loop", "--video-speed", str(speed), "--web", f"127.0.0.1:{port}"]  # fmt: skip
+        self.log = open(folder / "service.log", "w")  # noqa: SIM115 - closed in stop()
+        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
+
+    def status(self) -> dict[str, Any]:
+        from .control import request  # noqa: PLC0415
+
+        return request(self.socket, {"cmd": "status"})["status"]
+
+    def wait_ready(self, timeout: float = 120.0) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self.proc.poll() is not None:
+                raise RuntimeError(
+                    f"the service exited ({self.proc.returncode}): see {self.log.name}"
+                )
+            try:
+                if self.status()["state"] == "running":
+                    return
+            except Exception:  # noqa: BLE001 - not listening yet
+                pass
+            time.sleep(0.3)
+        raise RuntimeError("the service did not become ready")
+
+    def stop(self) -> None:
+        self.proc.terminate()
+        self.proc.wait(20)
+        self.log.close()
+
+
+def _window(svc: _Service, seconds: float) -> dict[str, Any]:
+    a, cpu_a, t_a = svc.status(), _cpu_seconds(svc.proc.pid), time.monotonic()
+    time.sleep(seconds)
+    b, cpu_b, t_b = svc.status(), _cpu_seconds(svc.proc.pid), time.monotonic()
+    dt = t_b - t_a
+    ra, rb = a["run"], b["run"]
+    lat = rb.get("latency_s_recent")
+    return {
+        "fps": (rb["processed"] - ra["processed"]) / dt,
+        "dropped": rb["dropped"] - ra["dropped"],
+        "latency_ms_recent": lat * 1000 if lat is not None else None,
+        "cpu_percent": 100 * (cpu_b - cpu_a) / dt,
+        "rendered": b["render"].get("rendered", 0) - a["render"].get("rendered", 0),
+        "seconds": dt,
+    }
+
+
+def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[str, Any]:
+    from hw_sim.synth import cached_video  # noqa: PLC0415
+
+    from .web.browser import headless_chromium, unavailable_reason  # noqa: PLC0415
+
+    video = video or cached_video("calib-test")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    windows: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="facear-bench-web-") as tmp:
+        svc = _Service(Path(tmp), video, port, speed)
+        try:
+            svc.wait_ready()
+            time.sleep(2.0)  # past start-up
+            _progress("no client")
+            windows["no client"] = _window(svc, seconds)
+            _progress("page streams")
+            readers = [_Reader(port, p) for p in ("/camera.mjpg", "/stream.mjpg", "/api/events")]
+            for r in readers:
+                r.start()
+            time.sleep(1.0)
+            windows["page streams"] = _window(svc, seconds)
+            for r in readers:
+                r.stop.set()
+            windows["page streams"]["stream_kB_per_s"] = (
+                sum(r.bytes for r in readers) / 1000 / (seconds + 1)
+            )
+            reason = unavailable_reason()
+            if reason is None:
+                _progress("chromium")
+                driver = headless_chromium()
+                try:
+                    driver.get(f"http://127.0.0.1:{port}/")
+                    time.sleep(2.0)
+                    windows["chromium"] = _window(svc, seconds)
+                finally:
+                    driver.quit()
+            else:
+                windows["chromium"] = {"skipped": reason}
+            time.sleep(2.0)
+            _progress("no client (again)")
+            windows["no client (again)"] = _window(svc, seconds)
+        finally:
+            svc.stop()
+    return {"video": str(video), "video_speed": speed, "window_s": seconds,
+            "cpus": os.cpu_count(), "windows": windows}  # fmt: skip
+
+
+def _progress(what: str) -> None:
+    print(f"bench web: measuring '{what}'", file=sys.stderr, flush=True)
+
+
+def format_table(report: dict[str, Any]) -> str:
+    base = report["windows"]["no client"]["fps"]
+    lines = [f"service on {Path(report['video']).name} at {report['video_speed']:g}x real time, "
+             f"{report['window_s']:g} s windows, {report['cpus']} CPUs",
+             f"{'window':<20} {'fps':>7} {'vs none':>8} {'dropped':>8} {'latency ms':>11} "
+             f"{'CPU %':>7} {'rendered':>9}"]  # fmt: skip
+    for name, w in report["windows"].items():
+        if "skipped" in w:
+            lines.append(f"{name:<20} skipped: {w['skipped']}")
+            continue
+        lat = f"{w['latency_ms_recent']:.1f}" if w["latency_ms_recent"] is not None else "-"
+        lines.append(f"{name:<20} {w['fps']:>7.1f} {w['fps'] / base:>8.2f} {w['dropped']:>8} "
+                     f"{lat:>11} {w['cpu_percent']:>7.0f} {w['rendered']:>9}")  # fmt: skip
+    return "\n".join(lines)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seconds", type=float, default=10.0, help="length of each window (10)")
+    p.add_argument("--video-speed", type=float, default=1.0, metavar="FACTOR",
+                   help="play the video at FACTOR x real time (1 = a 30 fps camera; higher "
+                   "saturates the loop, so fps shows the cost directly)")  # fmt: skip
+    p.add_argument("input", nargs="?", metavar="VIDEO", help="default: the synthetic face")
+
+
+def run(args: argparse.Namespace) -> int:
+    report = run_bench(args.seconds, args.video_speed, Path(args.input) if args.input else None)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        print()
+    else:
+        print(format_table(report))
+    return 0
+
+
+register_bench(
+    Bench(
+        "web",
+        "the tracking loop's fps, latency and CPU with and without a web console page open",
+        add_arguments,
+        run,
+    )
+)
