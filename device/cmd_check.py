@@ -285,3 +285,26 @@ def check_http(cfg: config.Config) -> CheckResult:
         s.close()
     where = "this machine only" if host.startswith("127.") or host == "::1" else "the network"
     return CheckResult("ok", f"{host}:{port} free ({where})")
+
+
+@register_check("web")
+def check_web(cfg: config.Config) -> CheckResult:
+    if not cfg["web"]["enabled"]:
+        return CheckResult("skip", "web console off (web.enabled, or `facear run --web`)")
+    from .service import resolve_state_dir  # noqa: PLC0415
+    from .web.console import needs_token  # noqa: PLC0415
+    from .web.security import TOKEN_FILE, read_token  # noqa: PLC0415
+
+    where = f"http://{cfg['http']['host']}:{cfg['http']['port']}/"
+    if not needs_token(cfg):
+        return CheckResult("ok", f"console on {where} (loopback: no token)")
+    folder = resolve_state_dir(cfg, os.environ)
+    if folder is None:
+        return CheckResult("warn", f"console on {where}: no state_dir, so the token changes at "
+                           "every start (set service.state_dir)")  # fmt: skip
+    try:
+        token = read_token(folder)
+    except (OSError, ValueError) as e:
+        return CheckResult("warn", f"console on {where}: {folder / TOKEN_FILE}: {e}")
+    made = "present" if token else "made at the first start"
+    return CheckResult("ok", f"console on {where}, token {made} ({folder / TOKEN_FILE})")

@@ -284,3 +284,42 @@ def test_port_in_use_keeps_tracking(tmp_path, calib_test_video):
     assert out.returncode == 0, out.stderr
     assert f"http server on 127.0.0.1:{port}" in out.stderr and "web console" in out.stderr
     assert json.loads((tmp_path / "s.json").read_text())["run"]["processed"] > 0
+
+
+def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
+    import signal
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = tmp_path / "c.toml"
+    base = f'[service]\ncalibrate_at_start = "never"\n[http]\nport = {port}\n'
+    cfg.write_text(base + "[web]\nenabled = false\n")
+    log = tmp_path / "run.log"
+
+    def health() -> int | None:
+        try:
+            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
+            conn.request("GET", "/api/health")
+            return conn.getresponse().status
+        except OSError:
+            return None
+
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera",
+             str(calib_test_video), "--loop"],
+            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    try:
+        assert wait_until(lambda: "ready in" in log.read_text(), 60), log.read_text()
+        assert health() is None
+        cfg.write_text(base + "[web]\nenabled = true\nface_stream = false\n")
+        proc.send_signal(signal.SIGHUP)
+        assert wait_until(lambda: health() == 200, 30), log.read_text()
+        cfg.write_text(base + "[web]\nenabled = false\n")
+        proc.send_signal(signal.SIGHUP)
+        assert wait_until(lambda: health() is None, 30), log.read_text()
+    finally:
+        proc.terminate()
+        assert proc.wait(20) == 0
