@@ -38,6 +38,16 @@ def test_the_installed_unit_starts_at_boot_and_gets_ready(boot):
     assert boot["status_tracking"]["camera"]["state"] == "streaming"
 
 
+def test_the_web_console_works_under_the_hardened_unit(boot):
+    w = boot["web"]
+    assert w["web_token_rc"] == 0, w["web_token_err"]
+    assert w["file_mode"] == "0o600" and w["file_uid"] == boot["user"]["uid"]
+    assert w["url"].endswith(":8080/?token=" + w["url"].rpartition("=")[2])
+    assert w["status_without_token"] == 401
+    assert w["status_with_token"] == 200 and w["state"] == "running"
+    assert w["camera_jpeg"][0] == 200 and w["camera_jpeg"][2], w["camera_jpeg"][:2]
+
+
 def test_the_evdev_button_starts_a_take(boot):
     b = boot["button"]
     assert b["udev_link"] and b["trigger_open"]

@@ -84,6 +84,15 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
         shot = out / "web-console.png"
         assert driver.save_screenshot(str(shot)) and shot.stat().st_size > 20000
         print(f"screenshot: {shot} (calibration progress seen: {counts[0]} .. {counts[-1]})")
+
+        driver.set_window_size(390, 844)  # a phone: one column, nothing wider than the screen
+        time.sleep(0.5)
+        width = driver.execute_script("return [document.documentElement.scrollWidth, "
+                                      "window.innerWidth]")  # fmt: skip
+        assert width[0] <= width[1], f"page {width[0]} px wide on a {width[1]} px screen"
+        phone = out / "web-console-phone.png"
+        assert driver.save_screenshot(str(phone))
+        print(f"phone screenshot: {phone}")
     finally:
         driver.quit()
         assert svc.stop() == 0, svc.log()

@@ -34,7 +34,8 @@ BUTTON_NAME = "FaceAR button"
 CAMERA_NAME = "vivid-000-vid-cap"  # vivid's capture node, as sysfs names it
 
 # the service's config in the VM: vivid's camera by its udev name, small frames (TCG is
-# slow), OSC to a port nobody listens on (sent anyway), the uinput button as a trigger
+# slow), OSC to a port nobody listens on (sent anyway), the uinput button as a trigger, the
+# web console on every interface (so with its token)
 VM_CONFIG = """# the VM boot test's config (hw_sim/vm/systemd_boot.py)
 [camera]
 device = "/dev/facear/camera"
@@ -52,6 +53,12 @@ status_interval_s = 1.0
 [triggers]
 evdev_device = "/dev/facear/button"
 evdev_key = "KEY_F12"
+[web]
+enabled = true
+face_stream = false
+[http]
+host = "0.0.0.0"
+port = 8080
 """
 
 # units that start on a stock Debian but play no part in the test

@@ -86,6 +86,45 @@ def _proc_status(pid: str) -> dict:
     return out
 
 
+def _web_console() -> dict:
+    """The console under the unit's hardening, on 0.0.0.0:8080: the token the service wrote
+    (read with `facear web-token`), refused without it, the API and camera view with it."""
+    import json
+    import os
+    import subprocess
+    import sys
+    import urllib.error
+    import urllib.request
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[3]
+    got = subprocess.run([sys.executable, "-m", "device", "web-token", "--json"], cwd=root,
+                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    out: dict = {"web_token_rc": got.returncode, "web_token_err": got.stderr[-500:]}
+    if got.returncode != 0:
+        return out
+    doc = json.loads(got.stdout)
+    st = os.stat(doc["file"])
+    out.update(url=doc["url"], file_mode=oct(st.st_mode & 0o777), file_uid=st.st_uid)
+
+    def get(path: str, token: str | None) -> tuple[int, bytes]:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        req = urllib.request.Request(f"http://127.0.0.1:8080{path}", headers=headers)
+        try:
+            with urllib.request.urlopen(req, timeout=20) as r:
+                return r.status, r.read()
+        except urllib.error.HTTPError as e:
+            return e.code, e.read()
+
+    out["status_without_token"] = get("/api/status", None)[0]
+    code, body = get("/api/status", doc["token"])
+    out["status_with_token"] = code
+    out["state"] = json.loads(body)["state"] if code == 200 else body[:200].decode()
+    code, body = get("/camera.jpg", doc["token"])
+    out["camera_jpeg"] = [code, len(body), body[:2] == b"\xff\xd8"]
+    return out
+
+
 @guest_check("service_boot", modules=(), timeout_s=560, boot="systemd")
 def service_boot(ctx) -> dict:
     """The installed unit under systemd: READY, button, camera disconnect, watchdog."""
@@ -135,6 +174,8 @@ def service_boot(ctx) -> dict:
     out["status_tracking"] = {"camera": st["camera"], "fps": st["fps"],
                               "processed": st["run"]["processed"]}  # fmt: skip
     ctx.log(f"tracking: {st['fps']} fps, camera {st['camera']['state']}")
+    out["web"] = _web_console()
+    ctx.log(f"web console: {out['web']}")
 
     # 2. the evdev button: a uinput device, linked by our udev rule, starts a take
     from hw_sim.button import UinputButton
