@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from .cmd_bench import Bench, register_bench
+from .cmd_bench import Bench, print_report, register_bench
 
 PROFILES = ("seed", "default")
 STILL_NOISE = 3.0  # grey levels of camera noise on the still face
@@ -232,12 +232,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     report = run_bench(Path(args.input) if args.input else None)
-    if args.json:
-        json.dump(report, sys.stdout, indent=2)
-        print()
-    else:
-        print(format_table(report))
-    return 0
+    return print_report(report, args.json, format_table)
 
 
 def _child_main() -> None:

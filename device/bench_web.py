@@ -18,7 +18,6 @@ CPU use (per cent of one core, from /proc); plus what the streams delivered.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import socket
 import subprocess
@@ -29,7 +28,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .cmd_bench import Bench, register_bench
+from .cmd_bench import Bench, print_report, register_bench
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -193,12 +192,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     report = run_bench(args.seconds, args.video_speed, Path(args.input) if args.input else None)
-    if args.json:
-        json.dump(report, sys.stdout, indent=2)
-        print()
-    else:
-        print(format_table(report))
-    return 0
+    return print_report(report, args.json, format_table)
 
 
 register_bench(

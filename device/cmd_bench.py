@@ -31,6 +31,12 @@ class Bench:
 BENCHES: dict[str, Bench] = {}
 
 
+def print_report(report: Any, as_json: bool, table: Callable[[Any], str]) -> int:
+    """A bench's result: JSON with --json, else its table."""
+    print(json.dumps(report, indent=2) if as_json else table(report), flush=True)
+    return 0
+
+
 def register_bench(bench: Bench) -> Bench:
     if bench.name in BENCHES and BENCHES[bench.name] is not bench:
         raise ValueError(f"bench {bench.name!r} registered twice")
