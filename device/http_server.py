@@ -138,6 +138,7 @@ class _Handler(BaseHTTPRequestHandler):
     protocol_version = "HTTP/1.1"
     server_version = "facear"
     sys_version = ""
+    timeout = 15.0  # an idle or half-sent request frees its thread after this
     server: _Server
 
     def log_message(self, format: str, *args: Any) -> None:  # noqa: A002
@@ -176,6 +177,28 @@ class _Server(ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
     app: HttpServer
+    max_connections = 64  # more at once are closed at once: a flood cannot exhaust threads
+    open_connections = 0
+    _count = threading.Lock()
+
+    def process_request(self, request: Any, client_address: Any) -> None:
+        with self._count:
+            full = self.open_connections >= self.max_connections
+            if not full:
+                self.open_connections += 1
+        if full:
+            log.warning("http: %d connections open, refusing %s", self.max_connections,
+                        client_address[0])  # fmt: skip
+            self.shutdown_request(request)
+            return
+        super().process_request(request, client_address)
+
+    def process_request_thread(self, request: Any, client_address: Any) -> None:
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            with self._count:
+                self.open_connections -= 1
 
 
 class _Server6(_Server):
@@ -189,11 +212,13 @@ class HttpServer:
         port: int = 8080,
         client_timeout: float = 10.0,
         nice: int = 0,
+        max_connections: int = 64,
     ) -> None:
         self.host = host
         self.nice = nice  # added to the server's threads' nice value: tracking comes first
         self.requested_port = port
         self.client_timeout = client_timeout
+        self.max_connections = max_connections
         self.routes: list[Route] = []
         self.checks: list[Check] = []
         self.stopping = threading.Event()
@@ -235,6 +260,7 @@ class HttpServer:
         cls = _Server6 if ":" in self.host else _Server
         httpd = cls((self.host, self.requested_port), _Handler, bind_and_activate=False)
         httpd.app = self
+        httpd.max_connections = self.max_connections
         try:
             httpd.server_bind()
             httpd.server_activate()

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import wait_until
 
 from device.http_server import HttpError, HttpServer, MjpegStream
 
@@ -221,3 +222,25 @@ def test_headless_chromium_shows_the_stream(tmp_path):
     finally:
         proc.terminate()
         proc.wait(10)
+
+
+def test_connections_beyond_the_limit_are_closed_and_the_server_serves_on():
+    server = HttpServer("127.0.0.1", 0, max_connections=2).start()
+    server.route("/hello", lambda req: req.send(200, "hi"))
+    idle = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(2)]
+    try:
+        time.sleep(0.3)  # both accepted, each holding a thread
+        extra = socket.create_connection(("127.0.0.1", server.port), timeout=5)
+        extra.sendall(b"GET /hello HTTP/1.1\r\nHost: x\r\n\r\n")
+        try:
+            answer = extra.recv(100)
+        except ConnectionResetError:
+            answer = b""
+        assert answer == b""  # closed without an answer
+        extra.close()
+        idle.pop().close()
+        assert wait_until(lambda: get(server, "/hello")[0] == 200, 5)
+    finally:
+        for s in idle:
+            s.close()
+        server.stop()
