@@ -114,9 +114,22 @@ SHAPES: tuple[str, ...] = tuple(
 )
 
 
+def _linear_form() -> np.ndarray:
+    """Every feature is a sum of point coordinates and eye contrasts with fixed signs and
+    weights, i.e. linear in them: its coefficients, read once by measuring unit inputs, make
+    `measure` one matrix product instead of dozens of small numpy calls a frame."""
+    inputs = np.eye(N_INPUTS)
+    return np.array([[f.measure(u[:136].reshape(68, 2), u[136:]) for u in inputs]
+                     for f in FEATURES])  # fmt: skip
+
+
+N_INPUTS = 68 * 2 + 2  # the landmarks' x, y and the two eye contrasts
+_COEFFICIENTS = _linear_form()
+
+
 def measure(frontal: np.ndarray, eyes: np.ndarray) -> np.ndarray:
     """Every feature of one frontalised face and its eye contrasts, in FEATURES order."""
-    return np.array([f.measure(frontal, eyes) for f in FEATURES])
+    return _COEFFICIENTS @ np.concatenate([np.ravel(frontal), eyes])
 
 
 def signed_weights(

@@ -95,3 +95,13 @@ def test_one_euro_runs_on_timestamps_not_calls():
     fast = b.update(0.01, np.array([1.0]))[0]  # ten milliseconds later
     assert slow > fast > 0
     assert b.update(0.01, np.array([5.0]))[0] == fast  # a repeated timestamp changes nothing
+
+
+def test_measure_is_each_features_own_definition():
+    """`measure` runs as one matrix product: it must agree with the table's definitions on
+    any input (a feature that is not linear in the points would break this)."""
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        points, eyes = rng.normal(size=(68, 2)), rng.uniform(0, 1, size=2)
+        direct = [f.measure(points, eyes) for f in expressions.FEATURES]
+        assert expressions.measure(points, eyes) == pytest.approx(direct, abs=1e-12)
