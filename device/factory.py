@@ -29,7 +29,6 @@ def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipel
     if t["profile"] == "seed":
         tracker = DetectEveryFrame(detector, landmarker)
     else:
-        if t["landmark_face_px"]:
-            landmarker = Supersampled(landmarker, t["landmark_face_px"])
-        tracker = LandmarkTracker(detector, landmarker, t["redetect_every"], t["detect_width"])
+        tracker = LandmarkTracker(detector, Supersampled(landmarker, t["landmark_face_px"]),
+                                  t["redetect_every"], t["detect_width"])  # fmt: skip
     return Pipeline(tracker, profile, t["landmarks"], calibration)

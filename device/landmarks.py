@@ -125,28 +125,51 @@ def make_landmarker(
     raise ValueError(f"unknown landmark backend {name!r}; expected one of {', '.join(LANDMARKERS)}")
 
 
-class Supersampled:
-    """Fits on the face's crop scaled up so the face box is `face_px` wide, then maps the
-    points back: sub-pixel landmarks from backends (dlib's Python API) that return whole
-    pixels, at the cost of resizing one small crop."""
+# A square fitting box in a face's upright frame: (dx, dy) of its centre from the frame's
+# centre and its side, in the frame's width units.
+UprightBox = tuple[float, float, float]
 
-    def __init__(self, inner: Landmarker, face_px: int = 320, margin: float = 0.3) -> None:
+
+class Supersampled:
+    """Fits on the face's crop scaled up so the face is `face_px` wide (0, or a face already
+    that wide: at the frame's own scale), then maps the points back: sub-pixel landmarks
+    from backends (dlib's Python API) that return whole pixels, at the cost of resampling one
+    small crop."""
+
+    # dlib's features lie within about a tenth of a box beyond it: a wider crop only costs
+    # resampling time
+    def __init__(self, inner: Landmarker, face_px: int = 320, margin: float = 0.1) -> None:
         self.inner = inner
         self.name = inner.name
         self.face_px = face_px
         self.margin = margin
 
     def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
-        x, y, w, h = (int(round(v)) for v in box)
-        scale = max(1.0, self.face_px / max(w, 1))
-        m = int(self.margin * max(w, h))
-        x0, y0 = max(0, x - m), max(0, y - m)
-        x1, y1 = min(gray.shape[1], x + w + m), min(gray.shape[0], y + h + m)
-        if x1 - x0 < 8 or y1 - y0 < 8:
-            return self.inner.fit(gray, (x, y, w, h))
-        crop = cv2.resize(gray[y0:y1, x0:x1], None, fx=scale, fy=scale,
-                          interpolation=cv2.INTER_LINEAR)  # fmt: skip
-        inner_box = (int((x - x0) * scale), int((y - y0) * scale), int(w * scale), int(h * scale))
-        points = self.inner.fit(crop, inner_box).astype(np.float64)
-        # a resized pixel centre i maps back to (i + 0.5) / scale - 0.5
-        return ((points + 0.5) / scale - 0.5 + (x0, y0)).astype(np.float32)
+        x, y, w, h = box
+        return self.fit_upright(gray, (x + w / 2, y + h / 2), max(w, 1), 0.0, [(0.0, 0.0, 1.0)])[0]
+
+    def fit_upright(
+        self, gray: np.ndarray, centre: tuple[float, float], width: float, angle: float,
+        boxes: list[UprightBox],
+    ) -> list[np.ndarray]:  # fmt: skip
+        """Fits in each of `boxes` on one crop of `gray`, rotated by -`angle` (radians) about
+        `centre` and scaled so `width` is (at least) `face_px` pixels: one resample serves
+        every box, the fit sees an upright face whatever the head's roll, and the boxes sit at
+        the same whole pixels of the crop from frame to frame (no rounding of where they sit)."""
+        scale = max(1.0, self.face_px / width)
+        unit = scale * width  # crop pixels per width unit
+        half = max(max(abs(dx), abs(dy)) + side * (0.5 + self.margin) for dx, dy, side in boxes)
+        size = int(np.ceil(2 * half * unit))
+        c, s = np.cos(angle) * scale, np.sin(angle) * scale
+        to_crop = np.array([[c, s, 0.0], [-s, c, 0.0]])
+        to_crop[:, 2] = size / 2 - to_crop[:, :2] @ np.asarray(centre, np.float64)
+        crop = cv2.warpAffine(gray, to_crop, (size, size), flags=cv2.INTER_LINEAR)
+        back = cv2.invertAffineTransform(to_crop)
+        fits = []
+        for dx, dy, side in boxes:
+            x0 = int(round(size / 2 + (dx - side / 2) * unit))
+            y0 = int(round(size / 2 + (dy - side / 2) * unit))
+            px = int(round(side * unit))
+            points = self.inner.fit(crop, (x0, y0, px, px))
+            fits.append((points @ back[:, :2].T + back[:, 2]).astype(np.float32))
+        return fits

@@ -32,7 +32,7 @@ section(
         Key("detect_width", 320, "default profile: detect on the frame scaled to this width",
             minimum=80, maximum=4096),
         Key("landmark_face_px", 320, "default profile: fit landmarks on the face scaled to this\n"
-            "width for sub-pixel points (0 = fit on the frame as is)", minimum=0, maximum=2048),
+            "width for sub-pixel points (0 = at the frame's own scale)", minimum=0, maximum=2048),
         Key("smoothing", "one_euro", "default profile's filter on the expression features\n"
             "(sma = the seed's 5-sample moving average)", choices=("one_euro", "sma")),
         Key("one_euro_min_cutoff", 0.9, "One Euro cut-off (Hz) of a still signal: lower = less\n"

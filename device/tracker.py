@@ -8,7 +8,7 @@ import numpy as np
 
 from .detect import Box, FaceDetector, largest
 from .face3d import MEAN_FACE, RIGID_POINTS
-from .landmarks import Landmarker
+from .landmarks import Landmarker, Supersampled
 
 
 @dataclass(frozen=True)
@@ -30,13 +30,6 @@ class DetectEveryFrame:
     def __init__(self, detector: FaceDetector, landmarker: Landmarker) -> None:
         self.detector = detector
         self.landmarker = landmarker
-
-    def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
-        """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
-        sits, and the mean of several is steadier and follows expressions further."""
-        boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
-        mean = np.mean([self.landmarker.fit(gray, box) for box in boxes], axis=0)
-        return self._checked(mean.astype(np.float32))
 
     def track(self, gray: np.ndarray) -> Observation | None:
         box = largest(self.detector.detect(gray))
@@ -75,6 +68,17 @@ def face_box(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> tuple[f
     return (float(cx - side / 2), float(cy - side / 2), side, side)
 
 
+UprightFrame = tuple[tuple[float, float], float, float]  # centre, width, roll (radians)
+
+
+def upright_frame(lm: np.ndarray) -> UprightFrame:
+    """The face's own frame from its landmarks: the centroid of the rigid points, the jaw's
+    width (|p16 - p0|) and its roll (the angle of p0 -> p16, radians, clockwise on screen)."""
+    jaw = lm[16] - lm[0]
+    cx, cy = lm[list(RIGID_POINTS)].mean(axis=0)
+    return (float(cx), float(cy)), float(np.hypot(*jaw)), float(np.arctan2(jaw[1], jaw[0]))
+
+
 def box_from_landmarks(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> Box:
     x, y, w, h = face_box(lm, size, dy)
     return (int(round(x)), int(round(y)), int(round(w)), int(round(h)))
@@ -82,15 +86,16 @@ def box_from_landmarks(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) 
 
 def shape_residual(lm: np.ndarray, reference: np.ndarray) -> float:
     """RMS distance, in jaw widths, between `lm` and `reference` after the best similarity
-    transform (Procrustes): how face-like the fitted shape is."""
-    a = lm - lm.mean(axis=0)
-    b = reference - reference.mean(axis=0)
+    transform (Procrustes): how face-like the fitted shape is. As complex numbers a and b
+    (centred, unit norm), the best rotation and scale leave a residual of 1 - |<a, b>|^2."""
+    a = lm[:, 0] + 1j * lm[:, 1]
+    b = reference[:, 0] + 1j * reference[:, 1]
+    a = a - a.mean()
+    b = b - b.mean()
     a = a / np.linalg.norm(a)
     b = b / np.linalg.norm(b)
-    u, s, vt = np.linalg.svd(a.T @ b)
-    aligned = a @ (u @ vt) * s.sum()
-    width = float(np.linalg.norm(b[16] - b[0]))
-    return float(np.sqrt(((aligned - b) ** 2).sum(axis=1).mean()) / width)
+    residual = max(0.0, 1.0 - abs(np.vdot(a, b)) ** 2)
+    return float(np.sqrt(residual / len(b)) / abs(b[16] - b[0]))
 
 
 class LandmarkTracker:
@@ -101,7 +106,7 @@ class LandmarkTracker:
     def __init__(
         self,
         detector: FaceDetector,
-        landmarker: Landmarker,
+        landmarker: Supersampled,
         redetect_every: int = 30,
         detect_width: int = 320,
     ) -> None:
@@ -117,15 +122,27 @@ class LandmarkTracker:
     def reset(self) -> None:
         self._previous = None
 
-    def _detect(self, gray: np.ndarray) -> Box | None:
+    def _detect(self, gray: np.ndarray, roll_about: np.ndarray | None = None) -> Box | None:
+        """The largest face on the downscaled frame; with `roll_about` (landmarks), on the
+        frame turned upright about that face first, as the detector only finds upright faces
+        (the box comes back axis-aligned, around the same centre)."""
         scale = min(1.0, self.detect_width / gray.shape[1])
         small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale,
                                                       interpolation=cv2.INTER_AREA)  # fmt: skip
+        turn = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+        if roll_about is not None:
+            centre, _, angle = upright_frame(roll_about)
+            turn = cv2.getRotationMatrix2D((centre[0] * scale, centre[1] * scale),
+                                           float(np.degrees(angle)), 1.0)  # fmt: skip
+            small = cv2.warpAffine(small, turn, small.shape[1::-1], flags=cv2.INTER_LINEAR)
         box = largest(self.detector.detect(small))
         self._since_detect = 0
         if box is None:
             return None
-        return tuple(int(round(v / scale)) for v in box)  # type: ignore[return-value]
+        x, y, w, h = box
+        cx, cy = cv2.invertAffineTransform(turn) @ (x + w / 2, y + h / 2, 1.0) / scale
+        w, h = w / scale, h / scale
+        return (int(round(cx - w / 2)), int(round(cy - h / 2)), int(round(w)), int(round(h)))
 
     def _fit(self, gray: np.ndarray, box: tuple[float, ...]) -> np.ndarray | None:
         return self._checked(self.landmarker.fit(gray, box))
@@ -135,10 +152,14 @@ class LandmarkTracker:
 
     def _fit_ensemble(self, gray: np.ndarray, previous: np.ndarray) -> np.ndarray | None:
         """The mean of fits from boxes of a few sizes: one box's fit depends on where the box
-        sits, and the mean of several is steadier and follows expressions further."""
-        boxes = [face_box(previous, size, dy) for size, dy in BOX_ENSEMBLE]
-        mean = np.mean([self.landmarker.fit(gray, box) for box in boxes], axis=0)
-        return self._checked(mean.astype(np.float32))
+        sits, and the mean of several is steadier and follows expressions further. The boxes
+        sit in the face's upright frame (from the previous landmarks), so a rolled head is
+        fitted as an upright one."""
+        centre, width, angle = upright_frame(previous)
+        boxes = [(BOX_CENTRE_OFFSET[0], BOX_CENTRE_OFFSET[1] + dy, size)
+                 for size, dy in BOX_ENSEMBLE]  # fmt: skip
+        fits = self.landmarker.fit_upright(gray, centre, width, angle, boxes)
+        return self._checked(np.mean(fits, axis=0, dtype=np.float32))
 
     def track(self, gray: np.ndarray) -> Observation | None:
         self._since_detect += 1
@@ -147,7 +168,7 @@ class LandmarkTracker:
             # The background check: is the face still there, and still the one we follow? A
             # frontal detector misses turned or tilted faces that the fit still follows, so
             # only MAX_MISSED_CHECKS misses in a row end the track.
-            detected = self._detect(gray)
+            detected = self._detect(gray, roll_about=self._previous)
             self._missed = 0 if detected is not None else self._missed + 1
             if self._missed:  # look again soon: the face may really have gone
                 self._since_detect = self.redetect_every - RECHECK_AFTER_MISS
