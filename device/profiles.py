@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import expressions, seed
-from .appearance import eye_contrasts
+from .appearance import eye_contrasts, refine_brows
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import HEAD_WIDTH_MM, PoseEstimator
@@ -134,7 +134,7 @@ class DefaultProfile:
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
-        frontal = pose.frontalise(landmarks)
+        frontal = pose.frontalise(refine_brows(gray, landmarks))
         eyes = eye_contrasts(gray, landmarks)
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))

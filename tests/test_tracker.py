@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 
 from device.detect import make_detector
@@ -32,3 +33,27 @@ def test_tracker_follows_then_loses_then_finds_the_face():
     assert gone[-1] is None  # the background checks stop following an empty picture
     back = tracker.track(gray)
     assert back is not None and back.detected
+
+
+def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
+    """dlib's shape prior holds a raised brow down; refine_brows finds the brow's dark line."""
+    from device.appearance import refine_brows
+
+    script = synth.Script()
+    for amount in (0.0, 0.5, 1.0):
+        script.hold(1, {"browOuterUpRight": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    raised = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        brow = [17, 18, 19]
+        raised["fit"].append(-lm[brow, 1].mean())
+        raised["refined"].append(-refine_brows(gray, lm)[brow, 1].mean())
+        raised["true"].append(-truth[brow, 1].mean())
+    true = np.subtract(raised["true"][1:], raised["true"][0])
+    fit = np.subtract(raised["fit"][1:], raised["fit"][0])
+    refined = np.subtract(raised["refined"][1:], raised["refined"][0])
+    assert (refined > 0.6 * true).all() and (refined < 1.3 * true).all(), (refined, true)
+    assert np.abs(refined - true).max() < np.abs(fit - true).max()
