@@ -135,7 +135,9 @@ class DefaultProfile:
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
         frontal = pose.frontalise(refine_brows(gray, landmarks))
-        eyes = eye_contrasts(gray, landmarks)
+        # the eye patches sit where the pose puts the mean face's eye corners: the fitted
+        # corners move with blinks and brows and stray on a turned far eye
+        eyes = eye_contrasts(gray, pose.project(self.pose.model))
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
         self.translation_mm = pose.translation * HEAD_WIDTH_MM
