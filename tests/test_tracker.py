@@ -57,3 +57,20 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
     refined = np.subtract(raised["refined"][1:], raised["refined"][0])
     assert (refined > 0.6 * true).all() and (refined < 1.3 * true).all(), (refined, true)
     assert np.abs(refined - true).max() < np.abs(fit - true).max()
+
+
+def test_tracker_keeps_a_rolled_face_through_its_background_checks():
+    """The detector finds only upright faces: the background check turns the frame upright
+    about the tracked face first, or a head held at 20 degrees of roll would be dropped."""
+    script = synth.Script()
+    script.amounts.append({})
+    script.poses.append(synth.Pose(roll=20.0))
+    image, truth = next(synth.render_frames(script))
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 5)
+    upright = synth.base_face().image.mean(axis=2).astype(np.uint8)
+    assert tracker.track(upright) is not None  # acquired upright, then the head rolls
+    seen = [tracker.track(gray) for _ in range(30)]  # six background checks
+    assert all(o is not None for o in seen)
+    err = np.linalg.norm(seen[-1].landmarks - truth, axis=1).mean()
+    assert err < 3.0  # pixels
