@@ -11,8 +11,10 @@ import cv2
 import numpy as np
 
 PATCH = (32, 16)  # width, height in samples
-PATCH_WIDTH = 1.2  # in eye widths (corner to corner)
-PATCH_HEIGHT = 0.5
+# in eye widths (corner to corner); a margin of skin around the eye makes the contrast depend
+# less on where the corners land and on the image's sharpness (a turned head is softer)
+PATCH_WIDTH = 1.4
+PATCH_HEIGHT = 0.6
 
 
 def eye_contrast(gray: np.ndarray, landmarks: np.ndarray, outer: int, inner: int) -> float:
