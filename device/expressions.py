@@ -98,10 +98,10 @@ FEATURES: tuple[Feature, ...] = (
     # corners along when the brows rise.
     Feature("brow_inner", lambda f, e: _y(f, 27, 28) - _y(f, 21, 22), "browInnerUp", None, 0.08,
             0.0, "inner brows (21, 22) above the nose bridge (27, 28)"),
-    Feature("brow_outer_left", lambda f, e: _y(f, 27, 28) - _y(f, 24, 25), "browOuterUpLeft",
-            None, 0.09, 0.0, "outer brow (24, 25) above the nose bridge (27, 28)"),
-    Feature("brow_outer_right", lambda f, e: _y(f, 27, 28) - _y(f, 18, 19), "browOuterUpRight",
-            None, 0.09, 0.0, "outer brow (18, 19) above the nose bridge (27, 28)"),
+    Feature("brow_outer_left", lambda f, e: _y(f, 27, 28) - _y(f, 24, 25, 26), "browOuterUpLeft",
+            None, 0.09, 0.0, "outer brow (24, 25, 26) above the nose bridge (27, 28)"),
+    Feature("brow_outer_right", lambda f, e: _y(f, 27, 28) - _y(f, 17, 18, 19), "browOuterUpRight",
+            None, 0.09, 0.0, "outer brow (17, 18, 19) above the nose bridge (27, 28)"),
     Feature("brow_left", lambda f, e: _y(f, 27, 28) - _y(f, 22, 23, 24, 25, 26), None,
             "browDownLeft", 0.0, 0.06, "whole brow (22-26) above the nose bridge, lowered"),
     Feature("brow_right", lambda f, e: _y(f, 27, 28) - _y(f, 17, 18, 19, 20, 21), None,
@@ -114,9 +114,22 @@ SHAPES: tuple[str, ...] = tuple(
 )
 
 
+def _linear_form() -> np.ndarray:
+    """Every feature is a sum of point coordinates and eye contrasts with fixed signs and
+    weights, i.e. linear in them: its coefficients, read once by measuring unit inputs, make
+    `measure` one matrix product instead of dozens of small numpy calls a frame."""
+    inputs = np.eye(N_INPUTS)
+    return np.array([[f.measure(u[:136].reshape(68, 2), u[136:]) for u in inputs]
+                     for f in FEATURES])  # fmt: skip
+
+
+N_INPUTS = 68 * 2 + 2  # the landmarks' x, y and the two eye contrasts
+_COEFFICIENTS = _linear_form()
+
+
 def measure(frontal: np.ndarray, eyes: np.ndarray) -> np.ndarray:
     """Every feature of one frontalised face and its eye contrasts, in FEATURES order."""
-    return np.array([f.measure(frontal, eyes) for f in FEATURES])
+    return _COEFFICIENTS @ np.concatenate([np.ravel(frontal), eyes])
 
 
 def signed_weights(
