@@ -140,7 +140,9 @@ status_interval_s = 0.3
         ready = listener.wait_for("READY", "1", timeout=10)
         assert ready
         # starting (models load, holding the GIL) ran under a longer watchdog, then back
-        overrides = [m for m in listener.with_key("WATCHDOG_USEC")]
+        # (the restore is sent just after READY=1: it may still be on its way)
+        assert wait_until(lambda: len(list(listener.with_key("WATCHDOG_USEC"))) >= 2, 5)
+        overrides = list(listener.with_key("WATCHDOG_USEC"))
         assert overrides[0].fields["WATCHDOG_USEC"] == "180000000" and overrides[0].t < ready.t
         assert overrides[1].fields["WATCHDOG_USEC"] == "600000" and overrides[1].t >= ready.t
 
