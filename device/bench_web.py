@@ -5,14 +5,17 @@ camera and reads its own counters over the control socket (not over HTTP, so mea
 no web traffic) in consecutive windows:
 
     no client      nothing connected
-    page streams   plain HTTP clients reading what the page reads: the camera view, the
-                   rendered face and the SSE weights (the cost to the device of a phone)
+    camera view, rendered face, weights (SSE)
+                   a plain HTTP client reading one of the page's streams
+    page streams   all three at once: what the page reads (the cost to the device of a
+                   phone showing the page)
     chromium       headless chromium showing the page on this machine (also pays for the
                    browser's own rendering: an upper bound)
     no client      again, to show the loop recovers
 
 Per window: the loop's frames per second, frames dropped, recent latency, and the service's
-CPU use (per cent of one core, from /proc); plus what the streams delivered.
+CPU use (per cent of one core, from /proc, its renderer process included); plus what the
+streams delivered.
 """
 
 from __future__ import annotations
@@ -32,8 +35,14 @@ from .cmd_bench import Bench, print_report, register_bench
 
 
 def _cpu_seconds(pid: int) -> float:
+    """CPU time of the process and its live children (the renderer's process)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    own = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    try:
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    except OSError:
+        children = []
+    return own + sum(_cpu_seconds(int(c)) for c in children if Path(f"/proc/{c}").exists())
 
 
 class _Reader(threading.Thread):
@@ -113,10 +122,44 @@ def _window(svc: _Service, seconds: float) -> dict[str, Any]:
     }
 
 
+# the plain-HTTP windows: what each of the page's streams costs, then all three together
+STREAM_WINDOWS = (
+    ("camera view", ("/camera.mjpg",)),
+    ("rendered face", ("/stream.mjpg",)),
+    ("weights (SSE)", ("/api/events",)),
+    ("page streams", ("/camera.mjpg", "/stream.mjpg", "/api/events")),
+)
+
+
+def _with_readers(svc: _Service, port: int, paths: tuple[str, ...], seconds: float) -> dict:
+    readers = [_Reader(port, p) for p in paths]
+    for r in readers:
+        r.start()
+    time.sleep(1.0)  # connected, the renderer woken
+    window = _window(svc, seconds)
+    for r in readers:
+        r.stop.set()
+    window["stream_kB_per_s"] = sum(r.bytes for r in readers) / 1000 / (seconds + 1)
+    return window
+
+
+def _with_chromium(svc: _Service, port: int, seconds: float) -> dict:
+    from .web.browser import headless_chromium, unavailable_reason  # noqa: PLC0415
+
+    reason = unavailable_reason()
+    if reason is not None:
+        return {"skipped": reason}
+    driver = headless_chromium()
+    try:
+        driver.get(f"http://127.0.0.1:{port}/")
+        time.sleep(2.0)
+        return _window(svc, seconds)
+    finally:
+        driver.quit()
+
+
 def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[str, Any]:
     from hw_sim.synth import cached_video  # noqa: PLC0415
-
-    from .web.browser import headless_chromium, unavailable_reason  # noqa: PLC0415
 
     video = video or cached_video("calib-test")
     with socket.socket() as s:
@@ -130,29 +173,11 @@ def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[s
             time.sleep(2.0)  # past start-up
             _progress("no client")
             windows["no client"] = _window(svc, seconds)
-            _progress("page streams")
-            readers = [_Reader(port, p) for p in ("/camera.mjpg", "/stream.mjpg", "/api/events")]
-            for r in readers:
-                r.start()
-            time.sleep(1.0)
-            windows["page streams"] = _window(svc, seconds)
-            for r in readers:
-                r.stop.set()
-            windows["page streams"]["stream_kB_per_s"] = (
-                sum(r.bytes for r in readers) / 1000 / (seconds + 1)
-            )
-            reason = unavailable_reason()
-            if reason is None:
-                _progress("chromium")
-                driver = headless_chromium()
-                try:
-                    driver.get(f"http://127.0.0.1:{port}/")
-                    time.sleep(2.0)
-                    windows["chromium"] = _window(svc, seconds)
-                finally:
-                    driver.quit()
-            else:
-                windows["chromium"] = {"skipped": reason}
+            for name, paths in STREAM_WINDOWS:
+                _progress(name)
+                windows[name] = _with_readers(svc, port, paths, seconds)
+            _progress("chromium")
+            windows["chromium"] = _with_chromium(svc, port, seconds)
             time.sleep(2.0)
             _progress("no client (again)")
             windows["no client (again)"] = _window(svc, seconds)

@@ -147,6 +147,7 @@ class RenderLoop:
         resend_interval: float = 1.0,
         renderer_factory: Callable[..., Any] | None = None,
         nice: int = 0,
+        process: bool = False,
     ) -> None:
         if fps <= 0:
             raise ValueError("fps must be > 0")
@@ -168,6 +169,9 @@ class RenderLoop:
         self._stop = threading.Event()
         self._renderer_factory = renderer_factory
         self.nice = nice  # added to the render thread's (and its GL workers') nice value
+        # render in a child process (headless_render.remote): moderngl holds the GIL while
+        # Mesa draws; rig_factory must then be picklable
+        self.process = process
         self._thread = threading.Thread(target=self._run, name="renderer", daemon=True)
 
     def start(self, wait: float | None = 30.0) -> RenderLoop:
@@ -187,6 +191,11 @@ class RenderLoop:
     def _make_renderer(self) -> Any:
         if self._renderer_factory is not None:
             return self._renderer_factory()
+        if self.process:
+            from .remote import RemoteRenderer  # noqa: PLC0415
+
+            return RemoteRenderer(self.rig_factory, self.size, self.backend, self.samples,
+                                  self.antialias, self.nice)  # fmt: skip
         from .renderer import Renderer  # noqa: PLC0415
 
         return Renderer(

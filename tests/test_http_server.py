@@ -239,7 +239,14 @@ def test_connections_beyond_the_limit_are_closed_and_the_server_serves_on():
         assert answer == b""  # closed without an answer
         extra.close()
         idle.pop().close()
-        assert wait_until(lambda: get(server, "/hello")[0] == 200, 5)
+
+        def answered() -> bool:  # once the closed connection's thread has let go
+            try:
+                return get(server, "/hello")[0] == 200
+            except (OSError, http.client.HTTPException):
+                return False
+
+        assert wait_until(answered, 5)
     finally:
         for s in idle:
             s.close()

@@ -12,6 +12,7 @@ render loop (headless_render.loop) runs each on its own thread behind a one-fram
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 from ...errors import ConfigError, InputError
@@ -114,7 +115,7 @@ def build_render_loop(cfg: Any, sinks: list[Any], nice: int = 0) -> Any:
     r = cfg["render"]
     table = parse_table(r["name_map"])
     return RenderLoop(
-        lambda: load_rig(r["rig"], table),
+        partial(load_rig, r["rig"], table),  # picklable: it may load in the render process
         sinks,
         parse_size(r["size"]),
         r["fps"],
@@ -122,4 +123,5 @@ def build_render_loop(cfg: Any, sinks: list[Any], nice: int = 0) -> Any:
         r["samples"],
         r["antialias"],
         nice=nice,
+        process=r["process"],
     )

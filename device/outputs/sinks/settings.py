@@ -66,6 +66,8 @@ section(
             check=_check_name_map),
         Key("size", "640x480", "frame size WIDTHxHEIGHT", check=_check_size),
         Key("fps", 30.0, "frames per second the renderer aims for", minimum=0.5, maximum=240.0),
+        Key("process", True, "render in a child process: moderngl holds Python's lock while\n"
+            "Mesa draws, which would stall the tracker (false = a thread, as before)"),
         Key("backend", "auto", "OpenGL context: auto = EGL, else OSMesa", choices=BACKEND_CHOICES),
         Key("antialias", "auto", "edge smoothing: msaa, fxaa (a cheap post pass) or none;\n"
             "auto = msaa on a GPU, fxaa on a software renderer (llvmpipe)",
