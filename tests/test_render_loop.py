@@ -201,3 +201,45 @@ def test_render_thread_runs_at_a_lower_priority():
     loop.start()
     loop.stop()
     assert seen["nice"] == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5)
+
+
+class Keep(Sink):
+    """Keeps the frames themselves."""
+
+    def write(self, frame, index):
+        self.images = [*getattr(self, "images", []), np.array(frame)]
+
+
+def test_renderer_in_a_child_process_draws_what_the_thread_draws():
+    from functools import partial
+
+    from headless_render.rig import load_rig
+
+    frames = {}
+    for process in (False, True):
+        sink = Keep("s")
+        loop = RenderLoop(partial(load_rig, "builtin"), [sink], size=(96, 96), fps=20,
+                          backend="osmesa", process=process)  # fmt: skip
+        loop.start()
+        try:
+            loop.submit({"jawOpen": 1.0}, (0, 10, 0))
+            time.sleep(0.8)
+        finally:
+            stats = loop.stats()
+            loop.stop()
+        assert stats["error"] is None and stats["gl"].startswith("osmesa"), stats
+        frames[process] = sink.images[-1]
+    assert frames[True].shape == (96, 96, 3) and frames[True].std() > 5
+    assert np.abs(frames[True].astype(int) - frames[False]).max() <= 2  # the same renderer
+
+
+def test_renderer_process_that_cannot_start_says_why(tmp_path):
+    from functools import partial
+
+    from headless_render.rig import load_rig
+
+    missing = tmp_path / "no-such-rig.glb"
+    loop = RenderLoop(partial(load_rig, str(missing)), [], size=(32, 32), process=True)
+    with pytest.raises(RuntimeError, match="no-such-rig"):
+        loop.start()
+    loop.stop()
