@@ -1042,11 +1042,13 @@ class Service:
         }
 
     def _on_calibrated(self, calibration: Calibration) -> None:  # the processing thread
+        # counted here, with the take's end, not when the main thread saves it: a status
+        # read in between must not show a finished take that produced nothing
+        self.takes += 1
         self._completed.append(calibration)
         self._wake.set()
 
     def _persist(self, calibration: Calibration) -> None:
-        self.takes += 1
         took = self.clock() - self.take_started_at if self.take_started_at else None
         self.last_take_s = took
         log.info("calibration complete (%s): %d samples%s", self.take_source, calibration.samples,

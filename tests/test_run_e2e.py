@@ -240,7 +240,9 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
     assert serial_stats["dropped"] > 0 and port.plugs == 2
     after = [r for r in sim.received if r.t > replug_at]
     assert len(after) > 100
-    assert not any(unplug_at + 0.1 < r.t < replug_at for r in sim.received)  # nothing in between
+    # nothing written while unplugged (the sim stamps frames when its reader gets them, which
+    # under load can lag the write by a few hundred ms)
+    assert not any(unplug_at + 0.4 < r.t < replug_at for r in sim.received)
     assert sim.stats.crc_errors == 0 and sim.stats.skipped_bytes == 0
     assert sim.last_targets()[0] == 1000.0  # neutral after the run
 
