@@ -2,9 +2,10 @@
 
 dlib's 68-point fit barely follows a closing eyelid (its shape prior keeps the eye open), so
 the default profile measures how open an eye is from the eye's appearance: the grey-level
-contrast (std / mean) of a small patch aligned with the eye's corners. An open eye shows
-dark iris and bright sclera; a closed one shows only lid skin. The patch follows the corners,
-so it is invariant to where the face is, its size and its roll.
+contrast (std / mean) of a small patch over the eye: the mean face's eye region, projected
+with the head pose. An open eye shows dark iris and bright sclera; a closed one shows only lid
+skin. The patch follows the head, so it is invariant to where the face is, its size and its
+roll, and covers the same part of the face when the head turns.
 """
 
 import cv2
@@ -15,31 +16,47 @@ PATCH = (32, 16)  # width, height in samples
 # less on where the corners land and on the image's sharpness (a turned head is softer)
 PATCH_WIDTH = 1.4
 PATCH_HEIGHT = 0.6
+# The contrast is taken after a blur of about a sample: fine texture carries much of a sharp
+# patch's std, and any resampling (a head turned by a fraction of a pixel) smooths it away;
+# iris against sclera and lid survives the blur. On the synthetic video a half-pixel shift of
+# the photo moved a blink by 0.18 of its range unblurred, 0.11 blurred.
+BLUR = (5, 5)
 
 
-def eye_contrast(gray: np.ndarray, landmarks: np.ndarray, outer: int, inner: int) -> float:
-    """Contrast of the eye between corners `outer` and `inner`; falls as the eye closes."""
-    p = landmarks[outer].astype(np.float64)
-    q = landmarks[inner].astype(np.float64)
-    v = q - p
-    width = float(np.hypot(*v))
-    if width < 2:
-        return 0.0
-    u = v / width
-    n = np.array([-u[1], u[0]])
-    mid = (p + q) / 2
-    half_w, half_h = u * width * PATCH_WIDTH / 2, n * width * PATCH_HEIGHT / 2
-    src = np.array([mid - half_w - half_h, mid + half_w - half_h, mid - half_w + half_h],
-                   dtype=np.float32)  # fmt: skip
+def _contrast(gray: np.ndarray, src: np.ndarray) -> float:
+    """Contrast (std / mean) of the blurred PATCH whose top-left, top-right and bottom-left
+    corners lie at `src` (3 x 2) in `gray`."""
     dst = np.array([[0, 0], [PATCH[0], 0], [0, PATCH[1]]], dtype=np.float32)
-    patch = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), PATCH, flags=cv2.INTER_LINEAR)
+    patch = cv2.warpAffine(gray, cv2.getAffineTransform(src.astype(np.float32), dst), PATCH,
+                           flags=cv2.INTER_LINEAR)  # fmt: skip
+    patch = cv2.GaussianBlur(patch.astype(np.float32), BLUR, 0)
     mean = float(patch.mean())
     return float(patch.std()) / mean if mean > 0 else 0.0
 
 
-def eye_contrasts(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    """[subject's left eye (image right, 45-42), subject's right eye (36-39)]."""
-    return np.array([eye_contrast(gray, landmarks, 45, 42), eye_contrast(gray, landmarks, 36, 39)])
+def eye_patch_model(model: np.ndarray) -> np.ndarray:
+    """The eye patches as 3-D points of the face `model` (6 x 3: the corners at the patch's
+    samples (0, 0), (w, 0) and (0, h) for the subject's left eye, then the right): along
+    the line through the eye's corners (in depth too: the outer corner lies deeper) and
+    straight down the face. Projected with the head pose they cover the same part of the
+    face at any pose: a turned eye narrows but keeps its height, which a patch sized by the
+    corners' projected distance would not."""
+    out = []
+    for outer, inner in ((45, 42), (36, 39)):
+        p, q = model[outer], model[inner]
+        along = (q - p) * PATCH_WIDTH / 2
+        down = np.array([0.0, 1.0, 0.0]) * float(np.hypot(*(q - p)[:2])) * PATCH_HEIGHT / 2
+        if along[0] < 0:  # the patch's rows then run up the face: turned half a turn
+            down = -down
+        mid = (p + q) / 2
+        out += [mid - along - down, mid + along - down, mid - along + down]
+    return np.array(out)
+
+
+def eye_contrasts(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """[subject's left eye, subject's right eye]: the contrast of the patches whose corners
+    are `corners` (eye_patch_model's points, projected); it falls as the eye closes."""
+    return np.array([_contrast(gray, corners[0:3]), _contrast(gray, corners[3:6])])
 
 
 # dlib's shape prior holds the brows near the eyes (on the synthetic video the fitted brows

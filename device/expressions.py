@@ -78,9 +78,9 @@ FEATURES: tuple[Feature, ...] = (
             "lips pressed thin beside corner 48: upper 49-61 plus lower 67-59, negated"),
     # Blinks from the eye's appearance (see appearance.py): the fit barely closes the lids.
     Feature("eye_shut_left", lambda f, e: -e[0], "eyeBlinkLeft", None, 0.25, 0.0,
-            "grey-level contrast of the eye between corners 42 and 45, negated"),
+            "grey-level contrast of the eye region around corners 42 and 45, negated"),
     Feature("eye_shut_right", lambda f, e: -e[1], "eyeBlinkRight", None, 0.25, 0.0,
-            "grey-level contrast of the eye between corners 36 and 39, negated"),
+            "grey-level contrast of the eye region around corners 36 and 39, negated"),
     Feature("upper_lid_left", lambda f, e: _y(f, 27, 28) - _y(f, 43, 44), "eyeWideLeft", None,
             0.04, 0.0, "upper lid (43, 44) raised towards the nose bridge (27, 28)"),
     Feature("upper_lid_right", lambda f, e: _y(f, 27, 28) - _y(f, 37, 38), "eyeWideRight", None,

@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import expressions, seed
-from .appearance import eye_contrasts, refine_brows
+from .appearance import eye_contrasts, eye_patch_model, refine_brows
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import HEAD_WIDTH_MM, PoseEstimator
@@ -128,6 +128,7 @@ class DefaultProfile:
             self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
         self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
         self.pose = PoseEstimator()
+        self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         self._pos_names = tuple(_side(f.positive, mirror) for f in expressions.FEATURES)
         self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
@@ -135,9 +136,9 @@ class DefaultProfile:
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
         frontal = pose.frontalise(refine_brows(gray, landmarks))
-        # the eye patches sit where the pose puts the mean face's eye corners: the fitted
-        # corners move with blinks and brows and stray on a turned far eye
-        eyes = eye_contrasts(gray, pose.project(self.pose.model))
+        # the eye patches are the mean face's, projected with the pose: the fitted corners move
+        # with blinks and brows and stray on a turned far eye
+        eyes = eye_contrasts(gray, pose.project(self._eye_patches))
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
         self.translation_mm = pose.translation * HEAD_WIDTH_MM

@@ -79,3 +79,50 @@ def test_calibration_file_has_a_neutral(calib_test_video, tmp_path):
     jaw = doc["shapes"]["jaw_drop"]
     assert jaw["min"] <= jaw["neutral"] < jaw["max"]
     assert np.isfinite([v for s in doc["shapes"].values() for v in s.values()]).all()
+
+
+def test_eye_patch_keeps_its_height_when_the_head_turns():
+    """A turned eye narrows in the image but keeps its height; so must the patch read."""
+    from device.appearance import eye_patch_model
+    from device.face3d import MEAN_FACE, HeadPose, rotation_matrix
+
+    patches = eye_patch_model(MEAN_FACE)
+
+    def sides(yaw: float) -> np.ndarray:
+        pose = HeadPose(rotation_matrix(0, yaw, 0), np.array([0, 0, 2.5]), 640.0, (320, 240))
+        c = pose.project(patches).reshape(2, 3, 2)
+        return np.stack([np.linalg.norm(c[:, 1] - c[:, 0], axis=1),
+                         np.linalg.norm(c[:, 2] - c[:, 0], axis=1)])  # fmt: skip
+
+    front = sides(0.0)
+    for yaw in (-20.0, 20.0):
+        width, height = sides(yaw) / front
+        assert np.all(np.abs(height - 1) < 0.07), height  # perspective only
+        # the far eye narrows; a patch sized by the projected corners would shrink its height
+        assert np.min(width) < 0.85, width
+
+
+def test_eye_contrast_shrugs_off_resampling(monkeypatch):
+    """Resampling by a fraction of a pixel (any turned head) softens fine texture; the
+    blurred patch's contrast moves less under it than the raw patch's."""
+    import cv2
+
+    from device import appearance
+
+    rng = np.random.default_rng(3)
+    gray = np.full((120, 160), 150.0)
+    gray += rng.normal(0, 12, gray.shape)  # skin texture
+    cv2.circle(gray, (80, 60), 9, 60.0, -1)  # the iris
+    gray = np.clip(gray, 0, 255).astype(np.uint8)
+    yy, xx = np.mgrid[0:120, 0:160].astype(np.float32)
+    shifted = cv2.remap(gray, xx + 0.5, yy + 0.5, cv2.INTER_LINEAR)
+    corners = np.array([[50, 45], [110, 45], [50, 75]] * 2, dtype=np.float64)
+
+    def change() -> float:
+        a, b = appearance.eye_contrasts(gray, corners)[0], appearance.eye_contrasts(
+            shifted, corners - 0.5)[0]  # fmt: skip
+        return abs(a - b) / a
+
+    blurred = change()
+    monkeypatch.setattr(appearance, "BLUR", (1, 1))
+    assert blurred < 0.5 * change()
