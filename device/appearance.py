@@ -67,20 +67,26 @@ BROW_UP, BROW_DOWN = 0.07, 0.04  # search range from the fitted points, jaw widt
 BROW_ROWS, BROW_COLS = 33, 8  # samples across and along the strip
 
 
-def brow_offset(gray: np.ndarray, landmarks: np.ndarray, group: tuple[int, ...]) -> float:
-    """How far (jaw widths, > 0 upwards in the face's frame) the brow's darkest line lies
-    from the mean of the fitted points `group`: the nearest local minimum of the strip's
-    row means to the fitted points, to a fraction of a sample (parabola through it)."""
+def _face_axes(landmarks: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+    """The jaw's width (|p16 - p0|, pixels) and the unit vectors along it and down the face."""
     jaw = landmarks[16].astype(np.float64) - landmarks[0]
     width = float(np.hypot(*jaw))
+    along = jaw / max(width, 1e-9)
+    return width, along, np.array([-along[1], along[0]])
+
+
+def dark_line_offset(
+    gray: np.ndarray, landmarks: np.ndarray, mid: np.ndarray, half: float, up: float,
+    down: float,
+) -> float:  # fmt: skip
+    """How far (jaw widths, > 0 upwards in the face's frame) a dark line across the face lies
+    from `mid` (pixels): the nearest local minimum to `mid` of the row means of a strip
+    `half` pixels either side of it, from `up` jaw widths above to `down` below, to a
+    fraction of a row (a parabola through the minimum); 0 where there is none."""
+    width, along, down_axis = _face_axes(landmarks)
     if width < 8:
         return 0.0
-    along = jaw / width
-    down = np.array([-along[1], along[0]])
-    pts = landmarks[list(group)].astype(np.float64)
-    mid = pts.mean(axis=0)
-    half = max(0.03 * width, float(np.ptp(pts @ along)) / 2)
-    top, bottom = mid - down * BROW_UP * width, mid + down * BROW_DOWN * width
+    top, bottom = mid - down_axis * up * width, mid + down_axis * down * width
     src = np.array([top - along * half, top + along * half, bottom - along * half], np.float32)
     dst = np.array([[0, 0], [BROW_COLS, 0], [0, BROW_ROWS - 1]], dtype=np.float32)
     strip = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), (BROW_COLS, BROW_ROWS),
@@ -89,13 +95,22 @@ def brow_offset(gray: np.ndarray, landmarks: np.ndarray, group: tuple[int, ...])
     dips = np.nonzero((rows[1:-1] < rows[:-2]) & (rows[1:-1] <= rows[2:]))[0] + 1
     if not len(dips):
         return 0.0
-    step = (BROW_UP + BROW_DOWN) / (BROW_ROWS - 1)
-    centre = BROW_UP / step - 1  # the fitted points' row in `rows`
+    step = (up + down) / (BROW_ROWS - 1)
+    centre = up / step - 1  # `mid`'s row in `rows`
     i = int(dips[np.argmin(np.abs(dips - centre))])
     a, b, c = rows[i - 1], rows[i], rows[i + 1]
     curve = a - 2 * b + c
     sub = 0.5 * (a - c) / curve if curve > 0 else 0.0
     return float((centre - (i + sub)) * step)
+
+
+def brow_offset(gray: np.ndarray, landmarks: np.ndarray, group: tuple[int, ...]) -> float:
+    """How far (jaw widths, > 0 upwards) the brow's darkest line lies from the mean of the
+    fitted points `group` (dark_line_offset across the group)."""
+    width, along, _ = _face_axes(landmarks)
+    pts = landmarks[list(group)].astype(np.float64)
+    half = max(0.03 * width, float(np.ptp(pts @ along)) / 2)
+    return dark_line_offset(gray, landmarks, pts.mean(axis=0), half, BROW_UP, BROW_DOWN)
 
 
 def refine_brows(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
