@@ -121,3 +121,22 @@ def refine_brows(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     for group in BROW_GROUPS:
         out[list(group)] += brow_offset(gray, landmarks, group) * up
     return out
+
+
+# The fit follows a widening eye only partly; the upper lid's lashes are a dark line across
+# the eye, so each upper lid is moved onto it as the brows are.
+LID_GROUPS = ((37, 38), (43, 44))
+LID_UP, LID_DOWN = 0.04, 0.02  # search range from the fitted points, jaw widths
+
+
+def refine_lids(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """`landmarks` with each upper lid (two points) moved, along the face's vertical, onto
+    the lid's dark line."""
+    out = landmarks.astype(np.float64).copy()
+    width, along, down = _face_axes(out)
+    for group in LID_GROUPS:
+        pts = out[list(group)]
+        half = max(0.02 * width, float(np.ptp(pts @ along)) / 2)
+        lift = dark_line_offset(gray, out, pts.mean(axis=0), half, LID_UP, LID_DOWN)
+        out[list(group)] -= lift * width * down
+    return out
