@@ -219,7 +219,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
     # 98th percentile lands half-way up each shape's bump and saturates it at half an
     # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
-    "percentile": 98.0,
+    "percentile": 99.5,
 }
 
 PROFILES = ("seed", "default")

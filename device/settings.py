@@ -57,7 +57,7 @@ section(
             minimum=1, maximum=100000),
         Key("neutral_samples", 15, "default profile: the take's first samples, held still,\n"
             "whose median is the neutral face", minimum=1, maximum=10000),
-        Key("percentile", 98.0, "default profile: robust extent of each side (percentile of\n"
+        Key("percentile", 99.5, "default profile: robust extent of each side (percentile of\n"
             "the distance from neutral; 100 = raw min/max)", minimum=50.0, maximum=100.0),
     ),
 )  # fmt: skip

@@ -126,3 +126,27 @@ def test_eye_contrast_shrugs_off_resampling(monkeypatch):
     blurred = change()
     monkeypatch.setattr(appearance, "BLUR", (1, 1))
     assert blurred < 0.5 * change()
+
+
+def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
+    """29 shapes pulled in turn each fill ~3 % of a take: the extent must still be the
+    shape's full pull, not half of it, while one stray frame does not set it."""
+    from device.calibration import CalibrationTake
+    from device.expressions import FEATURES
+    from device.profiles import DefaultProfile
+
+    profile = DefaultProfile()
+    n = len(FEATURES)
+    take = CalibrationTake(800)
+    ramp = np.sin(np.linspace(0, np.pi / 2, 7)[1:]) ** 2
+    bump = np.concatenate([ramp, np.ones(4), ramp[::-1], np.zeros(9)])  # a pull, held
+    for k in range(32 * 25):
+        f = np.zeros(n)
+        if k >= 25:
+            f[(k // 25) % n] = 0.05 * bump[k % 25]
+        if k == 400:
+            f[0] = 1.0  # a stray frame
+        take.add(f, np.zeros(3))
+    cal = profile.calibrate(take, "test")
+    extents = np.array([cal.hi[f.name] - cal.neutral[f.name] for f in FEATURES])
+    assert np.all(np.abs(extents - 0.05) < 0.003), extents
