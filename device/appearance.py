@@ -63,7 +63,8 @@ def eye_contrasts(gray: np.ndarray, corners: np.ndarray) -> np.ndarray:
 # follow a raise by 25-50 % and saturate half-way), so the default profile moves each group
 # of brow points onto the brow's dark line, found in a strip of the image across the group.
 BROW_GROUPS = ((17, 18, 19), (20, 21), (22, 23), (24, 25, 26))
-BROW_UP, BROW_DOWN = 0.07, 0.04  # search range from the fitted points, jaw widths
+BROW_UP, BROW_DOWN = 0.07, 0.055  # search range from the fitted points, jaw widths; a
+# lowered brow (browDown, 0.06) lies up to 0.05 below where the fit leaves it
 BROW_ROWS, BROW_COLS = 33, 8  # samples across and along the strip
 
 

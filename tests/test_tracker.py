@@ -59,6 +59,27 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
     assert np.abs(refined - true).max() < np.abs(fit - true).max()
 
 
+def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
+    """A lowered brow ends up below the fitted points; the search reaches down to it."""
+    from device.appearance import refine_brows
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"browDownLeft": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    brow = [22, 23, 24, 25, 26]
+    drop = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        drop["fit"].append(lm[brow, 1].mean())
+        drop["refined"].append(refine_brows(gray, lm)[brow, 1].mean())
+        drop["true"].append(truth[brow, 1].mean())
+    true, fit, refined = (v[1] - v[0] for v in (drop["true"], drop["fit"], drop["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
 def test_refined_lids_follow_a_widening_eye_further_than_the_fit():
     """The fit follows a widening eye only partly; refine_lids moves the upper lid onto the
     lashes' dark line."""
