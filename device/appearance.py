@@ -141,3 +141,43 @@ def refine_lids(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
         lift = dark_line_offset(gray, out, pts.mean(axis=0), half, LID_UP, LID_DOWN)
         out[list(group)] -= lift * width * down
     return out
+
+
+# The fit holds the cheek's contour where it was when a cheek bulges (cheekSquint), so the
+# contour points the cheek features read are moved, along the jaw's line, onto the face's
+# edge: the strongest step in grey level across the contour near the fitted point.
+CHEEK_POINTS = (1, 2, 14, 15)
+CHEEK_RANGE = 0.04  # search range either side of the fitted point, jaw widths
+EDGE_SAMPLES = 33
+
+
+def edge_offset(gray: np.ndarray, landmarks: np.ndarray, point: int) -> float:
+    """How far (jaw widths, > 0 towards the image's right) the strongest grey-level step
+    along the jaw's line lies from the fitted `point`, to a fraction of a sample."""
+    width, along, down = _face_axes(landmarks)
+    if width < 8:
+        return 0.0
+    p = landmarks[point].astype(np.float64)
+    reach, half = along * CHEEK_RANGE * width, down * 0.02 * width
+    src = np.array([p - reach - half, p + reach - half, p - reach + half], np.float32)
+    dst = np.array([[0, 0], [EDGE_SAMPLES - 1, 0], [0, BROW_COLS]], dtype=np.float32)
+    strip = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), (EDGE_SAMPLES, BROW_COLS),
+                           flags=cv2.INTER_LINEAR)  # fmt: skip
+    step = np.abs(np.diff(np.convolve(strip.mean(axis=0), (0.25, 0.5, 0.25), mode="valid")))
+    i = int(np.argmax(step))
+    sub = 0.0
+    if 0 < i < len(step) - 1:
+        a, b, c = step[i - 1], step[i], step[i + 1]
+        curve = a - 2 * b + c
+        sub = 0.5 * (a - c) / curve if curve < 0 else 0.0
+    # step[i] lies between samples i + 1 and i + 2 of the strip; its centre is sample 16
+    return float((i + 1.5 + sub - (EDGE_SAMPLES - 1) / 2) * 2 * CHEEK_RANGE / (EDGE_SAMPLES - 1))
+
+
+def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """`landmarks` with the cheek contour points moved, along the jaw's line, onto the edge."""
+    out = landmarks.astype(np.float64).copy()
+    width, along, _ = _face_axes(out)
+    for point in CHEEK_POINTS:
+        out[point] += edge_offset(gray, landmarks, point) * width * along
+    return out

@@ -91,9 +91,9 @@ FEATURES: tuple[Feature, ...] = (
             0.03, 0.0, "lower lid (40, 41) raised towards the eye's corners (36, 39)"),
     # The contour's points slide along it freely, so a cheek is seen by its width.
     Feature("cheek_left", lambda f, e: _x(f, 14, 15) - _midline(f), "cheekSquintLeft", None,
-            0.025, 0.0, "cheek contour (14, 15) bulging out from the nose's midline"),
+            0.025, 0.0, "cheek contour (14, 15, on the face's edge) bulging out from the midline"),
     Feature("cheek_right", lambda f, e: _midline(f) - _x(f, 1, 2), "cheekSquintRight", None,
-            0.025, 0.0, "cheek contour (1, 2) bulging out from the nose's midline"),
+            0.025, 0.0, "cheek contour (1, 2, on the face's edge) bulging out from the midline"),
     # Brows are measured from the nose bridge, not the eyes: the landmark fit drags the eye
     # corners along when the brows rise.
     Feature("brow_inner", lambda f, e: _y(f, 27, 28) - _y(f, 21, 22), "browInnerUp", None, 0.08,

@@ -80,6 +80,27 @@ def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
+def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
+    """The fit holds the cheek's contour; refine_cheeks moves it onto the face's edge."""
+    from device.appearance import refine_cheeks
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"cheekSquintRight": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    cheek = [1, 2]
+    out = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        out["fit"].append(-lm[cheek, 0].mean())
+        out["refined"].append(-refine_cheeks(gray, lm)[cheek, 0].mean())
+        out["true"].append(-truth[cheek, 0].mean())
+    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
 def test_refined_lids_follow_a_widening_eye_further_than_the_fit():
     """The fit follows a widening eye only partly; refine_lids moves the upper lid onto the
     lashes' dark line."""
