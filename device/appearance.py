@@ -151,15 +151,21 @@ CHEEK_RANGE = 0.04  # search range either side of the fitted point, jaw widths
 EDGE_SAMPLES = 33
 
 
-def edge_offset(gray: np.ndarray, landmarks: np.ndarray, point: int) -> float:
-    """How far (jaw widths, > 0 towards the image's right) the strongest grey-level step
-    along the jaw's line lies from the fitted `point`, to a fraction of a sample."""
+def edge_offset(
+    gray: np.ndarray, landmarks: np.ndarray, point: int, vertical: bool = False,
+    reach: float = CHEEK_RANGE,
+) -> float:  # fmt: skip
+    """How far (jaw widths, > 0 towards the image's right, or down the face if `vertical`)
+    the strongest grey-level step across the face's axis lies from the fitted `point`,
+    within `reach` jaw widths, to a fraction of a sample."""
     width, along, down = _face_axes(landmarks)
     if width < 8:
         return 0.0
+    if vertical:
+        along, down = down, along
     p = landmarks[point].astype(np.float64)
-    reach, half = along * CHEEK_RANGE * width, down * 0.02 * width
-    src = np.array([p - reach - half, p + reach - half, p - reach + half], np.float32)
+    span, half = along * reach * width, down * 0.02 * width
+    src = np.array([p - span - half, p + span - half, p - span + half], np.float32)
     dst = np.array([[0, 0], [EDGE_SAMPLES - 1, 0], [0, BROW_COLS]], dtype=np.float32)
     strip = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), (EDGE_SAMPLES, BROW_COLS),
                            flags=cv2.INTER_LINEAR)  # fmt: skip
@@ -171,7 +177,7 @@ def edge_offset(gray: np.ndarray, landmarks: np.ndarray, point: int) -> float:
         curve = a - 2 * b + c
         sub = 0.5 * (a - c) / curve if curve < 0 else 0.0
     # step[i] lies between samples i + 1 and i + 2 of the strip; its centre is sample 16
-    return float((i + 1.5 + sub - (EDGE_SAMPLES - 1) / 2) * 2 * CHEEK_RANGE / (EDGE_SAMPLES - 1))
+    return float((i + 1.5 + sub - (EDGE_SAMPLES - 1) / 2) * 2 * reach / (EDGE_SAMPLES - 1))
 
 
 def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
@@ -180,4 +186,20 @@ def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     width, along, _ = _face_axes(out)
     for point in CHEEK_POINTS:
         out[point] += edge_offset(gray, landmarks, point) * width * along
+    return out
+
+
+# The fit barely thins pressed lips; the upper lip's outer edge beside each corner is moved,
+# down the face, onto the strongest step in grey level (lip against skin). The lower lip's
+# edge is too faint on the synthetic face: the search there jumps to the teeth.
+LIP_EDGE_POINTS = (49, 53)
+LIP_RANGE = 0.02  # jaw widths
+
+
+def refine_lips(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """`landmarks` with the upper lip's outer points beside the corners on the lip's edge."""
+    out = landmarks.astype(np.float64).copy()
+    width, _, down = _face_axes(out)
+    for point in LIP_EDGE_POINTS:
+        out[point] += edge_offset(gray, landmarks, point, True, LIP_RANGE) * width * down
     return out

@@ -72,10 +72,10 @@ FEATURES: tuple[Feature, ...] = (
             None, 0.08, 0.0, "mouth corner 48 out from the mouth's centre"),
     Feature("lip_thin_left", lambda f, e: -((_y(f, 63) - _y(f, 53)) + (_y(f, 55) - _y(f, 65))),
             "mouthPressLeft", None, 0.06, 0.0,
-            "lips pressed thin beside corner 54: upper 53-63 plus lower 65-55, negated"),
+            "lips pressed thin beside corner 54 (53 on the lip's edge): 53-63 plus 65-55, negated"),
     Feature("lip_thin_right", lambda f, e: -((_y(f, 61) - _y(f, 49)) + (_y(f, 59) - _y(f, 67))),
             "mouthPressRight", None, 0.06, 0.0,
-            "lips pressed thin beside corner 48: upper 49-61 plus lower 67-59, negated"),
+            "lips pressed thin beside corner 48 (49 on the lip's edge): 49-61 plus 67-59, negated"),
     # Blinks from the eye's appearance (see appearance.py): the fit barely closes the lids.
     Feature("eye_shut_left", lambda f, e: -e[0], "eyeBlinkLeft", None, 0.25, 0.0,
             "grey-level contrast of the eye region around corners 42 and 45, negated"),

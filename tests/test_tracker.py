@@ -101,6 +101,25 @@ def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
+def test_refined_lips_follow_a_press_further_than_the_fit():
+    """The fit barely thins pressed lips; refine_lips moves the upper lip's outer edge."""
+    from device.appearance import refine_lips
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"mouthPressRight": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    out = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        for key, pts in (("fit", lm), ("refined", refine_lips(gray, lm)), ("true", truth)):
+            out[key].append(pts[49, 1])  # the upper lip's outer edge beside corner 48
+    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
 def test_refined_lids_follow_a_widening_eye_further_than_the_fit():
     """The fit follows a widening eye only partly; refine_lids moves the upper lid onto the
     lashes' dark line."""
