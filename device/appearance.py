@@ -8,6 +8,8 @@ skin. The patch follows the head, so it is invariant to where the face is, its s
 roll, and covers the same part of the face when the head turns.
 """
 
+import math
+
 import cv2
 import numpy as np
 
@@ -23,12 +25,20 @@ PATCH_HEIGHT = 0.6
 BLUR = (5, 5)
 
 
+def _sample(gray: np.ndarray, origin: np.ndarray, col: np.ndarray, row: np.ndarray,
+            size: tuple[int, int]) -> np.ndarray:  # fmt: skip
+    """`size` (w, h) samples of `gray`: sample (x, y) at origin + x * col + y * row (pixels).
+    The matrix goes straight to warpAffine as its inverse map: building and inverting one
+    from three point pairs cost more than the sampling, a dozen times a frame."""
+    m = np.array([[col[0], row[0], origin[0]], [col[1], row[1], origin[1]]])
+    return cv2.warpAffine(gray, m, size, flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP)
+
+
 def _contrast(gray: np.ndarray, src: np.ndarray) -> float:
     """Contrast (std / mean) of the blurred PATCH whose top-left, top-right and bottom-left
     corners lie at `src` (3 x 2) in `gray`."""
-    dst = np.array([[0, 0], [PATCH[0], 0], [0, PATCH[1]]], dtype=np.float32)
-    patch = cv2.warpAffine(gray, cv2.getAffineTransform(src.astype(np.float32), dst), PATCH,
-                           flags=cv2.INTER_LINEAR)  # fmt: skip
+    col, row = (src[1] - src[0]) / PATCH[0], (src[2] - src[0]) / PATCH[1]
+    patch = _sample(gray, src[0], col, row, PATCH)
     patch = cv2.GaussianBlur(patch.astype(np.float32), BLUR, 0)
     mean = float(patch.mean())
     return float(patch.std()) / mean if mean > 0 else 0.0
@@ -70,10 +80,10 @@ BROW_ROWS, BROW_COLS = 33, 8  # samples across and along the strip
 
 def _face_axes(landmarks: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """The jaw's width (|p16 - p0|, pixels) and the unit vectors along it and down the face."""
-    jaw = landmarks[16].astype(np.float64) - landmarks[0]
-    width = float(np.hypot(*jaw))
-    along = jaw / max(width, 1e-9)
-    return width, along, np.array([-along[1], along[0]])
+    x = float(landmarks[16, 0]) - float(landmarks[0, 0])  # floats: called a dozen times a frame
+    y = float(landmarks[16, 1]) - float(landmarks[0, 1])
+    width = math.hypot(x, y) or 1e-9
+    return width, np.array([x / width, y / width]), np.array([-y / width, x / width])
 
 
 def dark_line_offset(
@@ -87,11 +97,10 @@ def dark_line_offset(
     width, along, down_axis = _face_axes(landmarks)
     if width < 8:
         return 0.0
-    top, bottom = mid - down_axis * up * width, mid + down_axis * down * width
-    src = np.array([top - along * half, top + along * half, bottom - along * half], np.float32)
-    dst = np.array([[0, 0], [BROW_COLS, 0], [0, BROW_ROWS - 1]], dtype=np.float32)
-    strip = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), (BROW_COLS, BROW_ROWS),
-                           flags=cv2.INTER_LINEAR)  # fmt: skip
+    top = mid - down_axis * up * width
+    row = down_axis * (up + down) * width / (BROW_ROWS - 1)
+    strip = _sample(gray, top - along * half, along * 2 * half / BROW_COLS, row,
+                    (BROW_COLS, BROW_ROWS))  # fmt: skip
     rows = np.convolve(strip.mean(axis=1), (0.25, 0.5, 0.25), mode="same")[1:-1]
     dips = np.nonzero((rows[1:-1] < rows[:-2]) & (rows[1:-1] <= rows[2:]))[0] + 1
     if not len(dips):
@@ -152,23 +161,21 @@ EDGE_SAMPLES = 33
 
 
 def edge_offset(
-    gray: np.ndarray, landmarks: np.ndarray, point: int, vertical: bool = False,
+    gray: np.ndarray, landmarks: np.ndarray, at: np.ndarray, vertical: bool = False,
     reach: float = CHEEK_RANGE,
 ) -> float:  # fmt: skip
     """How far (jaw widths, > 0 towards the image's right, or down the face if `vertical`)
-    the strongest grey-level step across the face's axis lies from the fitted `point`,
-    within `reach` jaw widths, to a fraction of a sample."""
+    the strongest grey-level step across the face's axis lies from `at` (pixels), within
+    `reach` jaw widths, to a fraction of a sample."""
     width, along, down = _face_axes(landmarks)
     if width < 8:
         return 0.0
     if vertical:
         along, down = down, along
-    p = landmarks[point].astype(np.float64)
+    p = np.asarray(at, np.float64)
     span, half = along * reach * width, down * 0.02 * width
-    src = np.array([p - span - half, p + span - half, p - span + half], np.float32)
-    dst = np.array([[0, 0], [EDGE_SAMPLES - 1, 0], [0, BROW_COLS]], dtype=np.float32)
-    strip = cv2.warpAffine(gray, cv2.getAffineTransform(src, dst), (EDGE_SAMPLES, BROW_COLS),
-                           flags=cv2.INTER_LINEAR)  # fmt: skip
+    strip = _sample(gray, p - span - half, 2 * span / (EDGE_SAMPLES - 1), 2 * half / BROW_COLS,
+                    (EDGE_SAMPLES, BROW_COLS))  # fmt: skip
     step = np.abs(np.diff(np.convolve(strip.mean(axis=0), (0.25, 0.5, 0.25), mode="valid")))
     i = int(np.argmax(step))
     sub = 0.0
@@ -185,7 +192,7 @@ def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     out = landmarks.astype(np.float64).copy()
     width, along, _ = _face_axes(out)
     for point in CHEEK_POINTS:
-        out[point] += edge_offset(gray, landmarks, point) * width * along
+        out[point] += edge_offset(gray, landmarks, out[point]) * width * along
     return out
 
 
@@ -201,5 +208,5 @@ def refine_lips(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     out = landmarks.astype(np.float64).copy()
     width, _, down = _face_axes(out)
     for point in LIP_EDGE_POINTS:
-        out[point] += edge_offset(gray, landmarks, point, True, LIP_RANGE) * width * down
+        out[point] += edge_offset(gray, landmarks, out[point], True, LIP_RANGE) * width * down
     return out
