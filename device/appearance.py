@@ -101,14 +101,15 @@ def dark_line_offset(
     row = down_axis * (up + down) * width / (BROW_ROWS - 1)
     strip = _sample(gray, top - along * half, along * 2 * half / BROW_COLS, row,
                     (BROW_COLS, BROW_ROWS))  # fmt: skip
-    rows = np.convolve(strip.mean(axis=1), (0.25, 0.5, 0.25), mode="same")[1:-1]
+    means = cv2.reduce(strip, 1, cv2.REDUCE_AVG, dtype=cv2.CV_64F).ravel()  # cheaper than numpy
+    rows = np.convolve(means, (0.25, 0.5, 0.25), mode="same")[1:-1]
     dips = np.nonzero((rows[1:-1] < rows[:-2]) & (rows[1:-1] <= rows[2:]))[0] + 1
     if not len(dips):
         return 0.0
     step = (up + down) / (BROW_ROWS - 1)
     centre = up / step - 1  # `mid`'s row in `rows`
     i = int(dips[np.argmin(np.abs(dips - centre))])
-    a, b, c = rows[i - 1], rows[i], rows[i + 1]
+    a, b, c = rows[i - 1 : i + 2].tolist()
     curve = a - 2 * b + c
     sub = 0.5 * (a - c) / curve if curve > 0 else 0.0
     return float((centre - (i + sub)) * step)
@@ -176,11 +177,13 @@ def edge_offset(
     span, half = along * reach * width, down * 0.02 * width
     strip = _sample(gray, p - span - half, 2 * span / (EDGE_SAMPLES - 1), 2 * half / BROW_COLS,
                     (EDGE_SAMPLES, BROW_COLS))  # fmt: skip
-    step = np.abs(np.diff(np.convolve(strip.mean(axis=0), (0.25, 0.5, 0.25), mode="valid")))
+    means = cv2.reduce(strip, 0, cv2.REDUCE_AVG, dtype=cv2.CV_64F).ravel()
+    # the steps of the 3-tap smoothed profile, in one convolution
+    step = np.abs(np.convolve(means, (0.25, 0.25, -0.25, -0.25), mode="valid"))
     i = int(np.argmax(step))
     sub = 0.0
     if 0 < i < len(step) - 1:
-        a, b, c = step[i - 1], step[i], step[i + 1]
+        a, b, c = step[i - 1 : i + 2].tolist()
         curve = a - 2 * b + c
         sub = 0.5 * (a - c) / curve if curve < 0 else 0.0
     # step[i] lies between samples i + 1 and i + 2 of the strip; its centre is sample 16
