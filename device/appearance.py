@@ -134,29 +134,10 @@ def refine_brows(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     return out
 
 
-# The fit follows a widening eye only partly; the upper lid's lashes are a dark line across
-# the eye, so each upper lid is moved onto it as the brows are.
-LID_GROUPS = ((37, 38), (43, 44))
-LID_UP, LID_DOWN = 0.04, 0.02  # search range from the fitted points, jaw widths
-
-
-def refine_lids(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    """`landmarks` with each upper lid (two points) moved, along the face's vertical, onto
-    the lid's dark line."""
-    out = landmarks.astype(np.float64).copy()
-    width, along, down = _face_axes(out)
-    for group in LID_GROUPS:
-        pts = out[list(group)]
-        half = max(0.02 * width, float(np.ptp(pts @ along)) / 2)
-        lift = dark_line_offset(gray, out, pts.mean(axis=0), half, LID_UP, LID_DOWN)
-        out[list(group)] -= lift * width * down
-    return out
-
-
 # The fit holds the cheek's contour where it was when a cheek bulges (cheekSquint), so the
 # contour points the cheek features read are moved, along the jaw's line, onto the face's
 # edge: the strongest step in grey level across the contour near the fitted point.
-CHEEK_POINTS = (1, 2, 14, 15)
+CHEEK_POINTS = ((2, 1), (14, 15))  # the point searched at, then the one moved with it
 CHEEK_RANGE = 0.04  # search range either side of the fitted point, jaw widths
 EDGE_SAMPLES = 33
 
@@ -194,8 +175,8 @@ def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
     """`landmarks` with the cheek contour points moved, along the jaw's line, onto the edge."""
     out = landmarks.astype(np.float64).copy()
     width, along, _ = _face_axes(out)
-    for point in CHEEK_POINTS:
-        out[point] += edge_offset(gray, landmarks, out[point]) * width * along
+    for point, follower in CHEEK_POINTS:
+        out[[point, follower]] += edge_offset(gray, landmarks, out[point]) * width * along
     return out
 
 

@@ -10,14 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import expressions, seed
-from .appearance import (
-    eye_contrasts,
-    eye_patch_model,
-    refine_brows,
-    refine_cheeks,
-    refine_lids,
-    refine_lips,
-)
+from .appearance import eye_contrasts, eye_patch_model, refine_brows, refine_cheeks, refine_lips
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import HEAD_WIDTH_MM, PoseEstimator
@@ -142,7 +135,7 @@ class DefaultProfile:
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
-        refined = refine_cheeks(gray, refine_lids(gray, refine_brows(gray, landmarks)))
+        refined = refine_cheeks(gray, refine_brows(gray, landmarks))
         refined = refine_lips(gray, refined)
         frontal = pose.frontalise(refined)
         # the eye patches are the mean face's, projected with the pose: the fitted corners move

@@ -120,28 +120,6 @@ def test_refined_lips_follow_a_press_further_than_the_fit():
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
-def test_refined_lids_follow_a_widening_eye_further_than_the_fit():
-    """The fit follows a widening eye only partly; refine_lids moves the upper lid onto the
-    lashes' dark line."""
-    from device.appearance import refine_lids
-
-    script = synth.Script()
-    for amount in (0.0, 1.0):
-        script.hold(1, {"eyeWideRight": amount})
-    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
-    lid = [37, 38]
-    rise = {"fit": [], "refined": [], "true": []}
-    for image, truth in synth.render_frames(script):
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        for _ in range(3):  # let the tracking-mode fit settle on this frame
-            lm = tracker.track(gray).landmarks
-        rise["fit"].append(-lm[lid, 1].mean())
-        rise["refined"].append(-refine_lids(gray, lm)[lid, 1].mean())
-        rise["true"].append(-truth[lid, 1].mean())
-    true, fit, refined = (v[1] - v[0] for v in (rise["true"], rise["fit"], rise["refined"]))
-    assert abs(refined - true) < abs(fit - true), (refined, fit, true)
-
-
 def test_tracker_keeps_a_rolled_face_through_its_background_checks():
     """The detector finds only upright faces: the background check turns the frame upright
     about the tracked face first, or a head held at 20 degrees of roll would be dropped."""
