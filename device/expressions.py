@@ -72,15 +72,15 @@ FEATURES: tuple[Feature, ...] = (
             None, 0.08, 0.0, "mouth corner 48 out from the mouth's centre"),
     Feature("lip_thin_left", lambda f, e: -((_y(f, 63) - _y(f, 53)) + (_y(f, 55) - _y(f, 65))),
             "mouthPressLeft", None, 0.06, 0.0,
-            "lips pressed thin beside corner 54: upper 53-63 plus lower 65-55, negated"),
+            "lips pressed thin beside corner 54 (53 on the lip's edge): 53-63 plus 65-55, negated"),
     Feature("lip_thin_right", lambda f, e: -((_y(f, 61) - _y(f, 49)) + (_y(f, 59) - _y(f, 67))),
             "mouthPressRight", None, 0.06, 0.0,
-            "lips pressed thin beside corner 48: upper 49-61 plus lower 67-59, negated"),
+            "lips pressed thin beside corner 48 (49 on the lip's edge): 49-61 plus 67-59, negated"),
     # Blinks from the eye's appearance (see appearance.py): the fit barely closes the lids.
     Feature("eye_shut_left", lambda f, e: -e[0], "eyeBlinkLeft", None, 0.25, 0.0,
-            "grey-level contrast of the eye between corners 42 and 45, negated"),
+            "grey-level contrast of the eye region around corners 42 and 45, negated"),
     Feature("eye_shut_right", lambda f, e: -e[1], "eyeBlinkRight", None, 0.25, 0.0,
-            "grey-level contrast of the eye between corners 36 and 39, negated"),
+            "grey-level contrast of the eye region around corners 36 and 39, negated"),
     Feature("upper_lid_left", lambda f, e: _y(f, 27, 28) - _y(f, 43, 44), "eyeWideLeft", None,
             0.04, 0.0, "upper lid (43, 44) raised towards the nose bridge (27, 28)"),
     Feature("upper_lid_right", lambda f, e: _y(f, 27, 28) - _y(f, 37, 38), "eyeWideRight", None,
@@ -91,9 +91,9 @@ FEATURES: tuple[Feature, ...] = (
             0.03, 0.0, "lower lid (40, 41) raised towards the eye's corners (36, 39)"),
     # The contour's points slide along it freely, so a cheek is seen by its width.
     Feature("cheek_left", lambda f, e: _x(f, 14, 15) - _midline(f), "cheekSquintLeft", None,
-            0.025, 0.0, "cheek contour (14, 15) bulging out from the nose's midline"),
+            0.025, 0.0, "cheek contour (14, 15, on the face's edge) bulging out from the midline"),
     Feature("cheek_right", lambda f, e: _midline(f) - _x(f, 1, 2), "cheekSquintRight", None,
-            0.025, 0.0, "cheek contour (1, 2) bulging out from the nose's midline"),
+            0.025, 0.0, "cheek contour (1, 2, on the face's edge) bulging out from the midline"),
     # Brows are measured from the nose bridge, not the eyes: the landmark fit drags the eye
     # corners along when the brows rise.
     Feature("brow_inner", lambda f, e: _y(f, 27, 28) - _y(f, 21, 22), "browInnerUp", None, 0.08,

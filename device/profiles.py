@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import expressions, seed
-from .appearance import eye_contrasts, refine_brows
+from .appearance import eye_contrasts, eye_patch_model, refine_brows, refine_cheeks, refine_lips
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import HEAD_WIDTH_MM, PoseEstimator
@@ -128,16 +128,19 @@ class DefaultProfile:
             self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
         self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
         self.pose = PoseEstimator()
+        self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         self._pos_names = tuple(_side(f.positive, mirror) for f in expressions.FEATURES)
         self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
-        frontal = pose.frontalise(refine_brows(gray, landmarks))
-        # the eye patches sit where the pose puts the mean face's eye corners: the fitted
-        # corners move with blinks and brows and stray on a turned far eye
-        eyes = eye_contrasts(gray, pose.project(self.pose.model))
+        refined = refine_cheeks(gray, refine_brows(gray, landmarks))
+        refined = refine_lips(gray, refined)
+        frontal = pose.frontalise(refined)
+        # the eye patches are the mean face's, projected with the pose: the fitted corners move
+        # with blinks and brows and stray on a turned far eye
+        eyes = eye_contrasts(gray, pose.project(self._eye_patches))
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
         self.translation_mm = pose.translation * HEAD_WIDTH_MM
@@ -215,7 +218,10 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "pose_min_cutoff": 0.3,
     "pose_beta": 0.05,
     "neutral_samples": 15,
-    "percentile": 98.0,
+    # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
+    # 98th percentile lands half-way up each shape's bump and saturates it at half an
+    # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
+    "percentile": 99.5,
 }
 
 PROFILES = ("seed", "default")

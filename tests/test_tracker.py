@@ -59,6 +59,67 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
     assert np.abs(refined - true).max() < np.abs(fit - true).max()
 
 
+def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
+    """A lowered brow ends up below the fitted points; the search reaches down to it."""
+    from device.appearance import refine_brows
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"browDownLeft": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    brow = [22, 23, 24, 25, 26]
+    drop = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        drop["fit"].append(lm[brow, 1].mean())
+        drop["refined"].append(refine_brows(gray, lm)[brow, 1].mean())
+        drop["true"].append(truth[brow, 1].mean())
+    true, fit, refined = (v[1] - v[0] for v in (drop["true"], drop["fit"], drop["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
+def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
+    """The fit holds the cheek's contour; refine_cheeks moves it onto the face's edge."""
+    from device.appearance import refine_cheeks
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"cheekSquintRight": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    cheek = [1, 2]
+    out = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        out["fit"].append(-lm[cheek, 0].mean())
+        out["refined"].append(-refine_cheeks(gray, lm)[cheek, 0].mean())
+        out["true"].append(-truth[cheek, 0].mean())
+    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
+def test_refined_lips_follow_a_press_further_than_the_fit():
+    """The fit barely thins pressed lips; refine_lips moves the upper lip's outer edge."""
+    from device.appearance import refine_lips
+
+    script = synth.Script()
+    for amount in (0.0, 1.0):
+        script.hold(1, {"mouthPressRight": amount})
+    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
+    out = {"fit": [], "refined": [], "true": []}
+    for image, truth in synth.render_frames(script):
+        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        for _ in range(3):  # let the tracking-mode fit settle on this frame
+            lm = tracker.track(gray).landmarks
+        for key, pts in (("fit", lm), ("refined", refine_lips(gray, lm)), ("true", truth)):
+            out[key].append(pts[49, 1])  # the upper lip's outer edge beside corner 48
+    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
 def test_tracker_keeps_a_rolled_face_through_its_background_checks():
     """The detector finds only upright faces: the background check turns the frame upright
     about the tracked face first, or a head held at 20 degrees of roll would be dropped."""
