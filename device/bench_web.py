@@ -21,6 +21,7 @@ streams delivered.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import socket
 import subprocess
@@ -38,10 +39,10 @@ def _cpu_seconds(pid: int) -> float:
     """CPU time of the process and its live children (the renderer's process)."""
     fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
     own = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-    try:
-        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
-    except OSError:
-        children = []
+    children: list[str] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():  # a child belongs to the thread that made it
+        with contextlib.suppress(OSError):
+            children += (task / "children").read_text().split()
     return own + sum(_cpu_seconds(int(c)) for c in children if Path(f"/proc/{c}").exists())
 
 
