@@ -195,7 +195,7 @@ class RenderLoop:
             from .remote import RemoteRenderer  # noqa: PLC0415
 
             return RemoteRenderer(self.rig_factory, self.size, self.backend, self.samples,
-                                  self.antialias, self.nice)  # fmt: skip
+                                  self.antialias)  # fmt: skip
         from .renderer import Renderer  # noqa: PLC0415
 
         return Renderer(
@@ -205,7 +205,9 @@ class RenderLoop:
     def _run(self) -> None:
         from device.priority import lower_this_thread  # noqa: PLC0415
 
-        lower_this_thread(self.nice)  # before the GL context: llvmpipe's threads inherit it
+        # before the GL context or the render process: llvmpipe's threads, and a process
+        # spawned from this thread, inherit it
+        lower_this_thread(self.nice)
         try:
             renderer = self._make_renderer()
         except Exception as e:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import os
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -37,14 +36,14 @@ class RemoteRenderer:
         backend: str = "auto",
         samples: int = 4,
         antialias: str = "auto",
-        nice: int = 0,
         start_timeout: float = 60.0,
     ) -> None:
         width, height = size
         self.shape = (height, width, 3)
         ctx = mp.get_context("spawn")  # never fork a process that has threads and GL
         self.conn, child = ctx.Pipe()
-        args = (child, rig_factory, size, backend, samples, antialias, nice)
+        # the child inherits the calling thread's nice value (RenderLoop lowers it)
+        args = (child, rig_factory, size, backend, samples, antialias)
         self.proc = ctx.Process(target=_serve, args=args, name="facear-render", daemon=True)
         self.proc.start()
         child.close()
@@ -82,13 +81,11 @@ class RemoteRenderer:
 
 
 def _serve(conn: Any, rig_factory: Callable[[], Any], size: tuple[int, int], backend: str,
-           samples: int, antialias: str, nice: int) -> None:  # fmt: skip
+           samples: int, antialias: str) -> None:  # fmt: skip
     """The child: make the renderer, then answer each pose with its frame until told to stop
     (None) or the parent goes away."""
     from .renderer import Renderer  # noqa: PLC0415
 
-    if nice > 0:
-        os.nice(nice)  # before the GL context: llvmpipe's threads inherit it
     try:
         renderer = Renderer(rig_factory(), size, backend, samples, antialias=antialias)
     except Exception as e:  # the parent reports it

@@ -243,3 +243,22 @@ def test_renderer_process_that_cannot_start_says_why(tmp_path):
     with pytest.raises(RuntimeError, match="no-such-rig"):
         loop.start()
     loop.stop()
+
+
+def test_render_process_runs_at_the_render_threads_priority_once():
+    import multiprocessing as mp
+    import os
+    from functools import partial
+
+    from headless_render.rig import load_rig
+
+    loop = RenderLoop(partial(load_rig, "builtin"), [], size=(32, 32), backend="osmesa",
+                      process=True, nice=5)  # fmt: skip
+    loop.start()
+    try:
+        children = mp.active_children()
+        assert children, "the renderer runs in a child process"
+        nice = os.getpriority(os.PRIO_PROCESS, children[0].pid)
+    finally:
+        loop.stop()
+    assert nice == min(19, os.getpriority(os.PRIO_PROCESS, 0) + 5)  # inherited, not added twice
