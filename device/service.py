@@ -1073,6 +1073,7 @@ class Service:
         console. A part that cannot start is logged and reported; tracking goes on."""
         from .http_server import from_config  # noqa: PLC0415
 
+        self.http_error = None
         names = render_sinks(cfg)
         needed = cfg["web"]["enabled"] or "mjpeg" in names
         server = from_config(cfg, cfg["service"]["background_nice"]) if needed else None
@@ -1096,7 +1097,6 @@ class Service:
             log.error("%s (web console and face stream off)", self.http_error)
             self.web = None
             return
-        self.http_error = None
         if self.render is not None and "mjpeg" in names:
             log.info("rendered face streamed at %s", server.url(cfg["render"]["stream_path"]))
         if self.web is not None:

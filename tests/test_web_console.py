@@ -323,3 +323,31 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
     finally:
         proc.terminate()
         assert proc.wait(20) == 0
+
+
+def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_test_video):
+    from device.control import request as control
+
+    state = tmp_path / "state"
+    state.mkdir()
+    (state / "web-token").write_text("short\n")  # not a token: the service must not guess
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    sock = tmp_path / "control.sock"
+    log = tmp_path / "run.log"
+    with open(log, "w") as out:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",
+             "--state-dir", str(state), "--control-socket", str(sock),
+             "--web", f"0.0.0.0:{port}"],
+            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
+        )  # fmt: skip
+    try:
+        assert wait_until(lambda: "ready in" in log.read_text(), 60), log.read_text()
+        web = control(sock, {"cmd": "status"})["status"]["web"]
+        assert web["enabled"] and "not a token" in web["error"], web
+        assert web["url"] is None and (state / "web-token").read_text() == "short\n"
+    finally:
+        proc.terminate()
+        assert proc.wait(20) == 0
