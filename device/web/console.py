@@ -131,7 +131,7 @@ class WebConsole:
         self.camera.publish(
             overlay.CameraView(
                 frame.gray,
-                tuple(int(v) for v in obs.box) if obs is not None else None,  # type: ignore[arg-type]
+                obs.box if obs is not None else None,
                 obs.landmarks if obs is not None else None,
                 result.rotation,
             )
@@ -171,8 +171,7 @@ class WebConsole:
         if cached is not None and now - cached[0] < 0.5:
             return cached[1]
         doc = self.service.snapshot()
-        doc["web"] = {
-            "url": self.url(with_token=False),
+        doc["web"] |= {  # the service's entry has enabled, error, url
             "token_required": self.token is not None,
             "face_stream": self.face_stream,
             "event_clients": self.event_clients,
