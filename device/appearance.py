@@ -78,23 +78,25 @@ BROW_UP, BROW_DOWN = 0.07, 0.055  # search range from the fitted points, jaw wid
 BROW_ROWS, BROW_COLS = 33, 8  # samples across and along the strip
 
 
-def _face_axes(landmarks: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+FaceAxes = tuple[float, np.ndarray, np.ndarray]
+
+
+def _face_axes(landmarks: np.ndarray) -> FaceAxes:
     """The jaw's width (|p16 - p0|, pixels) and the unit vectors along it and down the face."""
-    x = float(landmarks[16, 0]) - float(landmarks[0, 0])  # floats: called a dozen times a frame
+    x = float(landmarks[16, 0]) - float(landmarks[0, 0])
     y = float(landmarks[16, 1]) - float(landmarks[0, 1])
     width = math.hypot(x, y) or 1e-9
     return width, np.array([x / width, y / width]), np.array([-y / width, x / width])
 
 
 def dark_line_offset(
-    gray: np.ndarray, landmarks: np.ndarray, mid: np.ndarray, half: float, up: float,
-    down: float,
-) -> float:  # fmt: skip
+    gray: np.ndarray, axes: FaceAxes, mid: np.ndarray, half: float, up: float, down: float
+) -> float:
     """How far (jaw widths, > 0 upwards in the face's frame) a dark line across the face lies
     from `mid` (pixels): the nearest local minimum to `mid` of the row means of a strip
     `half` pixels either side of it, from `up` jaw widths above to `down` below, to a
     fraction of a row (a parabola through the minimum); 0 where there is none."""
-    width, along, down_axis = _face_axes(landmarks)
+    width, along, down_axis = axes
     if width < 8:
         return 0.0
     top = mid - down_axis * up * width
@@ -115,23 +117,12 @@ def dark_line_offset(
     return float((centre - (i + sub)) * step)
 
 
-def brow_offset(gray: np.ndarray, landmarks: np.ndarray, group: tuple[int, ...]) -> float:
+def brow_offset(gray: np.ndarray, axes: FaceAxes, pts: np.ndarray) -> float:
     """How far (jaw widths, > 0 upwards) the brow's darkest line lies from the mean of the
-    fitted points `group` (dark_line_offset across the group)."""
-    width, along, _ = _face_axes(landmarks)
-    pts = landmarks[list(group)].astype(np.float64)
+    fitted brow points `pts` (dark_line_offset across them)."""
+    width, along, _ = axes
     half = max(0.03 * width, float(np.ptp(pts @ along)) / 2)
-    return dark_line_offset(gray, landmarks, pts.mean(axis=0), half, BROW_UP, BROW_DOWN)
-
-
-def refine_brows(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    """`landmarks` with each brow group moved (along the face's vertical) onto the brow."""
-    out = landmarks.astype(np.float64).copy()
-    jaw = out[16] - out[0]
-    up = np.array([jaw[1], -jaw[0]])  # jaw widths -> pixels, pointing up in the face's frame
-    for group in BROW_GROUPS:
-        out[list(group)] += brow_offset(gray, landmarks, group) * up
-    return out
+    return dark_line_offset(gray, axes, pts.mean(axis=0), half, BROW_UP, BROW_DOWN)
 
 
 # The fit holds the cheek's contour where it was when a cheek bulges (cheekSquint), so the
@@ -143,13 +134,13 @@ EDGE_SAMPLES = 33
 
 
 def edge_offset(
-    gray: np.ndarray, landmarks: np.ndarray, at: np.ndarray, vertical: bool = False,
+    gray: np.ndarray, axes: FaceAxes, at: np.ndarray, vertical: bool = False,
     reach: float = CHEEK_RANGE,
 ) -> float:  # fmt: skip
     """How far (jaw widths, > 0 towards the image's right, or down the face if `vertical`)
     the strongest grey-level step across the face's axis lies from `at` (pixels), within
     `reach` jaw widths, to a fraction of a sample."""
-    width, along, down = _face_axes(landmarks)
+    width, along, down = axes
     if width < 8:
         return 0.0
     if vertical:
@@ -171,15 +162,6 @@ def edge_offset(
     return float((i + 1.5 + sub - (EDGE_SAMPLES - 1) / 2) * 2 * reach / (EDGE_SAMPLES - 1))
 
 
-def refine_cheeks(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    """`landmarks` with the cheek contour points moved, along the jaw's line, onto the edge."""
-    out = landmarks.astype(np.float64).copy()
-    width, along, _ = _face_axes(out)
-    for point, follower in CHEEK_POINTS:
-        out[[point, follower]] += edge_offset(gray, landmarks, out[point]) * width * along
-    return out
-
-
 # The fit barely thins pressed lips; the upper lip's outer edge beside each corner is moved,
 # down the face, onto the strongest step in grey level (lip against skin). The lower lip's
 # edge is too faint on the synthetic face: the search there jumps to the teeth.
@@ -187,10 +169,20 @@ LIP_EDGE_POINTS = (49, 53)
 LIP_RANGE = 0.02  # jaw widths
 
 
-def refine_lips(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
-    """`landmarks` with the upper lip's outer points beside the corners on the lip's edge."""
-    out = landmarks.astype(np.float64).copy()
-    width, _, down = _face_axes(out)
+def refine_points(gray: np.ndarray, landmarks: np.ndarray) -> np.ndarray:
+    """A copy of `landmarks` with the points the fit holds back moved onto what the image
+    shows: each brow group (up or down the face) onto the brow's dark line, the cheek
+    contour points (along the jaw's line) onto the face's edge, the upper lip's outer points
+    beside the corners (down the face) onto the lip's edge. None of them moves 0 or 16, so
+    the face's axes are worked out once."""
+    out = landmarks.astype(np.float64)
+    axes = _face_axes(out)
+    width, along, down = axes
+    for group in BROW_GROUPS:
+        idx = list(group)
+        out[idx] -= brow_offset(gray, axes, out[idx]) * width * down  # > 0 is up the face
+    for point, follower in CHEEK_POINTS:
+        out[[point, follower]] += edge_offset(gray, axes, out[point]) * width * along
     for point in LIP_EDGE_POINTS:
-        out[point] += edge_offset(gray, landmarks, out[point], True, LIP_RANGE) * width * down
+        out[point] += edge_offset(gray, axes, out[point], True, LIP_RANGE) * width * down
     return out

@@ -10,7 +10,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from . import expressions, seed
-from .appearance import eye_contrasts, eye_patch_model, refine_brows, refine_cheeks, refine_lips
+from .appearance import eye_contrasts, eye_patch_model, refine_points
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import HEAD_WIDTH_MM, PoseEstimator
@@ -135,9 +135,7 @@ class DefaultProfile:
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         pose = self.pose.estimate(landmarks, gray.shape[1::-1])
-        refined = refine_cheeks(gray, refine_brows(gray, landmarks))
-        refined = refine_lips(gray, refined)
-        frontal = pose.frontalise(refined)
+        frontal = pose.frontalise(refine_points(gray, landmarks))
         # the eye patches are the mean face's, projected with the pose: the fitted corners move
         # with blinks and brows and stray on a turned far eye
         eyes = eye_contrasts(gray, pose.project(self._eye_patches))

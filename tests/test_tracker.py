@@ -36,8 +36,8 @@ def test_tracker_follows_then_loses_then_finds_the_face():
 
 
 def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
-    """dlib's shape prior holds a raised brow down; refine_brows finds the brow's dark line."""
-    from device.appearance import refine_brows
+    """dlib's shape prior holds a raised brow down; refine_points finds the brow's dark line."""
+    from device.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 0.5, 1.0):
@@ -50,7 +50,7 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
             lm = tracker.track(gray).landmarks
         brow = [17, 18, 19]
         raised["fit"].append(-lm[brow, 1].mean())
-        raised["refined"].append(-refine_brows(gray, lm)[brow, 1].mean())
+        raised["refined"].append(-refine_points(gray, lm)[brow, 1].mean())
         raised["true"].append(-truth[brow, 1].mean())
     true = np.subtract(raised["true"][1:], raised["true"][0])
     fit = np.subtract(raised["fit"][1:], raised["fit"][0])
@@ -61,7 +61,7 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
 
 def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
     """A lowered brow ends up below the fitted points; the search reaches down to it."""
-    from device.appearance import refine_brows
+    from device.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 1.0):
@@ -74,15 +74,15 @@ def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
         for _ in range(3):  # let the tracking-mode fit settle on this frame
             lm = tracker.track(gray).landmarks
         drop["fit"].append(lm[brow, 1].mean())
-        drop["refined"].append(refine_brows(gray, lm)[brow, 1].mean())
+        drop["refined"].append(refine_points(gray, lm)[brow, 1].mean())
         drop["true"].append(truth[brow, 1].mean())
     true, fit, refined = (v[1] - v[0] for v in (drop["true"], drop["fit"], drop["refined"]))
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
 def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
-    """The fit holds the cheek's contour; refine_cheeks moves it onto the face's edge."""
-    from device.appearance import refine_cheeks
+    """The fit holds the cheek's contour; refine_points moves it onto the face's edge."""
+    from device.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 1.0):
@@ -95,15 +95,15 @@ def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
         for _ in range(3):  # let the tracking-mode fit settle on this frame
             lm = tracker.track(gray).landmarks
         out["fit"].append(-lm[cheek, 0].mean())
-        out["refined"].append(-refine_cheeks(gray, lm)[cheek, 0].mean())
+        out["refined"].append(-refine_points(gray, lm)[cheek, 0].mean())
         out["true"].append(-truth[cheek, 0].mean())
     true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
 def test_refined_lips_follow_a_press_further_than_the_fit():
-    """The fit barely thins pressed lips; refine_lips moves the upper lip's outer edge."""
-    from device.appearance import refine_lips
+    """The fit barely thins pressed lips; refine_points moves the upper lip's outer edge."""
+    from device.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 1.0):
@@ -114,7 +114,7 @@ def test_refined_lips_follow_a_press_further_than_the_fit():
         gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         for _ in range(3):  # let the tracking-mode fit settle on this frame
             lm = tracker.track(gray).landmarks
-        for key, pts in (("fit", lm), ("refined", refine_lips(gray, lm)), ("true", truth)):
+        for key, pts in (("fit", lm), ("refined", refine_points(gray, lm)), ("true", truth)):
             out[key].append(pts[49, 1])  # the upper lip's outer edge beside corner 48
     true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
