@@ -5,6 +5,7 @@ console reachable from the network; this reads it."""
 import argparse
 import ipaddress
 import json
+import os
 import socket
 from pathlib import Path
 
@@ -78,8 +79,6 @@ def _config(args: argparse.Namespace) -> config.Config:
 
 
 def run(args: argparse.Namespace) -> int:
-    import os  # noqa: PLC0415
-
     from .service import resolve_state_dir  # noqa: PLC0415
 
     cfg = _config(args)
