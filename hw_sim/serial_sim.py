@@ -85,14 +85,19 @@ class VirtualSerialPort:
                         os.close(fd)
                 self._master = self._slave = None
 
-    def read(self, timeout: float) -> bytes:
-        """What the program wrote, waiting up to `timeout`; b"" when nothing or unplugged."""
+    def read(
+        self, timeout: float, clock: Callable[[], float] = time.monotonic
+    ) -> tuple[bytes, float]:
+        """What the program wrote, waiting up to `timeout` (b"" when nothing or unplugged),
+        and when it was taken off the pty. The time is taken while the port is held, so bytes
+        read before an unplug are never stamped after it, however late this thread runs."""
         with self._reading:
             fd = self._master
             if fd is not None:
-                return self._read(fd, timeout)
+                data = self._read(fd, timeout)
+                return data, clock()
         time.sleep(timeout)
-        return b""
+        return b"", clock()
 
     def _read(self, fd: int, timeout: float) -> bytes:
         try:
@@ -448,9 +453,9 @@ class ServoControllerSim:
 
     def _loop(self) -> None:
         while not self._stop.is_set():
-            data = self.port.read(0.02)
+            data, t = self.port.read(0.02, self.clock)
             if data:
-                self.feed(data, self.clock())
+                self.feed(data, t)
 
     def feed(self, data: bytes, t: float) -> list[Decoded]:
         """Decode bytes as if they arrived at time `t` (the reader thread calls this; tests

@@ -212,8 +212,8 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
         # mid-run, during the calibration part of the video: the controller goes away for 1 s
         started(proc, rec_path)
         assert wait_until(lambda: read_records(rec_path)[-1]["frame"] >= 90, timeout=60)
-        unplug_at = time.monotonic()
         port.unplug()
+        unplug_at = time.monotonic()  # unplug() returns once the pty is closed
         time.sleep(1.0)
         replug_at = time.monotonic()
         port.replug()
@@ -240,9 +240,9 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
     assert serial_stats["dropped"] > 0 and port.plugs == 2
     after = [r for r in sim.received if r.t > replug_at]
     assert len(after) > 100
-    # nothing written while unplugged (the sim stamps frames when its reader gets them, which
-    # under load can lag the write by a few hundred ms)
-    assert not any(unplug_at + 0.4 < r.t < replug_at for r in sim.received)
+    # nothing written while unplugged (the sim stamps bytes while it holds the pty, so bytes
+    # read before the unplug are never stamped after it)
+    assert not any(unplug_at < r.t < replug_at for r in sim.received)
     assert sim.stats.crc_errors == 0 and sim.stats.skipped_bytes == 0
     assert sim.last_targets()[0] == 1000.0  # neutral after the run
 

@@ -142,6 +142,7 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         # the serial port is pulled for 1 s: reconnect; OSC goes on meanwhile
         t["serial_pulled"] = time.monotonic()
         port.unplug()
+        t["serial_unplugged"] = time.monotonic()  # unplug() returns once the pty is closed
         time.sleep(1.0)
         t["serial_back"] = time.monotonic()
         port.replug()
@@ -149,7 +150,7 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         t["serial_frames_again"] = next(r.t for r in sim.received if r.t > t["serial_back"])
         osc_during = peer.between(t["serial_pulled"] + 0.1, t["serial_back"])
         assert osc_during > 10  # the engine kept getting frames while the servos had none
-        assert not any(t["serial_pulled"] + 0.1 < r.t < t["serial_back"] for r in sim.received)
+        assert not any(t["serial_unplugged"] < r.t < t["serial_back"] for r in sim.received)
 
         # the camera is pulled for 2 s (its file vanishes): failsafe, backoff, tracking again
         assert wait_until(lambda: sim.last_targets().get(0, 1000.0) > 1050.0, timeout=30)
