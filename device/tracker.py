@@ -44,8 +44,9 @@ class DetectEveryFrame:
 # The box tracking hands the landmark fit, from the previous points, in jaw widths
 # (|p16 - p0|). Its centre comes from the rigid points only: were it the mean of all 68,
 # raised brows or an open jaw would move the next box, and the fit would drift with it.
-# dlib's HOG detector's boxes sit at (-0.028, -0.059) with size 0.904 relative to the points
-# they lead to; a box a little larger and higher lets the fit follow raised
+# Whatever detector found the face, the fit wants boxes like those dlib's shape predictor
+# was trained on: its HOG detector's, which sit at (-0.028, -0.059) with size 0.904 relative
+# to the points they lead to. A box a little larger and higher lets the fit follow raised
 # brows and closing lids further (measured on the synthetic video: brow response 0.3 -> 0.5
 # of the true movement) for 0.08 px more mean landmark error.
 BOX_CENTRE_OFFSET = (-0.038, -0.026)  # from the centroid of face3d.RIGID_POINTS
