@@ -37,6 +37,10 @@ def _mid_lip_y(f: np.ndarray) -> float:
     return _y(f, 62, 66)
 
 
+def _eye_line_y(f: np.ndarray) -> float:
+    return _y(f, 36, 39, 42, 45)
+
+
 @dataclass(frozen=True)
 class Feature:
     name: str
@@ -62,10 +66,15 @@ FEATURES: tuple[Feature, ...] = (
             "mouth corners (48, 54) drawing together, negated width"),
     Feature("mouth_shift", lambda f, e: _x(f, 51, 62) - _midline(f), "mouthLeft", "mouthRight",
             0.08, 0.08, "upper lip centre (51, 62) beside the nose's midline"),
-    Feature("corner_lift_left", lambda f, e: _mid_lip_y(f) - _y(f, 54), "mouthSmileLeft",
-            "mouthFrownLeft", 0.08, 0.05, "mouth corner 54 above the lips' centre (62, 66)"),
-    Feature("corner_lift_right", lambda f, e: _mid_lip_y(f) - _y(f, 48), "mouthSmileRight",
-            "mouthFrownRight", 0.08, 0.05, "mouth corner 48 above the lips' centre (62, 66)"),
+    # A corner with the lip points above and below it: the fitted corner alone drifts up or
+    # down as the head turns (mouthSmileRight moved 0.230 under 20 degrees of yaw, now 0.123),
+    # and the two neighbours part evenly about the lips' centre when the jaw opens.
+    Feature("corner_lift_left", lambda f, e: _mid_lip_y(f) - _y(f, 53, 54, 55),
+            "mouthSmileLeft", "mouthFrownLeft", 0.08, 0.05,
+            "mouth corner 54 and the lips beside it (53, 55) above the lips' centre (62, 66)"),
+    Feature("corner_lift_right", lambda f, e: _mid_lip_y(f) - _y(f, 48, 49, 59),
+            "mouthSmileRight", "mouthFrownRight", 0.08, 0.05,
+            "mouth corner 48 and the lips beside it (49, 59) above the lips' centre (62, 66)"),
     Feature("corner_out_left", lambda f, e: _x(f, 54) - _mouth_centre_x(f), "mouthStretchLeft",
             None, 0.08, 0.0, "mouth corner 54 out from the mouth's centre (51, 57, 62, 66)"),
     Feature("corner_out_right", lambda f, e: _mouth_centre_x(f) - _x(f, 48), "mouthStretchRight",
@@ -94,14 +103,17 @@ FEATURES: tuple[Feature, ...] = (
             0.025, 0.0, "cheek contour (14, 15, on the face's edge) bulging out from the midline"),
     Feature("cheek_right", lambda f, e: _midline(f) - _x(f, 1, 2), "cheekSquintRight", None,
             0.025, 0.0, "cheek contour (1, 2, on the face's edge) bulging out from the midline"),
-    # Brows are measured from the nose bridge, not the eyes: the landmark fit drags the eye
-    # corners along when the brows rise.
+    # The inner and whole brows are measured from the nose bridge: the landmark fit drags the
+    # inner eye corners along when the brows rise or knit. The outer brows are measured from
+    # all four eye corners, which slide less than the bridge as the head turns (on the
+    # synthetic video: browOuterUpLeft moved 0.107 under 20 degrees of yaw, against 0.148).
     Feature("brow_inner", lambda f, e: _y(f, 27, 28) - _y(f, 21, 22), "browInnerUp", None, 0.08,
             0.0, "inner brows (21, 22) above the nose bridge (27, 28)"),
-    Feature("brow_outer_left", lambda f, e: _y(f, 27, 28) - _y(f, 24, 25, 26), "browOuterUpLeft",
-            None, 0.09, 0.0, "outer brow (24, 25, 26) above the nose bridge (27, 28)"),
-    Feature("brow_outer_right", lambda f, e: _y(f, 27, 28) - _y(f, 17, 18, 19), "browOuterUpRight",
-            None, 0.09, 0.0, "outer brow (17, 18, 19) above the nose bridge (27, 28)"),
+    Feature("brow_outer_left", lambda f, e: _eye_line_y(f) - _y(f, 24, 25, 26), "browOuterUpLeft",
+            None, 0.09, 0.0, "outer brow (24, 25, 26) above the eyes' corners (36, 39, 42, 45)"),
+    Feature("brow_outer_right", lambda f, e: _eye_line_y(f) - _y(f, 17, 18, 19),
+            "browOuterUpRight", None, 0.09, 0.0,
+            "outer brow (17, 18, 19) above the eyes' corners (36, 39, 42, 45)"),
     Feature("brow_left", lambda f, e: _y(f, 27, 28) - _y(f, 22, 23, 24, 25, 26), None,
             "browDownLeft", 0.0, 0.06, "whole brow (22-26) above the nose bridge, lowered"),
     Feature("brow_right", lambda f, e: _y(f, 27, 28) - _y(f, 17, 18, 19, 20, 21), None,
