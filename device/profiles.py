@@ -109,6 +109,28 @@ class SeedProfile:
         )
 
 
+class AutoNeutral:
+    """The resting face while nobody has calibrated: the median of the first `settle`
+    samples, then a running median that steps at most `drift` of each feature's `scale` a
+    sample towards the newest one. A start on a face not quite at rest, or other light on the
+    eyes, washes out; a held expression barely moves it (a full one held for a second: 3 %)."""
+
+    def __init__(self, settle: int, drift: float, scale: np.ndarray) -> None:
+        self.settle = settle
+        self.step = drift * scale
+        self._first: list[np.ndarray] = []
+        self.value: np.ndarray | None = None
+
+    def update(self, features: np.ndarray) -> np.ndarray:
+        if len(self._first) < self.settle:
+            self._first.append(features)
+            self.value = np.median(self._first, axis=0)
+        else:
+            assert self.value is not None
+            self.value = self.value + self.step * np.sign(features - self.value)
+        return self.value
+
+
 class DefaultProfile:
     """Beyond the seed: head pose from solvePnP against the mean face, expression features
     measured in the head's own frame (so head motion does not move the weights), 29 ARKit
@@ -130,6 +152,9 @@ class DefaultProfile:
         self.pose = PoseEstimator()
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
+        neg, pos = expressions.default_extents()
+        self.auto_neutral = AutoNeutral(s["neutral_samples"], AUTO_NEUTRAL_DRIFT,
+                                        np.maximum(neg, pos))  # fmt: skip
         self._pos_names = tuple(_side(f.positive, mirror) for f in expressions.FEATURES)
         self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
 
@@ -152,9 +177,9 @@ class DefaultProfile:
     def calibrate(self, take: CalibrationTake, landmarks: str) -> Calibration:
         """Neutral: the median of the take's first `neutral_samples` (the user holds still).
         Extents: a robust percentile of the distance from neutral on each side. A side the
-        take did not move beyond noise (6 times the still period's std, and at least a tenth
-        of the default extent) keeps the default, so a shape the user did not pull during
-        the take is not blown up from noise."""
+        take did not move beyond noise (6 times the still period's std) and beyond half its
+        default extent keeps the default: a shape the user did not pull, moved a little by
+        the ones they did, must not get a tiny extent that blows it up."""
         f = np.array(take.features)
         still = f[: self.settings["neutral_samples"]]
         n = np.median(still, axis=0)
@@ -163,8 +188,8 @@ class DefaultProfile:
         neg_default, pos_default = expressions.default_extents()
         pos = np.percentile(f - n, q, axis=0)
         neg = np.percentile(n - f, q, axis=0)
-        pos = np.where(pos >= np.maximum(floor, 0.1 * pos_default), pos, pos_default)
-        neg = np.where(neg >= np.maximum(floor, 0.1 * neg_default), neg, neg_default)
+        pos = np.where(pos >= np.maximum(floor, DRIVEN_FRACTION * pos_default), pos, pos_default)
+        neg = np.where(neg >= np.maximum(floor, DRIVEN_FRACTION * neg_default), neg, neg_default)
         ref = np.array(take.rotations).mean(axis=0)
         return self._calibration(n, n - neg, n + pos, landmarks, take.collected, ref)
 
@@ -192,6 +217,11 @@ class DefaultProfile:
     def solve(self, m: Measurement, calibration: Calibration) -> Solution:
         lo, hi = calibration.arrays(self.shapes)
         n = np.array([calibration.neutral[k] for k in self.shapes])
+        if calibration.samples == 0:  # the built-in defaults: the face's own rest, not the
+            # mean face's, is the neutral (the extents stay the defaults)
+            auto = self.auto_neutral.update(m.features) if m.ready else self.auto_neutral.value
+            if auto is not None:
+                lo, hi, n = auto - (n - lo), auto + (hi - n), auto
         pos, neg = expressions.signed_weights(m.features, n, lo, hi)
         weights: dict[str, float] = {}
         unclamped: dict[str, float] = {}
@@ -221,6 +251,14 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
     "percentile": 99.5,
 }
+
+# How far the uncalibrated neutral may move a sample, in full expressions (AutoNeutral)
+AUTO_NEUTRAL_DRIFT = 0.001
+
+# A take's pull on one side of a feature sets its extent when it reaches this share of the
+# default extent; less is the other shapes' cross-talk or noise. The seven-shape take moved
+# jaw_side by a quarter of its default (jawLeft then fired at 0.7 on every smile).
+DRIVEN_FRACTION = 0.5
 
 PROFILES = ("seed", "default")
 

@@ -58,6 +58,10 @@ def test_weights_before_calibration_and_tracking_mode(calib_test_video):
     assert len(results[0].weights) == 29  # every shape, from the built-in defaults
     jaw = [r.weights["jawOpen"] for r in results]
     assert max(jaw[25:40]) > min(jaw[:15]) + 0.3  # the take's jaw opening shows uncalibrated
+    # the face at rest (the video's first 20 frames) reads as at rest, although it is not the
+    # mean face the defaults were built on: the neutral is the face's own
+    at_rest = [max(r.weights.values()) for r in results[8:20]]
+    assert max(at_rest) < 0.15, at_rest
     detected = sum(r.observation.detected for r in results)
     assert detected <= 3  # detect once, then track (plus a background check every 30)
     assert all(isinstance(a, float) for a in results[-1].rotation)
@@ -132,21 +136,43 @@ def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
     """29 shapes pulled in turn each fill ~3 % of a take: the extent must still be the
     shape's full pull, not half of it, while one stray frame does not set it."""
     from device.calibration import CalibrationTake
-    from device.expressions import FEATURES
+    from device.expressions import FEATURES, default_extents
     from device.profiles import DefaultProfile
 
     profile = DefaultProfile()
     n = len(FEATURES)
+    pull = 0.8 * np.maximum(*default_extents())  # each feature's, towards its + side
     take = CalibrationTake(800)
     ramp = np.sin(np.linspace(0, np.pi / 2, 7)[1:]) ** 2
     bump = np.concatenate([ramp, np.ones(4), ramp[::-1], np.zeros(9)])  # a pull, held
     for k in range(32 * 25):
         f = np.zeros(n)
         if k >= 25:
-            f[(k // 25) % n] = 0.05 * bump[k % 25]
+            i = (k // 25) % n
+            f[i] = pull[i] * bump[k % 25]
         if k == 400:
             f[0] = 1.0  # a stray frame
         take.add(f, np.zeros(3))
     cal = profile.calibrate(take, "test")
     extents = np.array([cal.hi[f.name] - cal.neutral[f.name] for f in FEATURES])
-    assert np.all(np.abs(extents - 0.05) < 0.003), extents
+    assert np.all(np.abs(extents / pull - 1) < 0.06), extents / pull
+
+
+def test_a_side_the_take_only_nudged_keeps_its_default_extent():
+    """A seven-shape take moves other features a little (a smile nudges the jaw sideways):
+    that must not become their extent, or those shapes fire at every smile."""
+    from device.calibration import CalibrationTake
+    from device.expressions import FEATURE_NAMES, default_extents
+    from device.profiles import DefaultProfile
+
+    neg, pos = default_extents()
+    jaw, smile = FEATURE_NAMES.index("jaw_side"), FEATURE_NAMES.index("corner_lift_right")
+    take = CalibrationTake(200)
+    for k in range(200):
+        f = np.zeros(len(FEATURE_NAMES))
+        if k >= 20 and k % 40 < 20:  # smiles, each nudging the jaw by a fifth of a jawLeft
+            f[smile], f[jaw] = pos[smile], 0.2 * pos[jaw]
+        take.add(f, np.zeros(3))
+    cal = DefaultProfile().calibrate(take, "test")
+    assert cal.hi["corner_lift_right"] == pytest.approx(pos[smile])  # pulled: learned
+    assert cal.hi["jaw_side"] == pytest.approx(pos[jaw])  # nudged: the default

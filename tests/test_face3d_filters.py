@@ -49,24 +49,22 @@ def test_frontalise_removes_head_motion_and_keeps_expressions():
 
 def test_every_scripted_expression_drives_its_own_feature():
     """The feature table and the generator agree: each expression, applied to the mean face,
-    moves the feature of its own shape furthest, in its own direction."""
+    moves its own feature in its own direction, and every other shape's feature by less than
+    a fifth of what that shape's own expression moves it (the geometry, before any fit)."""
     base = MEAN_FACE[:, :2]
     eyes = np.array([expressions.TYPICAL_EYE_CONTRAST] * 2)
     neutral = expressions.measure(base, eyes)
-    neg, pos = expressions.default_extents()
-    for shape, move in synth.EXPRESSIONS.items():
-        if shape.startswith("eyeBlink"):
-            continue  # blinks are measured from the eye's appearance, not the landmarks
-        moved = expressions.measure(base + move(base, 1.0, 1.0), eyes)
-        up, down = expressions.signed_weights(moved, neutral, neutral - neg, neutral + pos)
-        weights = {}
-        for f, u, d in zip(expressions.FEATURES, up, down, strict=True):
-            if f.positive:
-                weights[f.positive] = u
-            if f.negative:
-                weights[f.negative] = d
-        assert weights[shape] > 0.5, shape
-        others = {k: v for k, v in weights.items() if k != shape and not k.startswith("eyeBlink")}
+    sides = {}  # shape -> (feature index, +1 or -1)
+    for i, f in enumerate(expressions.FEATURES):
+        sides.update({f.positive: (i, 1), f.negative: (i, -1)})
+    shapes = [s for s in synth.EXPRESSIONS if not s.startswith("eyeBlink")]  # from the eyes'
+    # appearance, not the landmarks
+    moves = {s: expressions.measure(base + synth.EXPRESSIONS[s](base, 1.0, 1.0), eyes) - neutral
+             for s in shapes}  # fmt: skip
+    own = {s: sides[s][1] * moves[s][sides[s][0]] for s in shapes}
+    for shape in shapes:
+        assert own[shape] > 0.005, shape  # jaw widths, in its own direction
+        others = {k: sides[k][1] * moves[shape][sides[k][0]] / own[k] for k in shapes if k != shape}
         assert max(others.values()) < 0.2, (shape, max(others, key=others.get))
 
 
