@@ -33,8 +33,8 @@ def _mouth_centre_x(f: np.ndarray) -> float:
     return _x(f, 51, 57, 62, 66)
 
 
-def _mid_lip_y(f: np.ndarray) -> float:
-    return _y(f, 62, 66)
+def _mouth_centre_y(f: np.ndarray) -> float:
+    return _y(f, 51, 57, 62, 66)
 
 
 def _eye_line_y(f: np.ndarray) -> float:
@@ -73,15 +73,16 @@ FEATURES: tuple[Feature, ...] = (
             "mouth corners (48, 54) drawing together, negated width"),
     Feature("mouth_shift", lambda f, e: _x(f, 51, 62) - _midline(f), "mouthLeft", "mouthRight",
             0.025, 0.025, "upper lip centre (51, 62) beside the nose's midline"),
-    # A corner with the lip points above and below it: the fitted corner alone drifts up or
-    # down as the head turns (mouthSmileRight moved 0.230 under 20 degrees of yaw, now 0.123),
-    # and the two neighbours part evenly about the lips' centre when the jaw opens.
-    Feature("corner_lift_left", lambda f, e: _mid_lip_y(f) - _y(f, 53, 54, 55),
+    # A corner with the lip points above and below it, against the mouth's centre on all four
+    # midline lip points: the fitted corner alone drifts up or down as the head turns
+    # (mouthSmileRight moved 0.230 under 20 degrees of yaw, now 0.092), and the neighbours
+    # part evenly about the centre when the jaw opens.
+    Feature("corner_lift_left", lambda f, e: _mouth_centre_y(f) - _y(f, 53, 54, 55),
             "mouthSmileLeft", "mouthFrownLeft", 0.026, 0.022,
-            "mouth corner 54 and the lips beside it (53, 55) above the lips' centre (62, 66)"),
-    Feature("corner_lift_right", lambda f, e: _mid_lip_y(f) - _y(f, 48, 49, 59),
+            "corner 54 with 53 and 55 beside it, above the mouth's centre (51, 57, 62, 66)"),
+    Feature("corner_lift_right", lambda f, e: _mouth_centre_y(f) - _y(f, 48, 49, 59),
             "mouthSmileRight", "mouthFrownRight", 0.026, 0.022,
-            "mouth corner 48 and the lips beside it (49, 59) above the lips' centre (62, 66)"),
+            "corner 48 with 49 and 59 beside it, above the mouth's centre (51, 57, 62, 66)"),
     Feature("corner_out_left", lambda f, e: _x(f, 54) - _mouth_centre_x(f), "mouthStretchLeft",
             None, 0.036, 0.0, "mouth corner 54 out from the mouth's centre (51, 57, 62, 66)"),
     Feature("corner_out_right", lambda f, e: _mouth_centre_x(f) - _x(f, 48), "mouthStretchRight",
