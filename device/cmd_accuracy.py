@@ -42,18 +42,25 @@ def register(sub: argparse._SubParsersAction) -> None:
         default="calib-test",
         help="generated video: the seed's 7 shapes, or all 29 scripted shapes",
     )
+    p.add_argument(
+        "--uncalibrated",
+        action="store_true",
+        help="skip the calibration take: score the profile's built-in defaults (the default "
+        "profile only; the seed has no weights before its take)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_tracking_args(p)
     p.set_defaults(func=run)
     # fmt: skip
 
 
-def measure(cfg: config.Config, video: Path) -> dict[str, Any]:
-    """Track `video` (calibrating on its calibration take) and score it against its truth."""
+def measure(cfg: config.Config, video: Path, calibrate: bool = True) -> dict[str, Any]:
+    """Track `video` (calibrating on its calibration take, unless not `calibrate`) and score
+    it against its truth."""
     truth = synth.load_truth(synth.truth_path(video))
     camera = VideoFile(video)
     pipeline = build_pipeline(cfg)
-    calib_end = truth["takes"]["calibration"][1]
+    calib_end = truth["takes"]["calibration"][1] if calibrate else None
     try:
         records = [r.to_json() for r in track_frames(pipeline, camera.frames(), calib_end)]
     finally:
@@ -64,17 +71,23 @@ def measure(cfg: config.Config, video: Path) -> dict[str, Any]:
         "profile": cfg["tracking"]["profile"],
         "detector": cfg["tracking"]["detector"],
         "landmarks": cfg["tracking"]["landmarks"],
+        "calibrated": calibrate,
         "frames": len(records),
         "lag_frames": lag,
         "shapes": [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)],
+        "undriven_p95": evaluate.undriven_weights(records, truth, lag=lag),
         "landmark_error": evaluate.landmark_error(records, truth),
     }
 
 
 def run(args: argparse.Namespace) -> int:
     cfg = config.load(args.config, tracking_overrides(args))
+    if args.uncalibrated and cfg["tracking"]["profile"] == "seed":
+        print("facear accuracy: --uncalibrated: the seed profile has no weights before its "
+              "calibration take; use --profile default", file=sys.stderr)  # fmt: skip
+        return 2
     video = Path(args.video) if args.video else synth.cached_video(args.scenario)
-    result = measure(cfg, video)
+    result = measure(cfg, video, calibrate=not args.uncalibrated)
     if args.json:
         json.dump(result, sys.stdout, indent=2)
         print()
@@ -82,9 +95,16 @@ def run(args: argparse.Namespace) -> int:
     scores = [evaluate.ShapeScore(**s) for s in result["shapes"]]
     title = (
         f"profile {result['profile']} ({result['detector']} + {result['landmarks']}) on "
-        f"{video.name}, test take, aligned for a delay of {result['lag_frames']} frames"
+        f"{video.name}, {'calibrated on its take' if result['calibrated'] else 'uncalibrated'}, "
+        f"test take, aligned for a delay of {result['lag_frames']} frames"
     )
     print(evaluate.format_scores(scores, title))
+    undriven = result["undriven_p95"]
+    if undriven:
+        worst = ", ".join(f"{k} {v:.2f}" for k, v in list(undriven.items())[:3])
+        mean = sum(undriven.values()) / len(undriven)
+        print(f"shapes the video never drives ({len(undriven)}): 95th-percentile weight "
+              f"{mean:.3f} on average; largest {worst}")  # fmt: skip
     le = result["landmark_error"]
     print(f"landmark error: mean {le['mean_pct_iod']:.2f}% of inter-ocular distance, "
           f"95th-percentile frame {le['p95_frame_pct_iod']:.2f}%, face found in "

@@ -48,12 +48,7 @@ def shape_scores(
 ) -> list[ShapeScore]:
     """Per-shape figures over the frames of `take` that have a face and weights, pairing the
     record of frame i + `lag` with the truth of frame i (the pipeline's delay)."""
-    start, end = truth["takes"][take]
-    frames = [
-        (rec, truth["frames"][rec["frame"] - lag])
-        for rec in records
-        if start <= rec["frame"] - lag < end and rec["face"] and rec["weights"]
-    ]
+    frames = _paired(records, truth, take, lag)
     scores = []
     for shape in truth["shapes"]:
         est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
@@ -71,6 +66,31 @@ def shape_scores(
             driven_frames=int(driven.sum()),
         ))  # fmt: skip
     return scores
+
+
+def undriven_weights(
+    records: list[dict[str, Any]], truth: dict[str, Any], take: str = "test", lag: int = 0
+) -> dict[str, float]:
+    """Each shape the video never drives: its 95th-percentile weight over the frames of
+    `take` (what fires where nothing should), largest first."""
+    frames = _paired(records, truth, take, lag)
+    names = {k for rec, _ in frames for k in rec["weights"]} - set(truth["shapes"])
+    p95 = {k: float(np.percentile([rec["weights"].get(k, 0.0) for rec, _ in frames], 95))
+           for k in names}  # fmt: skip
+    return dict(sorted(p95.items(), key=lambda kv: -kv[1]))
+
+
+def _paired(
+    records: list[dict[str, Any]], truth: dict[str, Any], take: str, lag: int
+) -> list[tuple[dict[str, Any], dict[str, Any]]]:
+    """(record of frame i + `lag`, truth of frame i) over `take`, where the record has a face
+    and weights."""
+    start, end = truth["takes"][take]
+    return [
+        (rec, truth["frames"][rec["frame"] - lag])
+        for rec in records
+        if start <= rec["frame"] - lag < end and rec["face"] and rec["weights"]
+    ]
 
 
 def estimate_lag(

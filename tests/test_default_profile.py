@@ -176,3 +176,27 @@ def test_a_side_the_take_only_nudged_keeps_its_default_extent():
     cal = DefaultProfile().calibrate(take, "test")
     assert cal.hi["corner_lift_right"] == pytest.approx(pos[smile])  # pulled: learned
     assert cal.hi["jaw_side"] == pytest.approx(pos[jaw])  # nudged: the default
+
+
+def test_uncalibrated_weights_follow_the_expressions_and_name_what_fires(calib_test_video):
+    """Out of the box (no take), the seed's shapes follow the face with little cross-talk; the
+    report also names the shapes the video never drives that fire anyway."""
+    result = measure(config.load(None), calib_test_video, calibrate=False)
+    assert result["calibrated"] is False
+    for s in result["shapes"]:
+        assert s["spearman_driven"] >= 0.9 and s["crosstalk"] <= 0.1, s
+    undriven = result["undriven_p95"]
+    assert len(undriven) == 29 - len(SEED_EXPRESSIONS)
+    assert list(undriven.values()) == sorted(undriven.values(), reverse=True)
+
+
+def test_accuracy_refuses_an_uncalibrated_seed_profile():
+    import subprocess
+    import sys
+
+    r = subprocess.run(
+        [sys.executable, "-m", "device", "accuracy", "--uncalibrated", "--profile", "seed"],
+        capture_output=True, text=True, timeout=60,
+    )  # fmt: skip
+    assert r.returncode == 2
+    assert "--uncalibrated" in r.stderr and "seed profile has no weights" in r.stderr
