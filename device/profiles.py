@@ -194,8 +194,11 @@ class DefaultProfile:
         return self._calibration(n, n - neg, n + pos, landmarks, take.collected, ref)
 
     def default_calibration(self) -> Calibration:
+        """The default extents around the face's own rest once it has been seen (what
+        `solve` uses without a calibration), the mean face's before."""
         neg, pos = expressions.default_extents()
-        n = expressions.default_neutral()
+        auto = self.auto_neutral.value  # replaced, never changed in place: any thread may read
+        n = expressions.default_neutral() if auto is None else auto
         return self._calibration(n, n - neg, n + pos, "", 0, np.zeros(3))
 
     def _calibration(

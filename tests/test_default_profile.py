@@ -62,6 +62,9 @@ def test_weights_before_calibration_and_tracking_mode(calib_test_video):
     # mean face the defaults were built on: the neutral is the face's own
     at_rest = [max(r.weights.values()) for r in results[8:20]]
     assert max(at_rest) < 0.15, at_rest
+    # and what the console shows as the defaults is that neutral, not the mean face's
+    shown = pipeline.profile.default_calibration().neutral
+    assert np.allclose(list(shown.values()), pipeline.profile.auto_neutral.value)
     detected = sum(r.observation.detected for r in results)
     assert detected <= 3  # detect once, then track (plus a background check every 30)
     assert all(isinstance(a, float) for a in results[-1].rotation)
