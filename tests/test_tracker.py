@@ -59,55 +59,14 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
     assert np.abs(refined - true).max() < np.abs(fit - true).max()
 
 
-def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
-    """A lowered brow ends up below the fitted points; the search reaches down to it."""
+def refinement_gain(shape, measure):
+    """How far `measure` (points -> one number) moves from a neutral frame to one with
+    `shape` at 1.0: on the true points, the tracking-mode fit and the refined fit."""
     from device.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 1.0):
-        script.hold(1, {"browDownLeft": amount})
-    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
-    brow = [22, 23, 24, 25, 26]
-    drop = {"fit": [], "refined": [], "true": []}
-    for image, truth in synth.render_frames(script):
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        for _ in range(3):  # let the tracking-mode fit settle on this frame
-            lm = tracker.track(gray).landmarks
-        drop["fit"].append(lm[brow, 1].mean())
-        drop["refined"].append(refine_points(gray, lm)[brow, 1].mean())
-        drop["true"].append(truth[brow, 1].mean())
-    true, fit, refined = (v[1] - v[0] for v in (drop["true"], drop["fit"], drop["refined"]))
-    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
-
-
-def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
-    """The fit holds the cheek's contour; refine_points moves it onto the face's edge."""
-    from device.appearance import refine_points
-
-    script = synth.Script()
-    for amount in (0.0, 1.0):
-        script.hold(1, {"cheekSquintRight": amount})
-    tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
-    cheek = [1, 2]
-    out = {"fit": [], "refined": [], "true": []}
-    for image, truth in synth.render_frames(script):
-        gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        for _ in range(3):  # let the tracking-mode fit settle on this frame
-            lm = tracker.track(gray).landmarks
-        out["fit"].append(-lm[cheek, 0].mean())
-        out["refined"].append(-refine_points(gray, lm)[cheek, 0].mean())
-        out["true"].append(-truth[cheek, 0].mean())
-    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
-    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
-
-
-def test_refined_lips_follow_a_press_further_than_the_fit():
-    """The fit barely thins pressed lips; refine_points moves the upper lip's outer edge."""
-    from device.appearance import refine_points
-
-    script = synth.Script()
-    for amount in (0.0, 1.0):
-        script.hold(1, {"mouthPressRight": amount})
+        script.hold(1, {shape: amount})
     tracker = LandmarkTracker(make_detector("lbp"), Supersampled(DlibLandmarker()), 30)
     out = {"fit": [], "refined": [], "true": []}
     for image, truth in synth.render_frames(script):
@@ -115,8 +74,28 @@ def test_refined_lips_follow_a_press_further_than_the_fit():
         for _ in range(3):  # let the tracking-mode fit settle on this frame
             lm = tracker.track(gray).landmarks
         for key, pts in (("fit", lm), ("refined", refine_points(gray, lm)), ("true", truth)):
-            out[key].append(pts[49, 1])  # the upper lip's outer edge beside corner 48
-    true, fit, refined = (v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+            out[key].append(measure(pts))
+    return tuple(v[1] - v[0] for v in (out["true"], out["fit"], out["refined"]))
+
+
+def test_refined_brows_follow_a_lowered_brow_further_than_the_fit():
+    """A lowered brow ends up below the fitted points; the search reaches down to it."""
+    true, fit, refined = refinement_gain(
+        "browDownLeft", lambda p: p[[22, 23, 24, 25, 26], 1].mean()
+    )
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
+def test_refined_cheeks_follow_a_bulge_further_than_the_fit():
+    """The fit holds the cheek's contour; refine_points moves it onto the face's edge."""
+    true, fit, refined = refinement_gain("cheekSquintRight", lambda p: -p[[1, 2], 0].mean())
+    assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
+
+
+def test_refined_lips_follow_a_press_further_than_the_fit():
+    """The fit barely thins pressed lips; refine_points moves the upper lip's outer edge."""
+    # the upper lip's outer edge beside corner 48
+    true, fit, refined = refinement_gain("mouthPressRight", lambda p: p[49, 1])
     assert abs(refined - true) < 0.7 * abs(fit - true), (refined, fit, true)
 
 
