@@ -23,6 +23,14 @@ PATCH_HEIGHT = 0.6
 # iris against sclera and lid survives the blur. On the synthetic video a half-pixel shift of
 # the photo moved a blink by 0.18 of its range unblurred, 0.11 blurred.
 BLUR = (5, 5)
+# Before the blur, a median over 3 x 3 samples removes the catchlights: the light's reflection
+# in the cornea is a speck a sample or two across, brighter than anything else in the patch,
+# so it carries much of an open eye's std, and it flickers as the head turns, the gaze moves
+# or the image is resampled, while a blink hardly changes it. Without it the contrast follows
+# the iris, sclera and lid (on the synthetic video a full blink moves it 31 % further, and
+# with face3d.EYE_LINE_POINTS 20 degrees of yaw moves the blinks 0.094, not 0.121). A 5 x 5
+# median flattens the eye's own texture into patches that jump under resampling.
+MEDIAN = 3
 
 
 def _sample(gray: np.ndarray, origin: np.ndarray, col: np.ndarray, row: np.ndarray,
@@ -35,10 +43,10 @@ def _sample(gray: np.ndarray, origin: np.ndarray, col: np.ndarray, row: np.ndarr
 
 
 def _contrast(gray: np.ndarray, src: np.ndarray) -> float:
-    """Contrast (std / mean) of the blurred PATCH whose top-left, top-right and bottom-left
+    """Contrast (std / mean) of the filtered PATCH whose top-left, top-right and bottom-left
     corners lie at `src` (3 x 2) in `gray`."""
     col, row = (src[1] - src[0]) / PATCH[0], (src[2] - src[0]) / PATCH[1]
-    patch = _sample(gray, src[0], col, row, PATCH)
+    patch = cv2.medianBlur(_sample(gray, src[0], col, row, PATCH), MEDIAN)
     patch = cv2.GaussianBlur(patch.astype(np.float32), BLUR, 0)
     mean = float(patch.mean())
     return float(patch.std()) / mean if mean > 0 else 0.0

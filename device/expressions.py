@@ -94,9 +94,9 @@ FEATURES: tuple[Feature, ...] = (
             "mouthPressRight", None, 0.017, 0.0,
             "lips pressed thin beside corner 48 (49 on the lip's edge): 49-61 plus 67-59, negated"),
     # Blinks from the eye's appearance (see appearance.py): the fit barely closes the lids.
-    Feature("eye_shut_left", lambda f, e: -e[0], "eyeBlinkLeft", None, 0.058, 0.0,
+    Feature("eye_shut_left", lambda f, e: -e[0], "eyeBlinkLeft", None, 0.076, 0.0,
             "grey-level contrast of the eye region around corners 42 and 45, negated"),
-    Feature("eye_shut_right", lambda f, e: -e[1], "eyeBlinkRight", None, 0.058, 0.0,
+    Feature("eye_shut_right", lambda f, e: -e[1], "eyeBlinkRight", None, 0.076, 0.0,
             "grey-level contrast of the eye region around corners 36 and 39, negated"),
     Feature("upper_lid_left", lambda f, e: _y(f, 27, 28) - _y(f, 43, 44), "eyeWideLeft", None,
             0.009, 0.0, "upper lid (43, 44) raised towards the nose bridge (27, 28)"),
@@ -164,7 +164,7 @@ def signed_weights(
     return pos, neg
 
 
-TYPICAL_EYE_CONTRAST = 0.30  # of an open eye on the synthetic person; light changes it
+TYPICAL_EYE_CONTRAST = 0.31  # of an open eye on the synthetic person; light changes it
 
 
 def default_neutral() -> np.ndarray:

@@ -56,6 +56,16 @@ assert MEAN_FACE.shape == (68, 3)
 # fitted to these only, so opening the jaw or raising the brows does not tilt the head (the
 # eye corners are left out: the landmark fit drags them along with the brows).
 RIGID_POINTS = (0, 1, 15, 16, 27, 28, 29, 30, 31, 32, 33, 34, 35)
+# The default profile solves two poses (profiles.DefaultProfile.measure), both with the eye
+# corners: on a turned head the eye line fixes roll and pitch better than the jaw alone. The
+# head pose it reports, and the frame its brows and nose bridge are measured in, adds them to
+# the rigid points. The frame of the eyes and the mouth, and of the eye patches, also drops
+# the contour points 1 and 15, which slide along the silhouette as the head turns. On the
+# synthetic video under 20 degrees of yaw, against the rigid points alone: the smiles moved
+# 0.077 instead of 0.106, the blinks 0.094 instead of 0.121 (with appearance.MEDIAN); the brows
+# want 1 and 15 (browDownRight's Spearman fell to 0.79 without them).
+HEAD_POSE_POINTS = RIGID_POINTS + (36, 39, 42, 45)
+EYE_LINE_POINTS = (0, 16, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 39, 42, 45)
 HEAD_WIDTH_MM = 140.0  # a typical jaw width at ear level, to report translation in mm
 
 
@@ -105,12 +115,15 @@ class HeadPose:
 
 
 class PoseEstimator:
-    """solvePnP on the rigid points against the mean face, seeded with the previous pose so
-    consecutive frames give consistent answers. The camera is taken to have a focal length
-    of one image width (about 53 degrees across) and its centre in the middle."""
+    """solvePnP on `points` (RIGID_POINTS unless told) against the mean face, seeded with the
+    previous pose so consecutive frames give consistent answers. The camera is taken to have
+    a focal length of one image width (about 53 degrees across) and its centre in the middle."""
 
-    def __init__(self, model: np.ndarray = MEAN_FACE) -> None:
+    def __init__(
+        self, model: np.ndarray = MEAN_FACE, points: tuple[int, ...] = RIGID_POINTS
+    ) -> None:
         self.model = model
+        self.points = list(points)
         self._rvec: np.ndarray | None = None
         self._tvec: np.ndarray | None = None
 
@@ -122,8 +135,8 @@ class PoseEstimator:
         focal = float(w)
         centre = (w / 2.0, h / 2.0)
         cam = np.array([[focal, 0, centre[0]], [0, focal, centre[1]], [0, 0, 1]])
-        obj = self.model[list(RIGID_POINTS)]
-        img = np.asarray(landmarks, np.float64)[list(RIGID_POINTS)]
+        obj = self.model[self.points]
+        img = np.asarray(landmarks, np.float64)[self.points]
         if self._rvec is None:
             # start frontal at the distance the face's size implies
             width = float(np.ptp(img[:, 0])) or 1.0

@@ -13,7 +13,7 @@ from . import expressions, seed
 from .appearance import eye_contrasts, eye_patch_model, refine_points
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
-from .face3d import HEAD_WIDTH_MM, PoseEstimator
+from .face3d import EYE_LINE_POINTS, HEAD_POSE_POINTS, HEAD_WIDTH_MM, PoseEstimator
 from .filters import MovingAverage, OneEuro
 
 
@@ -149,7 +149,8 @@ class DefaultProfile:
         else:
             self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
         self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
-        self.pose = PoseEstimator()
+        self.pose = PoseEstimator(points=HEAD_POSE_POINTS)
+        self.eye_line_pose = PoseEstimator(points=EYE_LINE_POINTS)
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         neg, pos = expressions.default_extents()
@@ -159,11 +160,15 @@ class DefaultProfile:
         self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
-        pose = self.pose.estimate(landmarks, gray.shape[1::-1])
-        frontal = pose.frontalise(refine_points(gray, landmarks))
+        size = gray.shape[1::-1]
+        pose = self.pose.estimate(landmarks, size)
+        eye_line = self.eye_line_pose.estimate(landmarks, size)  # see face3d.EYE_LINE_POINTS
+        refined = refine_points(gray, landmarks)
+        frontal = eye_line.frontalise(refined)
+        frontal[BROW_REGION] = pose.frontalise(refined[BROW_REGION], self.pose.model[BROW_REGION])
         # the eye patches are the mean face's, projected with the pose: the fitted corners move
         # with blinks and brows and stray on a turned far eye
-        eyes = eye_contrasts(gray, pose.project(self._eye_patches))
+        eyes = eye_contrasts(gray, eye_line.project(self._eye_patches))
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
         self.translation_mm = pose.translation * HEAD_WIDTH_MM
@@ -173,6 +178,7 @@ class DefaultProfile:
         self.filter.reset()
         self.pose_filter.reset()
         self.pose.reset()
+        self.eye_line_pose.reset()
 
     def calibrate(self, take: CalibrationTake, landmarks: str) -> Calibration:
         """Neutral: the median of the take's first `neutral_samples` (the user holds still).
@@ -254,6 +260,10 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
     "percentile": 99.5,
 }
+
+# The brows and the nose bridge they are measured from, frontalised with the head pose rather
+# than the eye line's (see face3d.EYE_LINE_POINTS).
+BROW_REGION = list(range(17, 29))
 
 # How far the uncalibrated neutral may move a sample, in full expressions (AutoNeutral)
 AUTO_NEUTRAL_DRIFT = 0.001

@@ -111,7 +111,7 @@ def test_eye_patch_keeps_its_height_when_the_head_turns():
 
 def test_eye_contrast_shrugs_off_resampling(monkeypatch):
     """Resampling by a fraction of a pixel (any turned head) softens fine texture; the
-    blurred patch's contrast moves less under it than the raw patch's."""
+    filtered patch's contrast (median, then blur) moves less under it than the raw patch's."""
     import cv2
 
     from device import appearance
@@ -130,9 +130,41 @@ def test_eye_contrast_shrugs_off_resampling(monkeypatch):
             shifted, corners - 0.5)[0]  # fmt: skip
         return abs(a - b) / a
 
-    blurred = change()
+    filtered = change()
     monkeypatch.setattr(appearance, "BLUR", (1, 1))
-    assert blurred < 0.5 * change()
+    monkeypatch.setattr(appearance, "MEDIAN", 1)
+    assert filtered < 0.5 * change()
+
+
+def test_a_catchlight_barely_moves_the_eye_contrast(monkeypatch):
+    """The light's reflection in the eye is a bright speck that comes and goes with the gaze
+    and the head's turn; the eye's openness must not follow it, and a closing lid must still
+    move the contrast further than the speck does."""
+    import cv2
+
+    from device import appearance
+
+    def eye(catchlight: bool, lid: int = 0) -> np.ndarray:
+        gray = np.full((120, 160), 150, np.uint8)
+        cv2.ellipse(gray, (80, 60), (26, 11), 0, 0, 360, 215, -1)  # the sclera
+        cv2.circle(gray, (80, 60), 11, 60, -1)  # the iris
+        if catchlight:
+            cv2.circle(gray, (84, 56), 1, 255, -1)  # 3 pixels: under 2 samples
+        gray[45 : 45 + lid] = 150  # the upper lid's skin closing over the eye
+        return gray
+
+    corners = np.array([[50, 45], [110, 45], [50, 75]] * 2, dtype=np.float64)
+
+    def contrast(gray: np.ndarray) -> float:
+        return float(appearance.eye_contrasts(gray, corners)[0])
+
+    def speck_against_blink() -> float:
+        speck = abs(contrast(eye(True)) - contrast(eye(False)))
+        return speck / (contrast(eye(False)) - contrast(eye(False, lid=14)))
+
+    assert speck_against_blink() < 0.02
+    monkeypatch.setattr(appearance, "MEDIAN", 1)  # no median: the speck counts
+    assert speck_against_blink() > 0.06
 
 
 def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
