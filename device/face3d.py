@@ -52,9 +52,10 @@ _DEPTH = [
 MEAN_FACE = np.column_stack([np.array(_XY), np.array(_DEPTH)]).astype(np.float64)
 assert MEAN_FACE.shape == (68, 3)
 
-# Points that no expression moves much: the jaw at ear level and the nose. The pose is
-# fitted to these only, so opening the jaw or raising the brows does not tilt the head (the
-# eye corners are left out: the landmark fit drags them along with the brows).
+# Points that no expression moves much: the jaw at ear level and the nose. Opening the jaw
+# or raising the brows does not move them, so the tracker's box is centred on them and a pose
+# fitted to them is not tilted by expressions (the eye corners, below, move a little with the
+# brows; the default profile adds them for what they fix on a turned head).
 RIGID_POINTS = (0, 1, 15, 16, 27, 28, 29, 30, 31, 32, 33, 34, 35)
 # The default profile solves two poses (profiles.DefaultProfile.measure), both with the eye
 # corners: on a turned head the eye line fixes roll and pitch better than the jaw alone. The

@@ -166,8 +166,8 @@ class DefaultProfile:
         refined = refine_points(gray, landmarks)
         frontal = eye_line.frontalise(refined)
         frontal[BROW_REGION] = pose.frontalise(refined[BROW_REGION], self.pose.model[BROW_REGION])
-        # the eye patches are the mean face's, projected with the pose: the fitted corners move
-        # with blinks and brows and stray on a turned far eye
+        # the eye patches are the mean face's, projected with the eye line's pose: the fitted
+        # corners move with blinks and brows and stray on a turned far eye
         eyes = eye_contrasts(gray, eye_line.project(self._eye_patches))
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
