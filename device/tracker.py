@@ -9,6 +9,7 @@ import numpy as np
 from .detect import Box, FaceDetector, largest
 from .face3d import MEAN_FACE, RIGID_POINTS
 from .landmarks import Landmarker, Supersampled
+from .meshfit import MeshFit
 
 
 @dataclass(frozen=True)
@@ -16,6 +17,7 @@ class Observation:
     box: Box
     landmarks: np.ndarray  # (68, 2) float32, input-image pixels, as fitted (unsmoothed)
     detected: bool  # True when the detector ran on this frame
+    mesh: MeshFit | None = None  # the `mesh` backend's full fit (468 points, eyes, irises)
 
 
 class FaceTracker(Protocol):
