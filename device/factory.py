@@ -24,7 +24,7 @@ def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipel
         "neutral_samples": c["neutral_samples"],
         "percentile": c["percentile"],
     }
-    profile = make_profile(t["profile"], t["mirror"], settings)
+    profile = make_profile(t["profile"], t["mirror"], settings, t["landmarks"])
     tracker: FaceTracker
     if t["profile"] == "seed":
         tracker = DetectEveryFrame(detector, landmarker)

@@ -105,7 +105,7 @@ class Pipeline:
         m = None
         if obs is not None:
             try:
-                m = self.profile.measure(t, obs.landmarks, frame.gray)
+                m = self.profile.measure(t, obs.landmarks, frame.gray, obs.mesh)
             except ValueError as e:  # e.g. no head pose for a degenerate fit
                 log.debug("frame %d: landmarks not measurable (%s)", frame.seq, e)
         if obs is None or m is None:

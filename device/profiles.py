@@ -9,12 +9,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from . import expressions, seed
+from . import expressions, mesh_features, seed
 from .appearance import eye_contrasts, eye_patch_model, refine_points
 from .arkit import SEED_SHAPES, arkit_name, swap_side
 from .calibration import Calibration, CalibrationTake
 from .face3d import EYE_LINE_POINTS, HEAD_POSE_POINTS, HEAD_WIDTH_MM, PoseEstimator
 from .filters import MovingAverage, OneEuro
+from .meshfit import MeshFit
 
 
 @dataclass(frozen=True)
@@ -39,9 +40,11 @@ class Profile(Protocol):
     name: str
     shapes: tuple[str, ...]
 
-    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
+    def measure(
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
+    ) -> Measurement:
         """Smooth and measure one frame's landmarks (`gray` is the frame they were fitted
-        on); ValueError if they cannot be measured."""
+        on, `mesh` the mesh backend's whole fit); ValueError if they cannot be measured."""
         ...
 
     def reset(self) -> None: ...
@@ -67,7 +70,9 @@ class SeedProfile:
         self.smoother = MovingAverage(window)
         self._arkit = tuple(arkit_name(s, mirror) for s in self.shapes)
 
-    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
+    def measure(
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
+    ) -> Measurement:
         sm = self.smoother.update(t, landmarks)
         return Measurement(
             sm, seed.pair_features(sm), seed.rotation_features(sm), self.smoother.ready
@@ -109,6 +114,16 @@ class SeedProfile:
         )
 
 
+class FeatureSet(Protocol):
+    """What the default profile reads of a feature module (expressions, mesh_features)."""
+
+    FEATURES: tuple[Any, ...]  # each with .positive, .negative (ARKit names or None)
+
+    def default_extents(self) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def default_neutral(self) -> np.ndarray: ...
+
+
 class AutoNeutral:
     """The resting face while nobody has calibrated: the median of the first `settle`
     samples, then a running median that steps at most `drift` of each feature's `scale` a
@@ -138,7 +153,8 @@ class DefaultProfile:
     calibration, and One Euro smoothing on the features and the pose."""
 
     name = "default"
-    shapes = expressions.FEATURE_NAMES
+    shapes: tuple[str, ...] = expressions.FEATURE_NAMES
+    features: FeatureSet = expressions
 
     def __init__(self, mirror: bool = False, settings: dict[str, Any] | None = None) -> None:
         s = {**DEFAULT_SETTINGS, **(settings or {})}
@@ -153,13 +169,15 @@ class DefaultProfile:
         self.eye_line_pose = PoseEstimator(points=EYE_LINE_POINTS)
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
-        neg, pos = expressions.default_extents()
+        neg, pos = self.features.default_extents()
         self.auto_neutral = AutoNeutral(s["neutral_samples"], AUTO_NEUTRAL_DRIFT,
                                         np.maximum(neg, pos))  # fmt: skip
-        self._pos_names = tuple(_side(f.positive, mirror) for f in expressions.FEATURES)
-        self._neg_names = tuple(_side(f.negative, mirror) for f in expressions.FEATURES)
+        self._pos_names = tuple(_side(f.positive, mirror) for f in self.features.FEATURES)
+        self._neg_names = tuple(_side(f.negative, mirror) for f in self.features.FEATURES)
 
-    def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
+    def measure(
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
+    ) -> Measurement:
         size = gray.shape[1::-1]
         pose = self.pose.estimate(landmarks, size)
         eye_line = self.eye_line_pose.estimate(landmarks, size)  # see face3d.EYE_LINE_POINTS
@@ -191,7 +209,7 @@ class DefaultProfile:
         n = np.median(still, axis=0)
         floor = 6 * still.std(axis=0)
         q = self.settings["percentile"]
-        neg_default, pos_default = expressions.default_extents()
+        neg_default, pos_default = self.features.default_extents()
         pos = np.percentile(f - n, q, axis=0)
         neg = np.percentile(n - f, q, axis=0)
         pos = np.where(pos >= np.maximum(floor, DRIVEN_FRACTION * pos_default), pos, pos_default)
@@ -202,9 +220,9 @@ class DefaultProfile:
     def default_calibration(self) -> Calibration:
         """The default extents around the face's own rest once it has been seen (what
         `solve` uses without a calibration), the mean face's before."""
-        neg, pos = expressions.default_extents()
+        neg, pos = self.features.default_extents()
         auto = self.auto_neutral.value  # replaced, never changed in place: any thread may read
-        n = expressions.default_neutral() if auto is None else auto
+        n = self.features.default_neutral() if auto is None else auto
         return self._calibration(n, n - neg, n + pos, "", 0, np.zeros(3))
 
     def _calibration(
@@ -243,6 +261,27 @@ class DefaultProfile:
         return Solution(weights=weights, rotation=(pitch, yaw, roll), unclamped=unclamped)
 
 
+class MeshDefaultProfile(DefaultProfile):
+    """The default profile on the `mesh` backend: the head pose is the canonical mesh's 3-D
+    similarity onto the fitted mesh, and the features (device/mesh_features.py) are measured
+    on the mesh taken back into the canonical frame; the eyes from the Iris model's lids and
+    irises. Smoothing, calibration and solving are the default profile's."""
+
+    shapes = mesh_features.FEATURE_NAMES
+    features = mesh_features
+
+    def measure(
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
+    ) -> Measurement:
+        if mesh is None:
+            raise ValueError("the default profile on the mesh backend needs the mesh's fit")
+        pose = mesh_features.solve_pose(mesh.points)
+        face = mesh_features.frontal_face(mesh, pose)
+        features = self.filter.update(t, mesh_features.measure(face))
+        angles = self.pose_filter.update(t, np.array(pose.angles))
+        return Measurement(landmarks, features, angles, self.filter.ready)
+
+
 def _side(name: str | None, mirror: bool) -> str | None:
     return swap_side(name) if (name and mirror) else name
 
@@ -277,10 +316,14 @@ PROFILES = ("seed", "default")
 
 
 def make_profile(
-    name: str, mirror: bool = False, settings: dict[str, Any] | None = None
-) -> Profile:
+    name: str, mirror: bool = False, settings: dict[str, Any] | None = None,
+    landmarks: str = "dlib",
+) -> Profile:  # fmt: skip
+    """`landmarks` picks the default profile's features: the mesh's own, or the 68 points'."""
     if name == "seed":
         return SeedProfile(mirror)
     if name == "default":
+        if landmarks == "mesh":
+            return MeshDefaultProfile(mirror, settings)
         return DefaultProfile(mirror, settings)
     raise ValueError(f"unknown profile {name!r}; expected one of {', '.join(PROFILES)}")

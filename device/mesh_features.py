@@ -1,0 +1,302 @@
+"""The default profile's features on the `mesh` backend (device/meshfit.py): MediaPipe Face
+Mesh's 468 points with depth and the Iris model's eyelids and irises. Pure functions.
+
+The head pose is a 3-D similarity (scale, rotation, translation) of the canonical mesh
+(device/mesh_model.py) onto the fitted mesh, solved on points that no expression moves. Every
+feature is then measured on the mesh taken back into the canonical frame (face widths, x to
+the image's right, y down, z away from the camera), so roll, yaw and pitch alike leave it
+where it was: the mesh's own depth makes pitch as honest as the other two axes.
+
+Indices are MediaPipe's. The subject's left is the image's right on a non-mirrored camera
+(mesh 263/362/291/300..., iris-model eye 0); "Left"/"Right" in shape names are the subject's,
+as ARKit's. docs/mesh-features.md lists every feature and all 52 ARKit shapes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from .face3d import euler_degrees
+from .mesh_model import CANONICAL_MESH
+from .meshfit import MeshFit
+
+# Forehead, nose bridge and tip, cheekbones, temples and the eye corners: the points that
+# follow the skull, not the expression.
+RIGID_POINTS = (
+    6, 168, 197, 195, 5, 4, 1, 10, 151, 9, 8, 234, 454, 127, 356, 93, 323, 116, 345, 117, 346,
+    33, 263, 133, 362,
+)  # fmt: skip
+
+# The Iris model's eye contour: 0 the inner corner, 1-7 the lower lid, 8 the outer corner,
+# 9-15 the upper lid back towards the inner corner (both eyes, after the model's mirroring).
+INNER, OUTER = 0, 8
+LOWER_LID = tuple(range(1, 8))
+UPPER_LID = tuple(range(9, 16))
+LID_MIDDLE_LOWER = (3, 4, 5)
+LID_MIDDLE_UPPER = (11, 12, 13)
+# The mesh's own eyelids, for when the iris model did not run: (upper, lower, inner, outer)
+MESH_EYES = ((386, 374, 362, 263), (159, 145, 133, 33))
+
+
+@dataclass(frozen=True)
+class MeshPose:
+    scale: float  # image pixels per canonical unit (face width)
+    rotation: np.ndarray  # 3x3, canonical -> camera
+    translation: np.ndarray  # (3,) image pixels
+
+    @property
+    def angles(self) -> tuple[float, float, float]:
+        """(pitch, yaw, roll) in degrees, the conventions of device/face3d.py."""
+        return euler_degrees(self.rotation)
+
+    def frontalise(self, points: np.ndarray) -> np.ndarray:
+        """(n, 3) image-space points back in the canonical frame."""
+        return ((points - self.translation) @ self.rotation) / self.scale
+
+
+def solve_pose(points: np.ndarray, model: np.ndarray = CANONICAL_MESH) -> MeshPose:
+    """The similarity s R model + t closest to `points` on RIGID_POINTS (Umeyama's method)."""
+    a = model[list(RIGID_POINTS)]
+    b = np.asarray(points, np.float64)[list(RIGID_POINTS)]
+    ma, mb = a.mean(axis=0), b.mean(axis=0)
+    a0, b0 = a - ma, b - mb
+    u, sv, vt = np.linalg.svd(b0.T @ a0)
+    d = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(u @ vt)))])
+    rot = u @ d @ vt
+    scale = float(np.trace(np.diag(sv) @ d) / (a0**2).sum())
+    if not scale > 0:
+        raise ValueError("degenerate mesh: no head pose")
+    return MeshPose(scale, rot, mb - scale * rot @ ma)
+
+
+@dataclass(frozen=True)
+class FrontalFace:
+    """One frame's mesh in the canonical frame, with its eyes (index 0 the subject's left)."""
+
+    mesh: np.ndarray  # (468, 3)
+    lids: np.ndarray  # (2, 16, 2): eye contour (see INNER, LOWER_LID, ...), x and y
+    iris: np.ndarray | None  # (2, 2): iris centres, x and y; None without the iris model
+
+
+def frontal_face(fit: MeshFit, pose: MeshPose) -> FrontalFace:
+    mesh = pose.frontalise(fit.points)
+    if fit.eyes is None or fit.irises is None:
+        return FrontalFace(mesh, _mesh_lids(mesh), None)
+    lids, iris = [], []
+    for eye in range(2):
+        # the iris model's points are 2-D: they take the depth of the mesh's eye beside them
+        z = float(fit.points[list(MESH_EYES[eye]), 2].mean())
+        lids.append(_lift(fit.eyes[eye, :16], z, pose))
+        iris.append(_lift(fit.irises[eye, :1], z, pose)[0])
+    return FrontalFace(mesh, np.array(lids), np.array(iris))
+
+
+def _lift(points: np.ndarray, z: float, pose: MeshPose) -> np.ndarray:
+    p3 = np.column_stack([points, np.full(len(points), z)])
+    return pose.frontalise(p3)[:, :2]
+
+
+def _mesh_lids(mesh: np.ndarray) -> np.ndarray:
+    """A 16-point contour from the mesh's eyelid centres and corners (no iris model)."""
+    lids = []
+    for upper, lower, inner, outer in MESH_EYES:
+        c = np.empty((16, 2))
+        c[INNER], c[OUTER] = mesh[inner, :2], mesh[outer, :2]
+        c[list(LOWER_LID)] = mesh[lower, :2]
+        c[list(UPPER_LID)] = mesh[upper, :2]
+        lids.append(c)
+    return np.array(lids)
+
+
+def _y(f: FrontalFace, *idx: int) -> float:
+    return float(f.mesh[list(idx), 1].mean())
+
+
+def _x(f: FrontalFace, *idx: int) -> float:
+    return float(f.mesh[list(idx), 0].mean())
+
+
+def _z(f: FrontalFace, *idx: int) -> float:
+    return float(f.mesh[list(idx), 2].mean())
+
+
+def _midline(f: FrontalFace) -> float:
+    return _x(f, 168, 6, 197, 195, 5, 4)
+
+
+def _mouth_y(f: FrontalFace) -> float:
+    return _y(f, 0, 17, 13, 14)
+
+
+def _mouth_x(f: FrontalFace) -> float:
+    return _x(f, 0, 17, 13, 14)
+
+
+def _eye_line(f: FrontalFace) -> float:
+    return _y(f, 33, 133, 362, 263)
+
+
+def _eye_width(f: FrontalFace, eye: int) -> float:
+    c = f.lids[eye]
+    return float(np.linalg.norm(c[OUTER] - c[INNER]))
+
+
+def _aperture(f: FrontalFace, eye: int) -> float:
+    """Lid to lid across the eye's middle, in eye widths: about a third open, 0 shut."""
+    c = f.lids[eye]
+    gap = c[list(LID_MIDDLE_LOWER), 1].mean() - c[list(LID_MIDDLE_UPPER), 1].mean()
+    return float(gap) / _eye_width(f, eye)
+
+
+def _lower_lid(f: FrontalFace, eye: int) -> float:
+    """The lower lid raised towards the corners' line, in eye widths."""
+    c = f.lids[eye]
+    corners = (c[INNER, 1] + c[OUTER, 1]) / 2
+    return float(corners - c[list(LID_MIDDLE_LOWER), 1].mean()) / _eye_width(f, eye)
+
+
+def _gaze(f: FrontalFace, eye: int, axis: int) -> float:
+    """The iris centre from the eye's centre (corners and lids), in eye widths; 0 without
+    the iris model."""
+    if f.iris is None:
+        return 0.0
+    c = f.lids[eye]
+    centre = (c[INNER, axis] + c[OUTER, axis]) / 2 if axis == 0 else c[:, 1].mean()
+    return float(f.iris[eye, axis] - centre) / _eye_width(f, eye)
+
+
+@dataclass(frozen=True)
+class MeshFeature:
+    name: str
+    measure: Callable[[FrontalFace], float]
+    positive: str | None  # ARKit shape driven by an increase
+    negative: str | None  # ARKit shape driven by a decrease
+    extent_pos: float  # default distance from neutral to a full expression
+    extent_neg: float
+    doc: str
+
+
+# Extents: see the note in docs/mesh-features.md (derived on the `derive` people).
+FEATURES: tuple[MeshFeature, ...] = (
+    MeshFeature("lip_gap", lambda f: _y(f, 14, 87, 317) - _y(f, 13, 82, 312), "jawOpen", None,
+                0.12, 0.0, "inner lips apart (13, 82, 312 to 14, 87, 317), the seed's jaw pair"),
+    MeshFeature("jaw_side", lambda f: _x(f, 152, 148, 377) - _midline(f), "jawLeft", "jawRight",
+                0.04, 0.04, "chin (152, 148, 377) beside the nose's midline"),
+    MeshFeature("jaw_forward", lambda f: _z(f, 234, 454) - _z(f, 152, 148, 377), "jawForward",
+                None, 0.03, 0.0, "chin brought towards the camera against the temples' depth"),
+    MeshFeature("lip_close", lambda f: _y(f, 152) - _y(f, 14), "mouthClose", None, 0.04, 0.0,
+                "inner lower lip (14) raised towards the nose, relative to the chin (152)"),
+    MeshFeature("lip_forward", lambda f: _z(f, 61, 291) - _z(f, 0, 17, 13, 14), "mouthFunnel",
+                None, 0.03, 0.0, "lips' centre pushed out past the corners (depth)"),
+    MeshFeature("mouth_width", lambda f: -(_x(f, 291) - _x(f, 61)), "mouthPucker", None, 0.07,
+                0.0, "mouth corners (61, 291) drawing together, negated width"),
+    MeshFeature("mouth_shift", lambda f: _x(f, 0, 13) - _midline(f), "mouthLeft", "mouthRight",
+                0.03, 0.03, "upper lip centre (0, 13) beside the nose's midline"),
+    MeshFeature("corner_lift_left", lambda f: _mouth_y(f) - _y(f, 291, 308, 409, 375),
+                "mouthSmileLeft", "mouthFrownLeft", 0.035, 0.025,
+                "corner 291 with 308, 409, 375 above the mouth's centre (0, 17, 13, 14)"),
+    MeshFeature("corner_lift_right", lambda f: _mouth_y(f) - _y(f, 61, 78, 185, 146),
+                "mouthSmileRight", "mouthFrownRight", 0.035, 0.025,
+                "corner 61 with 78, 185, 146 above the mouth's centre"),
+    MeshFeature("corner_out_left", lambda f: _x(f, 291) - _mouth_x(f), "mouthStretchLeft", None,
+                0.04, 0.0, "mouth corner 291 out from the mouth's centre"),
+    MeshFeature("corner_out_right", lambda f: _mouth_x(f) - _x(f, 61), "mouthStretchRight",
+                None, 0.04, 0.0, "mouth corner 61 out from the mouth's centre"),
+    MeshFeature("lip_thin_left",
+                lambda f: -((_y(f, 310) - _y(f, 270)) + (_y(f, 321) - _y(f, 318))),
+                "mouthPressLeft", None, 0.015, 0.0,
+                "lips pressed thin beside corner 291: 270-310 plus 318-321, negated"),
+    MeshFeature("lip_thin_right",
+                lambda f: -((_y(f, 80) - _y(f, 40)) + (_y(f, 91) - _y(f, 88))),
+                "mouthPressRight", None, 0.015, 0.0,
+                "lips pressed thin beside corner 61: 40-80 plus 88-91, negated"),
+    MeshFeature("upper_lip", lambda f: _y(f, 13, 82, 312) - _y(f, 0, 37, 267),
+                "mouthShrugUpper", "mouthRollUpper", 0.012, 0.02,
+                "upper lip's red (0, 37, 267 to 13, 82, 312): everted wider, rolled in thinner"),
+    MeshFeature("lower_lip", lambda f: _y(f, 17, 84, 314) - _y(f, 14, 87, 317),
+                "mouthShrugLower", "mouthRollLower", 0.015, 0.025,
+                "lower lip's red (14, 87, 317 to 17, 84, 314): everted wider, rolled in thinner"),
+    MeshFeature("lip_down_left", lambda f: _y(f, 317, 402, 318) - _y(f, 14),
+                "mouthLowerDownLeft", None, 0.02, 0.0,
+                "lower lip beside the centre (317, 402, 318) below its centre (14)"),
+    MeshFeature("lip_down_right", lambda f: _y(f, 87, 178, 88) - _y(f, 14), "mouthLowerDownRight",
+                None, 0.02, 0.0, "lower lip beside the centre (87, 178, 88) below its centre (14)"),
+    MeshFeature("lip_up_left", lambda f: _y(f, 13) - _y(f, 312, 311, 310), "mouthUpperUpLeft",
+                None, 0.02, 0.0, "upper lip beside the centre (312, 311, 310) above its centre"),
+    MeshFeature("lip_up_right", lambda f: _y(f, 13) - _y(f, 82, 81, 80), "mouthUpperUpRight",
+                None, 0.02, 0.0, "upper lip beside the centre (82, 81, 80) above its centre"),
+    MeshFeature("eye_open_left", lambda f: _aperture(f, 0), "eyeWideLeft", "eyeBlinkLeft", 0.1,
+                0.3, "lids apart across the eye's middle, in eye widths (iris model)"),
+    MeshFeature("eye_open_right", lambda f: _aperture(f, 1), "eyeWideRight", "eyeBlinkRight", 0.1,
+                0.3, "lids apart across the eye's middle, in eye widths (iris model)"),
+    MeshFeature("lower_lid_left", lambda f: _lower_lid(f, 0), "eyeSquintLeft", None, 0.05, 0.0,
+                "lower lid raised towards the corners' line, in eye widths"),
+    MeshFeature("lower_lid_right", lambda f: _lower_lid(f, 1), "eyeSquintRight", None, 0.05, 0.0,
+                "lower lid raised towards the corners' line, in eye widths"),
+    MeshFeature("gaze_x_left", lambda f: _gaze(f, 0, 0), "eyeLookOutLeft", "eyeLookInLeft", 0.15,
+                0.15, "left iris towards the image's right (the subject's left: outwards)"),
+    MeshFeature("gaze_x_right", lambda f: _gaze(f, 1, 0), "eyeLookInRight", "eyeLookOutRight",
+                0.15, 0.15, "right iris towards the image's right (towards the nose)"),
+    MeshFeature("gaze_y_left", lambda f: _gaze(f, 0, 1), "eyeLookDownLeft", "eyeLookUpLeft",
+                0.08, 0.08, "left iris below the eye's centre line"),
+    MeshFeature("gaze_y_right", lambda f: _gaze(f, 1, 1), "eyeLookDownRight", "eyeLookUpRight",
+                0.08, 0.08, "right iris below the eye's centre line"),
+    MeshFeature("cheek_left", lambda f: _eye_line(f) - _y(f, 280, 346, 347), "cheekSquintLeft",
+                None, 0.02, 0.0, "cheek (280, 346, 347) raised towards the eyes' line"),
+    MeshFeature("cheek_right", lambda f: _eye_line(f) - _y(f, 50, 117, 118), "cheekSquintRight",
+                None, 0.02, 0.0, "cheek (50, 117, 118) raised towards the eyes' line"),
+    MeshFeature("cheek_width", lambda f: _x(f, 425, 411, 427) - _x(f, 205, 187, 207), "cheekPuff",
+                None, 0.04, 0.0, "cheeks beside the mouth (205, 187, 207 / 425, 411, 427) apart"),
+    MeshFeature("sneer_left", lambda f: _y(f, 1, 4) - _y(f, 294, 327, 278), "noseSneerLeft", None,
+                0.02, 0.0, "nose wing (294, 327, 278) raised against the nose tip (1, 4)"),
+    MeshFeature("sneer_right", lambda f: _y(f, 1, 4) - _y(f, 64, 98, 48), "noseSneerRight", None,
+                0.02, 0.0, "nose wing (64, 98, 48) raised against the nose tip (1, 4)"),
+    MeshFeature("brow_inner", lambda f: _eye_line(f) - _y(f, 107, 336, 55, 285, 66, 296),
+                "browInnerUp", None, 0.04, 0.0,
+                "inner brows (107, 66, 55 / 336, 296, 285) above the eyes' corners"),
+    MeshFeature("brow_outer_left", lambda f: _eye_line(f) - _y(f, 300, 276, 293, 283),
+                "browOuterUpLeft", None, 0.05, 0.0,
+                "outer brow (300, 276, 293, 283) above the eyes' corners"),
+    MeshFeature("brow_outer_right", lambda f: _eye_line(f) - _y(f, 70, 46, 63, 53),
+                "browOuterUpRight", None, 0.05, 0.0,
+                "outer brow (70, 46, 63, 53) above the eyes' corners"),
+    MeshFeature("brow_left", lambda f: _eye_line(f) - _y(f, 336, 296, 334, 293, 300, 285, 295,
+                                                          282, 283, 276),
+                None, "browDownLeft", 0.0, 0.025,
+                "whole left brow above the eyes' corners, lowered"),
+    MeshFeature("brow_right", lambda f: _eye_line(f) - _y(f, 107, 66, 105, 63, 70, 55, 65, 52,
+                                                           53, 46),
+                None, "browDownRight", 0.0, 0.025,
+                "whole right brow above the eyes' corners, lowered"),
+)  # fmt: skip
+
+FEATURE_NAMES: tuple[str, ...] = tuple(f.name for f in FEATURES)
+SHAPES: tuple[str, ...] = tuple(
+    s for f in FEATURES for s in (f.positive, f.negative) if s is not None
+)
+
+# ARKit shapes this backend does not compute, and why (docs/mesh-features.md).
+NOT_COMPUTED: dict[str, str] = {
+    "mouthDimpleLeft": "a dimple is a fold in the cheek's skin: the mesh's vertices do not "
+    "show it apart from a stretch of the corner",
+    "mouthDimpleRight": "as mouthDimpleLeft",
+    "tongueOut": "the face mesh has no tongue",
+}
+
+
+def measure(face: FrontalFace) -> np.ndarray:
+    return np.array([f.measure(face) for f in FEATURES])
+
+
+def default_extents() -> tuple[np.ndarray, np.ndarray]:
+    return (np.array([f.extent_neg for f in FEATURES]), np.array([f.extent_pos for f in FEATURES]))
+
+
+def default_neutral() -> np.ndarray:
+    """The features of the canonical mesh with typical eyes: the neutral before any
+    calibration, until the face's own rest is known (profiles.AutoNeutral)."""
+    mesh = CANONICAL_MESH
+    return measure(FrontalFace(mesh, _mesh_lids(mesh), None))
