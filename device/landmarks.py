@@ -4,6 +4,8 @@ dlib's shape predictor is the default; its 68-point model ships in the PyPI pack
 face-recognition-models and in Debian's libdlib-data. It was trained on iBUG 300-W images,
 whose terms bar commercial use: a commercial product must bring its own model through the
 same interface (OpenCV's FacemarkLBF with a user's lbfmodel.yaml is the other backend here).
+`mesh` is MediaPipe's Face Mesh and Iris models (Apache-2.0), its 468 points mapped to the 68
+(device/mesh.py, device/mesh68.py).
 """
 
 from pathlib import Path
@@ -14,9 +16,10 @@ import numpy as np
 
 from .detect import Box
 from .errors import ModelError
+from .meshfit import MeshFit
 
 N_POINTS = 68
-LANDMARKERS = ("dlib", "lbf")
+LANDMARKERS = ("dlib", "lbf", "mesh")
 DLIB_MODEL = "shape_predictor_68_face_landmarks.dat"
 DEBIAN_DLIB_DIR = Path("/usr/share/dlib")
 HOW_TO_GET_DLIB = (
@@ -115,13 +118,43 @@ class LbfLandmarker:
         return points
 
 
+class MeshLandmarker:
+    """Face Mesh + Iris fitted in a detector's box, mapped to the 68 points. The box only
+    places the first crop (any detector's box will do: the crop is 1.5x its longer side, as
+    MediaPipe crops around a BlazeFace box); a second fit on the crop the first fit's points
+    give, turned to the face's roll, is the one returned."""
+
+    name = "mesh"
+
+    def __init__(self, folder: str | None = None, num_threads: int = 1) -> None:
+        from .mesh import MeshModels  # noqa: PLC0415
+
+        self.models = MeshModels(folder, num_threads)
+
+    def fit_mesh(self, gray: np.ndarray, box: Box, angle: float = 0.0) -> MeshFit:
+        from .mesh import FACE_ROI_SCALE, Roi, roi_from_points  # noqa: PLC0415
+
+        x, y, w, h = box
+        first = Roi(x + w / 2, y + h / 2, FACE_ROI_SCALE * max(w, h, 1), angle)
+        points, _ = self.models.mesh.fit(gray, first)
+        return self.models.fit(gray, roi_from_points(points))
+
+    def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
+        from .mesh68 import ibug68  # noqa: PLC0415
+
+        return ibug68(self.fit_mesh(gray, box))
+
+
 def make_landmarker(
-    name: str, dlib_model: str | None = None, lbf_model: str | None = None
-) -> Landmarker:
+    name: str, dlib_model: str | None = None, lbf_model: str | None = None,
+    mesh_models: str | None = None,
+) -> Landmarker:  # fmt: skip
     if name == "dlib":
         return DlibLandmarker(dlib_model)
     if name == "lbf":
         return LbfLandmarker(lbf_model)
+    if name == "mesh":
+        return MeshLandmarker(mesh_models)
     raise ValueError(f"unknown landmark backend {name!r}; expected one of {', '.join(LANDMARKERS)}")
 
 

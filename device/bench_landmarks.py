@@ -1,0 +1,200 @@
+"""`facear bench landmarks`: the 68-point error of each landmark backend on annotated photos
+(by default the development set ../shared/devdata/faces: landmarks.json beside the images,
+{"faces": {file name: [[x, y] x 68]}}), each backend with its own detector, as the mean
+distance in % of the outer-eye distance (iBUG 36-45). The faces are taken sorted by name; the
+first half is where the mesh mapping was tuned (device/mesh68.py), the second half was not.
+Also the per-call cost of each model, on one thread.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .cmd_bench import Bench, print_report, register_bench
+
+# backend -> the detector it is measured with (each with the one it is meant for)
+PAIRS = (("dlib", "hog"), ("mesh", "blazeface"))
+REGIONS = {
+    "jaw": range(0, 17), "brows": range(17, 27), "nose": range(27, 36),
+    "eyes": range(36, 48), "mouth": range(48, 68),
+}  # fmt: skip
+TUNE_FACES = 60  # the first 60 faces by name: where the mapping was tuned
+
+
+def default_faces_dir() -> Path | None:
+    """../shared/devdata/faces relative to the repository root, where present."""
+    path = Path(__file__).resolve().parent.parent.parent / "shared" / "devdata" / "faces"
+    return path if (path / "landmarks.json").is_file() else None
+
+
+def load_faces(folder: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, grey image, (68, 2) truth) per annotated face, sorted by name."""
+    import cv2
+
+    from .errors import InputError
+
+    index = folder / "landmarks.json"
+    try:
+        faces = json.loads(index.read_text())["faces"]
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise InputError(f"{index}: not a readable landmarks.json ({e})") from None
+    out = []
+    for name in sorted(faces):
+        gray = cv2.imread(str(folder / name), cv2.IMREAD_GRAYSCALE)
+        truth = np.asarray(faces[name], dtype=np.float64)
+        if gray is None or truth.shape != (68, 2):
+            raise InputError(f"{folder / name}: unreadable image or not 68 points in {index}")
+        out.append((name, gray, truth))
+    return out
+
+
+def point_errors(points: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """(68,) distances in % of the truth's outer-eye distance (iBUG 36-45)."""
+    iod = float(np.linalg.norm(truth[45] - truth[36]))
+    return 100.0 * np.linalg.norm(points - truth, axis=1) / iod
+
+
+def fit_all(faces: list, backend: str, detector: str, blazeface_range: str = "short") -> list:
+    """Per face: the fitted (68, 2) points, or None where the detector found no face."""
+    from .detect import largest, make_detector
+    from .landmarks import make_landmarker
+
+    det = make_detector(detector, blazeface_range=blazeface_range)
+    lmk = make_landmarker(backend)
+    fits = []
+    for _, gray, _ in faces:
+        box = largest(det.detect(gray))
+        fits.append(None if box is None else lmk.fit(gray, box))
+    return fits
+
+
+def summarise(faces: list, fits: list) -> dict[str, Any]:
+    """Mean error over the tuning half, the other half and all, and per region (all)."""
+    halves = {"tune": slice(0, TUNE_FACES), "test": slice(TUNE_FACES, None), "all": slice(None)}
+    out: dict[str, Any] = {}
+    errs = [
+        None if f is None else point_errors(f, t) for f, (_, _, t) in zip(fits, faces, strict=True)
+    ]
+    for half, sl in halves.items():
+        found = [e for e in errs[sl] if e is not None]
+        out[half] = {
+            "faces": len(errs[sl]),
+            "found": len(found),
+            "mean_pct_iod": round(float(np.mean(found)), 2) if found else None,
+            "median_face_pct_iod": round(float(np.median([e.mean() for e in found])), 2)
+            if found else None,
+        }  # fmt: skip
+    found = [e for e in errs if e is not None]
+    out["regions"] = {
+        r: round(float(np.mean([e[list(idx)].mean() for e in found])), 2) if found else None
+        for r, idx in REGIONS.items()
+    }
+    return out
+
+
+def time_models(repeats: int = 50) -> dict[str, float]:
+    """ms per call of each model on one thread (the invoke with its crop and decoding)."""
+    import cv2
+
+    from hw_sim import synth
+
+    from .detect import BlazeFaceDetector
+    from .mesh import MeshModels, Roi, roi_from_points
+
+    gray = cv2.cvtColor(synth.base_face().image, cv2.COLOR_BGR2GRAY)
+    models = MeshModels()
+    short, full = BlazeFaceDetector("short"), BlazeFaceDetector("full")
+    det = short.detections(gray)[0]
+    x, y, w, h = det.box
+    points, _ = models.mesh.fit(gray, Roi(x + w / 2, y + h / 2, 1.5 * max(w, h)))
+    roi = roi_from_points(points)
+    assert models.iris is not None
+    calls = {
+        "mesh": lambda: models.mesh.fit(gray, roi),
+        "iris_both_eyes": lambda: models.iris.fit(gray, points),
+        "blazeface_short": lambda: short.detections(gray),
+        "blazeface_full": lambda: full.detections(gray),
+    }
+    out = {}
+    for name, call in calls.items():
+        call()
+        start = time.perf_counter()
+        for _ in range(repeats):
+            call()
+        out[name] = round(1000 * (time.perf_counter() - start) / repeats, 2)
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--faces",
+        metavar="DIR",
+        type=Path,
+        help="folder of photos with landmarks.json (default ../shared/devdata/faces)",
+    )
+    p.add_argument(
+        "--blazeface-range",
+        choices=("short", "full"),
+        default="short",
+        help="the BlazeFace model the mesh is measured with (default short)",
+    )
+    p.add_argument("--no-timing", action="store_true", help="skip the per-call model timing")
+    # fmt: skip
+
+
+def run(args: argparse.Namespace) -> int:
+    import cv2
+
+    from .errors import InputError
+
+    folder = args.faces or default_faces_dir()
+    if folder is None:
+        raise InputError("--faces: no folder given and ../shared/devdata/faces is absent")
+    cv2.setNumThreads(1)
+    faces = load_faces(Path(folder))
+    report: dict[str, Any] = {"bench": "landmarks", "faces_dir": str(folder), "results": []}
+    for backend, detector in PAIRS:
+        fits = fit_all(faces, backend, detector, args.blazeface_range)
+        name = f"{detector} ({args.blazeface_range})" if detector == "blazeface" else detector
+        report["results"].append({"landmarks": backend, "detector": name,
+                                  **summarise(faces, fits)})  # fmt: skip
+    if not args.no_timing:
+        report["ms_per_call"] = time_models()
+    return print_report(report, args.json, _table)
+
+
+def _table(report: dict[str, Any]) -> str:
+    lines = [f"landmark error on {report['faces_dir']}: mean distance, % of the outer-eye "
+             f"distance; tune = the first {TUNE_FACES} faces by name, test = the rest",
+             f"{'landmarks':<9} {'detector':<17} {'tune':>6} {'test':>6} {'all':>6} "
+             f"{'found':>7}  " + " ".join(f"{r:>6}" for r in REGIONS)]  # fmt: skip
+    for r in report["results"]:
+        cells = [f"{r[h]['mean_pct_iod']:>6.2f}" if r[h]["mean_pct_iod"] is not None
+                 else f"{'-':>6}" for h in ("tune", "test", "all")]  # fmt: skip
+        found = f"{r['all']['found']}/{r['all']['faces']}"
+        regions = " ".join(f"{r['regions'][k]:>6.2f}" if r["regions"][k] is not None
+                           else f"{'-':>6}" for k in REGIONS)  # fmt: skip
+        lines.append(
+            f"{r['landmarks']:<9} {r['detector']:<17} {' '.join(cells)} {found:>7}  " + regions
+        )
+    if "ms_per_call" in report:
+        lines.append("ms per call, one thread: " + ", ".join(
+            f"{k} {v:.2f}" for k, v in report["ms_per_call"].items()))  # fmt: skip
+    return "\n".join(lines)
+
+
+register_bench(
+    Bench(
+        "landmarks",
+        "68-point error of the dlib and mesh backends (each with its own detector) on "
+        "annotated photos, and the mesh models' cost per call",
+        add_arguments,
+        run,
+    )
+)
