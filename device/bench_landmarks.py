@@ -54,9 +54,14 @@ def load_faces(folder: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
     return out
 
 
-def point_errors(points: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """(68,) distances in % of the truth's outer-eye distance (iBUG 36-45)."""
+def point_errors(points: np.ndarray, truth: np.ndarray, shift: bool = False) -> np.ndarray:
+    """(68,) distances in % of the truth's outer-eye distance (iBUG 36-45); with `shift`, after
+    moving the points by their mean offset from the truth (the shape error, without where
+    the whole face sits: the annotations sit about 3% of that distance right of and below
+    both backends' points on the development set)."""
     iod = float(np.linalg.norm(truth[45] - truth[36]))
+    if shift:
+        points = points + (truth - points).mean(axis=0)
     return 100.0 * np.linalg.norm(points - truth, axis=1) / iod
 
 
@@ -78,15 +83,17 @@ def summarise(faces: list, fits: list) -> dict[str, Any]:
     """Mean error over the tuning half, the other half and all, and per region (all)."""
     halves = {"tune": slice(0, TUNE_FACES), "test": slice(TUNE_FACES, None), "all": slice(None)}
     out: dict[str, Any] = {}
-    errs = [
-        None if f is None else point_errors(f, t) for f, (_, _, t) in zip(fits, faces, strict=True)
-    ]
+    pairs = list(zip(fits, faces, strict=True))
+    errs = [None if f is None else point_errors(f, t) for f, (_, _, t) in pairs]
+    shape = [None if f is None else point_errors(f, t, shift=True) for f, (_, _, t) in pairs]
     for half, sl in halves.items():
         found = [e for e in errs[sl] if e is not None]
+        shaped = [e for e in shape[sl] if e is not None]
         out[half] = {
             "faces": len(errs[sl]),
             "found": len(found),
             "mean_pct_iod": round(float(np.mean(found)), 2) if found else None,
+            "shape_pct_iod": round(float(np.mean(shaped)), 2) if shaped else None,
             "median_face_pct_iod": round(float(np.median([e.mean() for e in found])), 2)
             if found else None,
         }  # fmt: skip
@@ -172,11 +179,14 @@ def run(args: argparse.Namespace) -> int:
 def _table(report: dict[str, Any]) -> str:
     lines = [f"landmark error on {report['faces_dir']}: mean distance, % of the outer-eye "
              f"distance; tune = the first {TUNE_FACES} faces by name, test = the rest",
+             "(shape: after removing each face's mean offset; regions: all faces)",
              f"{'landmarks':<9} {'detector':<17} {'tune':>6} {'test':>6} {'all':>6} "
-             f"{'found':>7}  " + " ".join(f"{r:>6}" for r in REGIONS)]  # fmt: skip
+             f"{'shape':>6} {'found':>7}  " + " ".join(f"{r:>6}" for r in REGIONS)]  # fmt: skip
     for r in report["results"]:
         cells = [f"{r[h]['mean_pct_iod']:>6.2f}" if r[h]["mean_pct_iod"] is not None
                  else f"{'-':>6}" for h in ("tune", "test", "all")]  # fmt: skip
+        cells.append(f"{r['all']['shape_pct_iod']:>6.2f}" if r["all"]["shape_pct_iod"]
+                     is not None else f"{'-':>6}")  # fmt: skip
         found = f"{r['all']['found']}/{r['all']['faces']}"
         regions = " ".join(f"{r['regions'][k]:>6.2f}" if r["regions"][k] is not None
                            else f"{'-':>6}" for k in REGIONS)  # fmt: skip

@@ -21,24 +21,33 @@ EYELID_VERTICES = (
 )
 
 # iBUG point -> the mesh vertices whose mean it is (0-based iBUG order; the subject's right
-# side is the image's left on a non-mirrored camera).
+# side is the image's left on a non-mirrored camera). Anatomical vertices first; where the
+# mean of two or three neighbours matched the annotation better on the first 60 development
+# faces (after removing each face's shift, so the set's own offset is not learnt), they are
+# averaged, each within its own part (an upper-lid point from upper-lid vertices only, a lip
+# point from its own lip's contour): docs/mesh-landmarks.md.
 IBUG_FROM_MESH: tuple[tuple[int, ...], ...] = (
-    # 0-16 jaw line, the subject's right ear -> chin (8) -> left ear
-    (127,), (234,), (93,), (132,), (58,), (172,), (150,), (176,), (152,),
-    (400,), (379,), (397,), (288,), (361,), (323,), (454,), (356,),
-    # 17-21 right brow (outer -> inner), 22-26 left brow (inner -> outer)
-    (70,), (63,), (105,), (66,), (107,),
-    (336,), (296,), (334,), (293,), (300,),
+    # 0-16 jaw line, the subject's right ear -> chin (8) -> left ear: iBUG's is the visible
+    # outline, which on the lower jaw lies inside the mesh's face oval (172, 397 fall outside)
+    (127,), (234,), (93, 132), (58, 132), (172,), (136,), (149, 150), (176,), (152,),
+    (400,), (378, 379), (365,), (397,), (288, 361, 435), (361, 366), (366, 447, 454), (356,),
+    # 17-21 right brow (outer -> inner), 22-26 left brow (inner -> outer): the upper edge,
+    # the inner ends a little below it
+    (70,), (63, 105), (66, 105), (66,), (55, 66, 107),
+    (285, 296, 336), (296,), (334,), (293,), (300,),
     # 27-30 nose bridge -> tip, 31-35 the nostrils' lower edge (right -> left)
-    (168,), (197,), (5,), (4,), (98,), (97,), (2,), (326,), (327,),
-    # 36-41 right eye: outer corner, upper lid x2, inner corner, lower lid x2
-    (33,), (160,), (158,), (133,), (153,), (144,),
+    (6, 168), (3, 6, 248), (5,), (1, 44, 275), (97, 240), (2, 60, 167), (2, 164), (326,),
+    (326, 327),
+    # 36-41 right eye: outer corner, upper lid x2, inner corner, lower lid x2 (eyelid vertices
+    # are the Iris model's where it ran)
+    (33,), (160,), (158,), (173,), (144, 155), (163,),
     # 42-47 left eye: inner corner, upper lid x2, outer corner, lower lid x2
-    (362,), (385,), (387,), (263,), (373,), (380,),
+    (398,), (385,), (387,), (263,), (390,), (374, 380),
     # 48-59 outer lips: right corner, upper lip -> left corner, lower lip back
-    (61,), (40,), (37,), (0,), (267,), (270,), (291,), (321,), (314,), (17,), (84,), (91,),
+    (61, 146), (37, 185), (0, 40, 267), (0,), (0, 269), (267, 270, 409), (291, 375),
+    (321, 405), (314,), (17,), (84,), (181,),
     # 60-67 inner lips: right corner, upper -> left corner, lower back
-    (78,), (81,), (13,), (311,), (308,), (402,), (14,), (178,),
+    (62,), (82,), (13,), (311, 312), (291, 324), (317,), (14,), (87,),
 )  # fmt: skip
 assert len(IBUG_FROM_MESH) == 68
 
