@@ -3,16 +3,18 @@
 from .calibration import Calibration
 from .config import Config
 from .detect import make_detector
-from .landmarks import Supersampled, make_landmarker
+from .landmarks import MeshLandmarker, Supersampled, make_landmarker
 from .pipeline import Pipeline
 from .profiles import make_profile
-from .tracker import DetectEveryFrame, FaceTracker, LandmarkTracker
+from .tracker import DetectEveryFrame, FaceTracker, LandmarkTracker, MeshTracker
 
 
 def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipeline:
     t = cfg["tracking"]
-    detector = make_detector(t["detector"], t["lbp_cascade"], t["scale_factor"])
-    landmarker = make_landmarker(t["landmarks"], t["dlib_model"], t["lbf_model"])
+    detector = make_detector(t["detector"], t["lbp_cascade"], t["scale_factor"],
+                             t["blazeface_range"], t["mesh_models"])  # fmt: skip
+    landmarker = make_landmarker(t["landmarks"], t["dlib_model"], t["lbf_model"],
+                                 t["mesh_models"])  # fmt: skip
     c = cfg["calibration"]
     settings = {
         "smoothing": t["smoothing"],
@@ -28,6 +30,8 @@ def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipel
     tracker: FaceTracker
     if t["profile"] == "seed":
         tracker = DetectEveryFrame(detector, landmarker)
+    elif isinstance(landmarker, MeshLandmarker):
+        tracker = MeshTracker(detector, landmarker, t["redetect_every"], t["detect_width"])
     else:
         tracker = LandmarkTracker(detector, Supersampled(landmarker, t["landmark_face_px"]),
                                   t["redetect_every"], t["detect_width"])  # fmt: skip

@@ -8,7 +8,9 @@ import numpy as np
 
 from .detect import Box, FaceDetector, largest
 from .face3d import MEAN_FACE, RIGID_POINTS
-from .landmarks import Landmarker, Supersampled
+from .landmarks import Landmarker, MeshLandmarker, Supersampled
+from .mesh import MIN_PRESENCE, roi_from_points
+from .mesh68 import ibug68
 from .meshfit import MeshFit
 
 
@@ -37,6 +39,9 @@ class DetectEveryFrame:
         box = largest(self.detector.detect(gray))
         if box is None:
             return None
+        if isinstance(self.landmarker, MeshLandmarker):
+            fit = self.landmarker.fit_mesh(gray, box)
+            return Observation(box, ibug68(fit), detected=True, mesh=fit)
         return Observation(box, self.landmarker.fit(gray, box), detected=True)
 
     def reset(self) -> None:
@@ -195,6 +200,84 @@ class LandmarkTracker:
         if self._previous is None or detected is None:
             return None
         return Observation(detected, self._previous, detected=True)
+
+
+class MeshTracker(LandmarkTracker):
+    """Tracking mode for the `mesh` backend: detect once, then fit each frame's mesh on the
+    crop the previous frame's points give (turned to their roll, 1.5x their extent, as
+    MediaPipe tracks). The face is lost when the mesh's presence score drops below
+    MIN_PRESENCE; the detector finds it again, and re-checks it in the background every
+    `redetect_every` frames as LandmarkTracker does (the same rules, on the mapped 68)."""
+
+    def __init__(
+        self,
+        detector: FaceDetector,
+        landmarker: MeshLandmarker,
+        redetect_every: int = 30,
+        detect_width: int = 320,
+    ) -> None:
+        super().__init__(detector, None, redetect_every, detect_width)  # type: ignore[arg-type]
+        self.mesh = landmarker
+        self._fit: MeshFit | None = None
+
+    def reset(self) -> None:
+        self._previous = None
+        self._fit = None
+
+    def _acquire(self, gray: np.ndarray) -> tuple[Box, MeshFit] | None:
+        """A face from the detector, fitted. BlazeFace's eye keypoints turn the first crop to
+        the face's roll; other detectors' boxes are upright (the second fit turns it)."""
+        angle = 0.0
+        detections = getattr(self.detector, "detections", None)
+        if detections is not None:
+            found = detections(gray)
+            best = max(found, key=lambda d: d.box[2] * d.box[3], default=None)
+            self._since_detect = 0
+            if best is None:
+                return None
+            box = best.box
+            eyes = best.keypoints[1] - best.keypoints[0]  # subject's right eye -> left eye
+            angle = float(np.arctan2(eyes[1], eyes[0]))
+        else:
+            detected = self._detect(gray)
+            if detected is None:
+                return None
+            box = detected
+        fit = self.mesh.fit_mesh(gray, box, angle)
+        return (box, fit) if fit.score >= MIN_PRESENCE else None
+
+    def track(self, gray: np.ndarray) -> Observation | None:
+        self._since_detect += 1
+        checked = False
+        if self._fit is not None and self._previous is not None:
+            if self._since_detect >= self.redetect_every:
+                checked = True
+                detected = self._detect(gray, roll_about=self._previous)
+                self._missed = 0 if detected is not None else self._missed + 1
+                if self._missed:
+                    self._since_detect = self.redetect_every - RECHECK_AFTER_MISS
+                if (
+                    detected is not None
+                    and not _same_face(detected, box_from_landmarks(self._previous))
+                    or self._missed >= MAX_MISSED_CHECKS
+                ):
+                    self.reset()
+            if self._fit is not None:
+                fit = self.mesh.models.fit(gray, roi_from_points(self._fit.points))
+                if fit.score >= MIN_PRESENCE:
+                    return self._keep(fit, detected=checked)
+        acquired = self._acquire(gray)
+        if acquired is None:
+            self.reset()
+            return None
+        box, fit = acquired
+        obs = self._keep(fit, detected=True)
+        return Observation(box, obs.landmarks, detected=True, mesh=fit)
+
+    def _keep(self, fit: MeshFit, detected: bool) -> Observation:
+        lm = ibug68(fit)
+        self._fit, self._previous = fit, lm
+        return Observation(box_from_landmarks(lm), lm, detected=detected, mesh=fit)
 
 
 def _same_face(detected: Box, tracked: Box) -> bool:
