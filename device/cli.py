@@ -17,6 +17,7 @@ COMMANDS = (
     "device.cmd_demo",
     "device.cmd_synth",
     "device.cmd_accuracy",
+    "device.cmd_compare",
     "device.cmd_cameras",
     "device.cmd_render",
     "device.cmd_check",
