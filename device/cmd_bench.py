@@ -17,7 +17,12 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Any
 
-BENCH_MODULES: tuple[str, ...] = ("device.cmd_bench", "device.bench_track", "device.bench_web")
+BENCH_MODULES: tuple[str, ...] = (
+    "device.cmd_bench",
+    "device.bench_track",
+    "device.bench_web",
+    "device.bench_real",
+)
 
 
 @dataclass(frozen=True)
