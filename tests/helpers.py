@@ -78,3 +78,19 @@ class WebService:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
         return self.proc.wait(20)
+
+
+def shared_path(*parts: str):
+    """A path in the development data (../shared beside the repository, or $FACEAR_SHARED);
+    skips the test with the reason where it is absent (a user's clone has none)."""
+    import os
+    from pathlib import Path
+
+    import pytest
+
+    root = Path(os.environ.get("FACEAR_SHARED") or Path(__file__).resolve().parents[2] / "shared")
+    path = root.joinpath(*parts)
+    if not path.exists():
+        pytest.skip(f"development data absent: no {path} (../shared beside the repository, or "
+                    "$FACEAR_SHARED)")  # fmt: skip
+    return path
