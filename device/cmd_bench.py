@@ -22,6 +22,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "device.bench_track",
     "device.bench_web",
     "device.bench_landmarks",
+    "device.bench_real",
 )
 
 
