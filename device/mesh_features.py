@@ -30,9 +30,9 @@ RIGID_POINTS = (
     33, 263, 133, 362,
 )  # fmt: skip
 
-# The Iris model's eye contour: 0 the inner corner, 1-7 the lower lid, 8 the outer corner,
-# 9-15 the upper lid back towards the inner corner (both eyes, after the model's mirroring).
-INNER, OUTER = 0, 8
+# The Iris model's eye contour: 0 the outer corner, 1-7 the lower lid, 8 the inner corner,
+# 9-15 the upper lid back towards the outer corner (both eyes, after the model's mirroring).
+OUTER, INNER = 0, 8
 LOWER_LID = tuple(range(1, 8))
 UPPER_LID = tuple(range(9, 16))
 LID_MIDDLE_LOWER = (3, 4, 5)
@@ -87,16 +87,20 @@ def frontal_face(fit: MeshFit, pose: MeshPose) -> FrontalFace:
         return FrontalFace(mesh, _mesh_lids(mesh), None)
     lids, iris = [], []
     for eye in range(2):
-        # the iris model's points are 2-D: they take the depth of the mesh's eye beside them
-        z = float(fit.points[list(MESH_EYES[eye]), 2].mean())
-        lids.append(_lift(fit.eyes[eye, :16], z, pose))
-        iris.append(_lift(fit.irises[eye, :1], z, pose)[0])
+        # the iris model's points are 2-D: they are taken to lie at the depth of the mesh's
+        # eye around them, in the head's frame
+        depth = float(mesh[list(MESH_EYES[eye]), 2].mean())
+        lids.append(_lift(fit.eyes[eye, :16], depth, pose))
+        iris.append(_lift(fit.irises[eye, :1], depth, pose)[0])
     return FrontalFace(mesh, np.array(lids), np.array(iris))
 
 
-def _lift(points: np.ndarray, z: float, pose: MeshPose) -> np.ndarray:
-    p3 = np.column_stack([points, np.full(len(points), z)])
-    return pose.frontalise(p3)[:, :2]
+def _lift(points: np.ndarray, depth: float, pose: MeshPose) -> np.ndarray:
+    """Image points back into the head's frame, on the plane z = `depth` there: the x, y
+    that the pose projects onto them (weak perspective, as MediaPipe's mesh is)."""
+    s, rot, t = pose.scale, pose.rotation, pose.translation
+    rhs = np.asarray(points, np.float64) - t[:2] - s * rot[:2, 2] * depth
+    return np.linalg.solve(s * rot[:2, :2], rhs.T).T
 
 
 def _mesh_lids(mesh: np.ndarray) -> np.ndarray:
