@@ -1,0 +1,110 @@
+#!/usr/bin/env python3
+"""Derives device/mesh_model.py, the canonical face mesh, from the `derive` half of the
+development faces (../shared/devdata/faces, sorted by name, every other one from the first;
+the other half is left for reporting): the mesh backend fitted to each photo (BlazeFace, then
+Face Mesh), a generalised Procrustes mean by 3-D similarity on mesh_features.RIGID_POINTS,
+turned upright, made left-right symmetric and scaled to a face width of 1. The photos stay in
+../shared; only the mean's numbers are written.
+
+    .venv/bin/python scripts/derive_mesh_model.py [--faces DIR] [--out device/mesh_model.py]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from device import mesh_features as mf  # noqa: E402
+from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
+from device.config import load  # noqa: E402
+from device.factory import build_pipeline  # noqa: E402
+
+# Symmetric pairs (subject's right, left) that give the face's left-right axis
+AXIS_PAIRS = ((33, 263), (133, 362), (61, 291), (234, 454), (70, 300))
+FOREHEAD, CHIN, FACE_SIDES = 10, 152, (234, 454)
+
+
+def fit_meshes(folder: Path) -> list[np.ndarray]:
+    """The mesh of each `derive` face (every other one by name, from the first)."""
+    cfg = load(None, {"tracking.landmarks": "mesh", "tracking.detector": "blazeface"})
+    tracker = build_pipeline(cfg).tracker
+    faces = load_faces(folder)[0::2]
+    meshes = []
+    for i, (name, gray, _) in enumerate(faces):
+        tracker.reset()
+        obs = tracker.track(gray)
+        if obs is None or obs.mesh is None:
+            print(f"derive: {name}: no face found, left out", file=sys.stderr)
+            continue
+        meshes.append(obs.mesh.points.astype(np.float64))
+        if (i + 1) % 10 == 0:
+            print(f"derive: {i + 1}/{len(faces)} faces fitted", file=sys.stderr)
+    return meshes
+
+
+def align(points: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """`points` moved onto `reference` by the similarity that best fits the rigid points."""
+    pose = mf.solve_pose(reference, model=points)  # s R points + t ~ reference
+    return pose.scale * points @ pose.rotation.T + pose.translation
+
+
+def upright(mesh: np.ndarray) -> np.ndarray:
+    """Turned so the face's left-right axis is x and forehead -> chin is y, centred on the
+    rigid points, a face width (234 -> 454) of 1."""
+    x = np.mean([mesh[b] - mesh[a] for a, b in AXIS_PAIRS], axis=0)
+    x /= np.linalg.norm(x)
+    y = mesh[CHIN] - mesh[FOREHEAD]
+    y -= x * (y @ x)
+    y /= np.linalg.norm(y)
+    mesh = mesh @ np.stack([x, y, np.cross(x, y)]).T
+    mesh -= mesh[list(mf.RIGID_POINTS)].mean(axis=0)
+    return mesh / np.linalg.norm(mesh[FACE_SIDES[1]] - mesh[FACE_SIDES[0]])
+
+
+def symmetric(mesh: np.ndarray) -> np.ndarray:
+    """The mean of the mesh and its mirror image (each vertex paired with a reflected one,
+    the pairing that moves them least in all: the mesh's topology is symmetric)."""
+    from scipy.optimize import linear_sum_assignment
+
+    mirrored = mesh * np.array([-1.0, 1.0, 1.0])
+    cost = ((mesh[:, None, :] - mirrored[None, :, :]) ** 2).sum(axis=2)
+    pair = linear_sum_assignment(cost)[1]
+    if not (pair[pair] == np.arange(len(mesh))).all():
+        raise SystemExit("derive: the mirror pairing of the mean mesh is not one to one")
+    return (mesh + mirrored[pair]) / 2
+
+
+def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
+    reference = upright(meshes[0])
+    for _ in range(rounds):
+        reference = upright(np.mean([align(m, reference) for m in meshes], axis=0))
+    return symmetric(reference)
+
+
+def write_module(mesh: np.ndarray, out: Path, n_faces: int) -> None:
+    head = Path(out).read_text().split("CANONICAL_MESH = np.array([")[0]
+    rows = "\n".join("    (" + ", ".join(f"{v:.4f}" for v in r) + ")," for r in mesh)
+    out.write_text(f"{head}CANONICAL_MESH = np.array([\n{rows}\n])  # fmt: skip\n")
+    print(f"derive: wrote {out} from {n_faces} faces", file=sys.stderr)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--faces", type=Path, default=default_faces_dir())
+    ap.add_argument("--out", type=Path, default=ROOT / "device" / "mesh_model.py")
+    args = ap.parse_args()
+    if args.faces is None:
+        ap.error("no ../shared/devdata/faces beside the repository: give --faces DIR")
+    meshes = fit_meshes(args.faces)
+    write_module(canonical(meshes), args.out, len(meshes))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
