@@ -206,7 +206,7 @@ class DefaultProfile:
         the ones they did, must not get a tiny extent that blows it up."""
         f = np.array(take.features)
         still = f[: self.settings["neutral_samples"]]
-        n = np.median(still, axis=0)
+        n = self._take_neutral(f, still)
         floor = 6 * still.std(axis=0)
         q = self.settings["percentile"]
         neg_default, pos_default = self.features.default_extents()
@@ -216,6 +216,10 @@ class DefaultProfile:
         neg = np.where(neg >= np.maximum(floor, DRIVEN_FRACTION * neg_default), neg, neg_default)
         ref = np.array(take.rotations).mean(axis=0)
         return self._calibration(n, n - neg, n + pos, landmarks, take.collected, ref)
+
+    def _take_neutral(self, take: np.ndarray, still: np.ndarray) -> np.ndarray:
+        """The take's neutral face: the median of its first samples, held still."""
+        return np.asarray(np.median(still, axis=0))
 
     def default_calibration(self) -> Calibration:
         """The default extents around the face's own rest once it has been seen (what
@@ -269,6 +273,17 @@ class MeshDefaultProfile(DefaultProfile):
 
     shapes = mesh_features.FEATURE_NAMES
     features = mesh_features
+
+    def _take_neutral(self, take: np.ndarray, still: np.ndarray) -> np.ndarray:
+        """A take that does not start at rest (a smile held from the first frame, talking)
+        must not make that its neutral: a feature with shapes on both sides rests at the
+        take's median (each expression is pulled for a small part of a take), a one-sided
+        one at the first samples' median or the take's, whichever lies nearer its rest."""
+        first, middle = np.median(still, axis=0), np.median(take, axis=0)
+        neg, pos = self.features.default_extents()
+        up_only, down_only = (neg == 0) & (pos > 0), (pos == 0) & (neg > 0)
+        return np.where(up_only, np.minimum(first, middle),
+                        np.where(down_only, np.maximum(first, middle), middle))  # fmt: skip
 
     def measure(
         self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None

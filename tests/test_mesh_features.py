@@ -168,3 +168,27 @@ def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
     s = profile.solve(m, cal)
     assert set(s.weights) == set(mf.SHAPES)
     assert all(v == pytest.approx(0.0, abs=1e-6) for v in s.weights.values())  # at rest
+
+
+def test_a_take_that_starts_on_a_smile_does_not_make_the_smile_neutral():
+    """Talking takes and real clips rarely start at rest: a smile held over the first samples
+    and then let go must still read as a smile, and the resting face as rest."""
+    profile = make_profile("default", landmarks="mesh")
+    eyes, irises = canonical_eyes(CANONICAL_MESH)
+    smiling = CANONICAL_MESH.copy()
+    smiling[[291, 308, 409, 375, 61, 78, 185, 146], 1] -= 0.03
+    rest, smile = posed(CANONICAL_MESH, eyes, irises), posed(smiling, eyes, irises)
+    take = CalibrationTake(200)
+    for k in range(200):
+        fit = smile if k < 40 or 150 <= k < 160 else rest
+        m = profile.measure(k / 30, np.zeros((68, 2)), np.zeros((4, 4), np.uint8), fit)
+        if m.ready:
+            take.add(m.features, m.rotation)
+    cal = profile.calibrate(take, "mesh")
+    for start, fit, expected in ((10, rest, 0.0), (20, smile, 1.0)):
+        for k in range(60):  # let the smoothing settle on this face
+            t = start + k / 30
+            m = profile.measure(t, np.zeros((68, 2)), np.zeros((4, 4), np.uint8), fit)
+        w = profile.solve(m, cal).weights
+        assert w["mouthSmileLeft"] == pytest.approx(expected, abs=0.05)
+        assert w["mouthSmileRight"] == pytest.approx(expected, abs=0.05)
