@@ -78,3 +78,14 @@ class WebService:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
         return self.proc.wait(20)
+
+
+def shared_dir():
+    """The read-only development data (../shared beside the repository, as in the lead's
+    checkout; $FACEAR_SHARED where it lies elsewhere), or None: tests using it skip."""
+    import os
+    from pathlib import Path
+
+    env = os.environ.get("FACEAR_SHARED")
+    path = Path(env) if env else Path(__file__).resolve().parent.parent.parent / "shared"
+    return path if (path / "devdata").is_dir() else None
