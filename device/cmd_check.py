@@ -14,6 +14,7 @@ CheckResult (raising is a failure with the exception's message):
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import socket
@@ -215,16 +216,41 @@ def check_models(cfg: config.Config) -> CheckResult:
             found["lbf_model"] = p
         else:
             problems.append(f"tracking.lbf_model {p!r}: not found")
-    else:
+    elif t.get("landmarks") == "dlib":
         try:
             from .landmarks import find_dlib_model  # noqa: PLC0415
 
             found["dlib_model"] = str(find_dlib_model(t.get("dlib_model")))
         except (FaceARError, OSError) as e:
             problems.append(str(e))
+    notes = _check_mesh_models(t, found, problems)
     if problems:
-        return CheckResult("fail", "; ".join(problems), found)
-    return CheckResult("ok", ", ".join(f"{k} {v}" for k, v in found.items()), found)
+        return CheckResult("fail", "; ".join(problems + notes), found)
+    return CheckResult("ok", ", ".join([f"{k} {v}" for k, v in found.items()] + notes), found)
+
+
+def _check_mesh_models(t: dict[str, Any], found: dict[str, str], problems: list[str]) -> list[str]:
+    """The mesh backend's and BlazeFace's models and LiteRT's interpreter: a failure where the
+    config uses them, a note where it does not."""
+    from .errors import FaceARError  # noqa: PLC0415
+    from .mesh import MODEL_FILES, find_model  # noqa: PLC0415
+
+    kinds = ["mesh", "iris"] if t.get("landmarks") == "mesh" else []
+    if t.get("detector") == "blazeface":
+        kinds.append(f"blazeface_{t.get('blazeface_range', 'short')}")
+    missing = []
+    for kind in MODEL_FILES:
+        try:
+            found[f"{kind}_model"] = str(find_model(kind, t.get("mesh_models")))
+        except (FaceARError, OSError) as e:
+            (problems if kind in kinds else missing).append(str(e))
+    if importlib.util.find_spec("ai_edge_litert") is None:
+        e = "LiteRT's interpreter is not installed (pip install ai-edge-litert)"
+        (problems if kinds else missing).append(e)
+    if missing and not kinds:
+        return ["mesh models unavailable (needed only for --landmarks mesh or --detector "
+                "blazeface): " + missing[0]]  # fmt: skip
+    return []
 
 
 @register_check("render_sinks")

@@ -137,3 +137,18 @@ def test_mesh_tracks_a_real_clip_on_every_frame(tracker_parts):
         camera.close()
     assert len(seen) == 78 and all(o is not None for o in seen)
     assert sum(o.detected for o in seen) <= 4  # found once; the background re-checks
+
+
+def test_facear_check_reports_the_mesh_models(tmp_path):
+    def check(config: str) -> subprocess.CompletedProcess:
+        path = tmp_path / "config.toml"
+        path.write_text("[tracking]\n" + config)
+        return subprocess.run([sys.executable, "-m", "device", "check", "--only", "models",
+                               "--config", str(path)], capture_output=True, text=True)  # fmt: skip
+
+    ok = check('landmarks = "mesh"\ndetector = "blazeface"\n')
+    assert ok.returncode == 0 and "face_landmark.tflite" in ok.stdout
+    assert "face_detection_short_range.tflite" in ok.stdout
+    missing = check(f'landmarks = "mesh"\nmesh_models = "{tmp_path}"\n')
+    assert missing.returncode == 1
+    assert f"{tmp_path}/iris_landmark.tflite does not exist" in missing.stdout
