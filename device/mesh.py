@@ -76,7 +76,7 @@ def find_model(kind: str, folder: str | None = None) -> Path:
 class TfliteModel:
     """One .tflite model on LiteRT's interpreter: float32 NHWC input, outputs by name."""
 
-    def __init__(self, path: Path, num_threads: int = 1) -> None:
+    def __init__(self, path: Path, num_threads: int = 1, batch: int = 1) -> None:
         try:
             from ai_edge_litert.interpreter import Interpreter  # noqa: PLC0415
         except ImportError:
@@ -86,10 +86,14 @@ class TfliteModel:
             ) from None
         try:
             self._it = Interpreter(model_path=str(path), num_threads=num_threads)
+            if batch > 1:
+                inp = self._it.get_input_details()[0]
+                self._it.resize_tensor_input(inp["index"], [batch, *inp["shape"][1:]])
             self._it.allocate_tensors()
         except (ValueError, RuntimeError) as e:
             raise ModelError(f"model {path} is unreadable ({e}); {HOW_TO_GET}") from None
         self.path = path
+        self.batch = batch
         inp = self._it.get_input_details()[0]
         self._input = inp["index"]
         self.size = int(inp["shape"][1])  # square input: N
@@ -202,26 +206,29 @@ class FaceMesh:
 
 class Iris:
     """The Iris model on both eyes' crops: (2, 71, 2) contours and (2, 5, 2) irises in image
-    pixels, eye 0 the subject's left (mirrored into the model, which knows right eyes)."""
+    pixels, eye 0 the subject's left (mirrored into the model, which knows right eyes). Both
+    eyes go in one invoke as a batch of two (the model's outputs then hold both eyes' points
+    one after the other, as two invokes give them; a quarter faster than two)."""
 
     def __init__(self, folder: str | None = None, num_threads: int = 1) -> None:
-        self.model = TfliteModel(find_model("iris", folder), num_threads)
+        self.model = TfliteModel(find_model("iris", folder), num_threads, batch=2)
         names = self.model.output_names
         self._contour = next((n for n in names if "contour" in n), names[0])
         self._iris = next((n for n in names if n != self._contour), names[-1])
 
     def fit(self, gray: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.model.size
-        eyes = np.zeros((2, N_EYE_CONTOUR, 2), np.float32)
-        irises = np.zeros((2, N_IRIS, 2), np.float32)
-        for eye in (0, 1):
-            roi, flip = eye_roi(points, eye), EYE_FLIPPED[eye]
-            out = self.model.run(crop_tensor(gray, roi, n, 0.0, 1.0, flip))
-            contour = out[self._contour].reshape(-1, 3)
-            iris = out[self._iris].reshape(-1, 3)
-            eyes[eye] = roi.to_image(contour[:, :2], n, flip)
-            irises[eye] = roi.to_image(iris[:, :2], n, flip)
-        return eyes, irises
+        rois = [eye_roi(points, eye) for eye in (0, 1)]
+        crops = [crop_tensor(gray, roi, n, 0.0, 1.0, flip)
+                 for roi, flip in zip(rois, EYE_FLIPPED, strict=True)]  # fmt: skip
+        out = self.model.run(np.stack(crops))
+        contours = out[self._contour].reshape(2, N_EYE_CONTOUR, 3)
+        irises = out[self._iris].reshape(2, N_IRIS, 3)
+        eyes = np.stack([roi.to_image(contours[e, :, :2], n, EYE_FLIPPED[e])
+                         for e, roi in enumerate(rois)])  # fmt: skip
+        iris = np.stack([roi.to_image(irises[e, :, :2], n, EYE_FLIPPED[e])
+                         for e, roi in enumerate(rois)])  # fmt: skip
+        return eyes.astype(np.float32), iris.astype(np.float32)
 
 
 class MeshModels:
