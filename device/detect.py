@@ -233,6 +233,23 @@ def make_detector(
     raise ValueError(f"unknown detector {name!r}; expected one of {', '.join(DETECTORS)}")
 
 
+# Where dlib's HOG detector puts its box around a face the LBP cascade found: its centre
+# (dx, dy) from the LBP box's, and its side, in LBP box widths. dlib's 68-point model was
+# trained on HOG boxes, so the seed profile's fit gets one. The mean over the 46 of the first
+# 60 development faces (../shared/devdata/faces, by name) both detectors found; the other 60
+# gave (-0.001, 0.074, 0.915), the astronaut (-0.007, 0.071, 0.850). dlib's error from the
+# mapped box: 6.15% of the outer-eye distance on either half (6.30 / 6.22 from the LBP box).
+LBP_TO_HOG = (0.002, 0.074, 0.945)
+
+
+def mapped_box(box: Box, mapping: tuple[float, float, float]) -> Box:
+    """`box` moved and scaled by (dx, dy, side) in its widths: another detector's box."""
+    x, y, w, h = box
+    dx, dy, side = mapping
+    cx, cy, s = x + w / 2 + dx * w, y + h / 2 + dy * w, side * w
+    return (int(round(cx - s / 2)), int(round(cy - s / 2)), int(round(s)), int(round(s)))
+
+
 def largest(boxes: list[Box]) -> Box | None:
     """The one face we track when several are in view: the largest."""
     return max(boxes, key=lambda b: b[2] * b[3], default=None)

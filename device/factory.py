@@ -2,7 +2,7 @@
 
 from .calibration import Calibration
 from .config import Config
-from .detect import make_detector
+from .detect import LBP_TO_HOG, make_detector
 from .landmarks import MeshLandmarker, Supersampled, make_landmarker
 from .pipeline import Pipeline
 from .profiles import make_profile
@@ -29,7 +29,9 @@ def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipel
     profile = make_profile(t["profile"], t["mirror"], settings)
     tracker: FaceTracker
     if t["profile"] == "seed":
-        tracker = DetectEveryFrame(detector, landmarker)
+        # the paper's LBP detector, its box mapped to the HOG box dlib's model was trained on
+        box_map = LBP_TO_HOG if t["detector"] == "lbp" and t["landmarks"] == "dlib" else None
+        tracker = DetectEveryFrame(detector, landmarker, box_map)
     elif isinstance(landmarker, MeshLandmarker):
         tracker = MeshTracker(detector, landmarker, t["redetect_every"], t["detect_width"])
     else:

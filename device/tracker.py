@@ -6,7 +6,7 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from .detect import Box, FaceDetector, largest
+from .detect import Box, FaceDetector, largest, mapped_box
 from .face3d import MEAN_FACE, RIGID_POINTS
 from .landmarks import Landmarker, MeshLandmarker, Supersampled
 from .mesh import MIN_PRESENCE, roi_from_points
@@ -29,11 +29,19 @@ class FaceTracker(Protocol):
 
 
 class DetectEveryFrame:
-    """The seed's tracker: run the detector on every frame, fit the largest face."""
+    """The seed's tracker: run the detector on every frame, fit the largest face. With
+    `box_map` (detect.LBP_TO_HOG), the fit gets the detector's box moved and scaled to the
+    kind of box the landmark model was trained on; the observation keeps the detector's."""
 
-    def __init__(self, detector: FaceDetector, landmarker: Landmarker) -> None:
+    def __init__(
+        self,
+        detector: FaceDetector,
+        landmarker: Landmarker,
+        box_map: tuple[float, float, float] | None = None,
+    ) -> None:
         self.detector = detector
         self.landmarker = landmarker
+        self.box_map = box_map
 
     def track(self, gray: np.ndarray) -> Observation | None:
         box = largest(self.detector.detect(gray))
@@ -42,7 +50,8 @@ class DetectEveryFrame:
         if isinstance(self.landmarker, MeshLandmarker):
             fit = self.landmarker.fit_mesh(gray, box)
             return Observation(box, ibug68(fit), detected=True, mesh=fit)
-        return Observation(box, self.landmarker.fit(gray, box), detected=True)
+        fit_box = box if self.box_map is None else mapped_box(box, self.box_map)
+        return Observation(box, self.landmarker.fit(gray, fit_box), detected=True)
 
     def reset(self) -> None:
         pass
