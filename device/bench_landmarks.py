@@ -25,6 +25,7 @@ REGIONS = {
     "eyes": range(36, 48), "mouth": range(48, 68),
 }  # fmt: skip
 TUNE_FACES = 60  # the first 60 faces by name: where the mapping was tuned
+ROUNDS = 10  # timing rounds; the best counts
 
 
 def default_faces_dir() -> Path | None:
@@ -105,8 +106,9 @@ def summarise(faces: list, fits: list) -> dict[str, Any]:
     return out
 
 
-def time_models(repeats: int = 50) -> dict[str, float]:
-    """ms per call of each model on one thread (the invoke with its crop and decoding)."""
+def time_models(repeats: int = 20) -> dict[str, float]:
+    """ms per call of each model on one thread (the invoke with its crop and decoding), the
+    best of ROUNDS rounds: the machine's other work only ever adds time."""
     import cv2
 
     from hw_sim import synth
@@ -131,10 +133,13 @@ def time_models(repeats: int = 50) -> dict[str, float]:
     out = {}
     for name, call in calls.items():
         call()
-        start = time.perf_counter()
-        for _ in range(repeats):
-            call()
-        out[name] = round(1000 * (time.perf_counter() - start) / repeats, 2)
+        rounds = []
+        for _ in range(ROUNDS):
+            start = time.perf_counter()
+            for _ in range(repeats):
+                call()
+            rounds.append((time.perf_counter() - start) / repeats)
+        out[name] = round(1000 * min(rounds), 2)
     return out
 
 

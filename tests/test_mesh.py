@@ -152,3 +152,20 @@ def test_facear_check_reports_the_mesh_models(tmp_path):
     missing = check(f'landmarks = "mesh"\nmesh_models = "{tmp_path}"\n')
     assert missing.returncode == 1
     assert f"{tmp_path}/iris_landmark.tflite does not exist" in missing.stdout
+
+
+def test_bench_landmarks_measures_both_backends(tmp_path):
+    gray, truth = frame()
+    cv2.imwrite(str(tmp_path / "astronaut.png"), gray)
+    index = {"faces": {"astronaut.png": truth.tolist()}}
+    (tmp_path / "landmarks.json").write_text(json.dumps(index))
+    cmd = ["bench", "landmarks", "--faces", str(tmp_path), "--no-timing", "--json"]
+    r = subprocess.run([sys.executable, "-m", "device", *cmd], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    results = {x["landmarks"]: x for x in json.loads(r.stdout)["results"]}
+    assert results["dlib"]["detector"] == "hog"
+    assert results["mesh"]["detector"] == "blazeface (short)"
+    # the truth is dlib's own fit of the photo: dlib agrees to about 1%, the mesh to a few
+    assert results["dlib"]["all"]["mean_pct_iod"] < 3.0
+    assert results["mesh"]["all"]["found"] == 1
+    assert results["mesh"]["all"]["mean_pct_iod"] < 6.0
