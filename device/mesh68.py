@@ -51,6 +51,15 @@ IBUG_FROM_MESH: tuple[tuple[int, ...], ...] = (
 )  # fmt: skip
 assert len(IBUG_FROM_MESH) == 68
 
+# iBUG's jaw line is the face's visible outline, which lies outside the mesh's face oval (the
+# mesh's outermost ring of vertices): on the development faces the annotated jaw points sat
+# 5-12% further from the mesh's centre than the vertices, and dlib's the same way. Each jaw
+# point is moved out from the centroid of the mesh's points by this share of its distance:
+# the least-squares fit on the first 60 faces, the two sides averaged (a face is symmetric;
+# the sides differed by 0.01-0.03), jaw 0..8 (its mirror 16..8 alike).
+JAW_SCALE_HALF = (0.08, 0.07, 0.06, 0.07, 0.09, 0.11, 0.11, 0.10, 0.11)
+JAW_SCALE = JAW_SCALE_HALF + JAW_SCALE_HALF[-2::-1]
+
 
 def refined_points(fit: MeshFit) -> np.ndarray:
     """The mesh's (468, 2) image points with the eyelid vertices moved to the Iris model's
@@ -65,4 +74,7 @@ def refined_points(fit: MeshFit) -> np.ndarray:
 def ibug68(fit: MeshFit) -> np.ndarray:
     """(68, 2) float32 iBUG points in image pixels."""
     xy = refined_points(fit)
-    return np.array([xy[list(v)].mean(axis=0) for v in IBUG_FROM_MESH], dtype=np.float32)
+    points = np.array([xy[list(v)].mean(axis=0) for v in IBUG_FROM_MESH], dtype=np.float32)
+    centre = xy.mean(axis=0)
+    points[:17] += np.asarray(JAW_SCALE, np.float32)[:, None] * (points[:17] - centre)
+    return points
