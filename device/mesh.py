@@ -16,7 +16,6 @@ from __future__ import annotations
 import importlib.util
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -244,8 +243,3 @@ class MeshModels:
         if self.iris is not None and score >= MIN_PRESENCE:
             eyes, irises = self.iris.fit(gray, points)
         return MeshFit(points, eyes, irises, score)
-
-
-def describe(folder: str | None = None) -> dict[str, Any]:
-    """Which model files are where (for `facear check`); raises ModelError when one is missing."""
-    return {kind: str(find_model(kind, folder)) for kind in MODEL_FILES}
