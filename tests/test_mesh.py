@@ -169,3 +169,11 @@ def test_bench_landmarks_measures_both_backends(tmp_path):
     assert results["dlib"]["all"]["mean_pct_iod"] < 3.0
     assert results["mesh"]["all"]["found"] == 1
     assert results["mesh"]["all"]["mean_pct_iod"] < 6.0
+
+
+def test_the_mesh_tracker_loses_the_face_and_finds_it_again(tracker_parts):
+    gray, _ = frame()
+    tracker = MeshTracker(*tracker_parts)
+    seen = [tracker.track(g) for g in (gray, gray, np.full_like(gray, 128), gray, gray)]
+    assert [o is not None for o in seen] == [True, True, False, True, True]
+    assert [o.detected for o in (seen[0], seen[1], seen[3], seen[4])] == [True, False, True, False]
