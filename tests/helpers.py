@@ -80,17 +80,25 @@ class WebService:
         return self.proc.wait(20)
 
 
-def shared_path(*parts: str):
-    """A path in the development data (../shared beside the repository, or $FACEAR_SHARED);
-    skips the test with the reason where it is absent (a user's clone has none)."""
+def shared_dir():
+    """The read-only development data (../shared beside the repository, as in the lead's
+    checkout; $FACEAR_SHARED where it lies elsewhere), or None: tests using it skip."""
     import os
     from pathlib import Path
 
+    env = os.environ.get("FACEAR_SHARED")
+    path = Path(env) if env else Path(__file__).resolve().parent.parent.parent / "shared"
+    return path if (path / "devdata").is_dir() else None
+
+
+def shared_path(*parts: str):
+    """A path in the development data (shared_dir()); skips the test with the reason where
+    it is absent (a user's clone has none)."""
     import pytest
 
-    root = Path(os.environ.get("FACEAR_SHARED") or Path(__file__).resolve().parents[2] / "shared")
-    path = root.joinpath(*parts)
-    if not path.exists():
-        pytest.skip(f"development data absent: no {path} (../shared beside the repository, or "
-                    "$FACEAR_SHARED)")  # fmt: skip
+    root = shared_dir()
+    path = root.joinpath(*parts) if root else None
+    if path is None or not path.exists():
+        pytest.skip(f"development data absent: no {'/'.join(parts)} in ../shared beside the "
+                    "repository or $FACEAR_SHARED")  # fmt: skip
     return path
