@@ -73,16 +73,21 @@ class Section:
     name: str
     doc: str
     keys: tuple[Key, ...]
+    # fills in values that depend on other keys of the section (an "auto" default), in place
+    resolve: Callable[[dict[str, Any]], None] | None = None
 
 
 SECTIONS: dict[str, Section] = {}
 
 
-def section(name: str, doc: str, keys: Iterable[Key]) -> Section:
+def section(
+    name: str, doc: str, keys: Iterable[Key],
+    resolve: Callable[[dict[str, Any]], None] | None = None,
+) -> Section:  # fmt: skip
     """Declare a config section (once per name)."""
     if name in SECTIONS:
         raise ValueError(f"config section [{name}] declared twice")
-    SECTIONS[name] = Section(name, doc, tuple(keys))
+    SECTIONS[name] = Section(name, doc, tuple(keys), resolve)
     return SECTIONS[name]
 
 
@@ -118,6 +123,9 @@ def validate(doc: dict[str, Any], source: str) -> Config:
                 cfg[sname][name] = key.validate(value, sname)
             except ConfigError as e:
                 raise ConfigError(e.key, e.value, e.accepted, source) from None
+    for sec in SECTIONS.values():
+        if sec.resolve is not None:
+            sec.resolve(cfg[sec.name])
     return cfg
 
 

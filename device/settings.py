@@ -13,13 +13,35 @@ from .triggers import settings as _trigger_settings  # noqa: F401  ([triggers])
 from .v4l2 import settings as _v4l2_settings  # noqa: F401  ([camera])
 from .web import settings as _web_settings  # noqa: F401  ([web])
 
+# The landmark backend each profile is meant for: the seed's is the paper's (dlib's 68
+# points); the default profile was measured best on MediaPipe's mesh (docs/mesh-features.md).
+# The seed keeps the paper's LBP detector; the default profile's detector is its backend's:
+# BlazeFace beside the mesh, LBP beside dlib (and lbf).
+PROFILE_LANDMARKS = {"seed": "dlib", "default": "mesh"}
+BACKEND_DETECTOR = {"mesh": "blazeface"}
+
+
+def resolve_backends(tracking: dict) -> None:
+    """Replaces "auto" landmarks with the profile's backend, "auto" detector with the seed's
+    LBP for the seed and the backend's for the default profile."""
+    if tracking["landmarks"] == "auto":
+        tracking["landmarks"] = PROFILE_LANDMARKS[tracking["profile"]]
+    if tracking["detector"] == "auto":
+        own = "lbp" if tracking["profile"] == "seed" else None
+        tracking["detector"] = own or BACKEND_DETECTOR.get(tracking["landmarks"], "lbp")
+
+
 section(
     "tracking",
     "Face detection, landmarks and the profile that turns them into weights.",
     (
         Key("profile", "default", "seed = the paper's algorithm exactly", choices=PROFILES),
-        Key("detector", "lbp", "face detector (lbp is the seed's choice)", choices=DETECTORS),
-        Key("landmarks", "dlib", "68-point landmark backend", choices=LANDMARKERS),
+        Key("detector", "auto", "face detector; auto = lbp for the seed (the paper's), and for\n"
+            "the default profile its backend's: blazeface beside mesh, lbp beside dlib and lbf",
+            choices=("auto", *DETECTORS)),
+        Key("landmarks", "auto", "landmark backend; auto = the profile's own: dlib for the seed\n"
+            "(the paper's), mesh for the default profile (MediaPipe Face Mesh + Iris,\n"
+            "Apache-2.0; dlib's model bars commercial use)", choices=("auto", *LANDMARKERS)),
         Key("mirror", False, "true for a selfie-style mirrored camera (swaps Left/Right names)"),
         Key("scale_factor", 1.2, "cascade detector scale step", minimum=1.01, maximum=2.0),
         Key("dlib_model", None, "shape_predictor_68_face_landmarks.dat (default: the one\n"
@@ -52,6 +74,7 @@ section(
         Key("pose_beta", 0.05, "One Euro speed coefficient of the head pose (per degree/s)",
             minimum=0.0, maximum=100.0),
     ),
+    resolve=resolve_backends,
 )  # fmt: skip
 
 section(
