@@ -13,11 +13,15 @@ from device.factory import build_pipeline
 from device.sources import VideoFile
 from hw_sim.synth import SEED_EXPRESSIONS
 
+# The default profile on the 68 points (dlib): the mesh backend's has tests/test_mesh_features.py
+# and tests/test_mesh_profile.py.
+DLIB = {"tracking.landmarks": "dlib"}
+
 
 @pytest.fixture(scope="module")
 def results(calib_test_video):
     return {
-        p: measure(config.load(None, {"tracking.profile": p}), calib_test_video)
+        p: measure(config.load(None, {"tracking.profile": p, **DLIB}), calib_test_video)
         for p in ("seed", "default")
     }
 
@@ -50,7 +54,7 @@ def test_default_profile_beats_the_seed_where_the_seed_is_weak(results):
 
 
 def test_weights_before_calibration_and_tracking_mode(calib_test_video):
-    pipeline = build_pipeline(config.load(None))
+    pipeline = build_pipeline(config.load(None, DLIB))
     camera = VideoFile(calib_test_video)
     results = [pipeline.process(f) for _, f in zip(range(60), camera.frames(), strict=False)]
     camera.close()
@@ -77,7 +81,8 @@ def test_calibration_file_has_a_neutral(calib_test_video, tmp_path):
     cal = tmp_path / "cal.json"
     r = subprocess.run(
         [sys.executable, "-m", "device", "track", str(calib_test_video), "--max-frames", "200",
-         "--calibrate-frames", "198", "--save-calibration", str(cal), "--out", "/dev/null"],
+         "--calibrate-frames", "198", "--save-calibration", str(cal), "--out", "/dev/null",
+         "--landmarks", "dlib"],
         capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert r.returncode == 0, r.stderr
@@ -216,7 +221,7 @@ def test_a_side_the_take_only_nudged_keeps_its_default_extent():
 def test_uncalibrated_weights_follow_the_expressions_and_name_what_fires(calib_test_video):
     """Out of the box (no take), the seed's shapes follow the face with little cross-talk; the
     report also names the shapes the video never drives that fire anyway."""
-    result = measure(config.load(None), calib_test_video, calibrate=False)
+    result = measure(config.load(None, DLIB), calib_test_video, calibrate=False)
     assert result["calibrated"] is False
     for s in result["shapes"]:
         assert s["spearman_driven"] >= 0.9 and s["crosstalk"] <= 0.1, s
