@@ -3,6 +3,7 @@
 from pathlib import Path
 
 import pytest
+from helpers import require
 
 from hw_sim import synth
 
@@ -30,12 +31,12 @@ _vm_runs: list = []
 
 @pytest.fixture(scope="session")
 def vm(tmp_path_factory: pytest.TempPathFactory):
-    """The VM run with every guest check's result (skips only where qemu cannot run)."""
+    """The VM run with every guest check's result (missing, helpers.require, only where qemu
+    cannot run: a failure in CI, a skip elsewhere)."""
     from hw_sim import vm as harness
 
     reason = harness.unavailable_reason()
-    if reason:
-        pytest.skip(f"VM harness cannot run here: {reason}")
+    require(reason is None, f"VM harness cannot run here: {reason}")
     checks = list(harness.discover().values())
     try:
         run = harness.run_checks(checks, tmp_path_factory.mktemp("vm"))
@@ -53,8 +54,7 @@ def vm_systemd(tmp_path_factory: pytest.TempPathFactory):
     from hw_sim.vm.systemd_boot import run_systemd_checks
 
     reason = harness.unavailable_reason()
-    if reason:
-        pytest.skip(f"VM harness cannot run here: {reason}")
+    require(reason is None, f"VM harness cannot run here: {reason}")
     try:
         run = run_systemd_checks(tmp_path_factory.mktemp("vm-systemd"))
     except harness.VMFailed as e:

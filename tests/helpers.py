@@ -1,7 +1,80 @@
 """Small helpers shared by the tests (imported as `helpers`: pytest puts tests/ on sys.path)."""
 
+import importlib
+import os
+import shutil
 import time
 from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
+from typing import NoReturn
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+# ---- the one rule for "a part is missing" ------------------------------------------------
+# A test that needs an installed part (a tool, a package, a device, OpenGL, the shared data)
+# asks for it through `require` or the `need_*` helpers below, and nowhere else (the suite's
+# own test, tests/test_suite_rules.py, greps for pytest.skip, skipif and importorskip):
+# - in CI (CI set, as .ci/run does) a missing part FAILS: the set-up (scripts/setup.sh,
+#   scripts/apt-packages.txt, pyproject.toml) installs every part, so a missing one is a
+#   broken set-up that a skip would hide;
+# - elsewhere (a developer's machine without qemu, say) the test skips;
+# both with the same message, which names what to install.
+# The shared data (../shared beside the clone: the dev videos and reference texts) follows
+# the same rule: CI checks the repository out beside it, so there its absence fails too;
+# a user's clone without it skips. `need_shared` finds it.
+
+
+def in_ci() -> bool:
+    """True where the suite runs as CI (.ci/run exports CI=true)."""
+    return os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
+
+
+def missing(message: str, module_level: bool = False) -> NoReturn:
+    """A needed part is missing: fail in CI, skip elsewhere, with `message` (what is
+    missing and what to install). `module_level` for a call at import time."""
+    if in_ci():
+        pytest.fail(f"{message} [CI: a missing part fails instead of skipping]", pytrace=False)
+    pytest.skip(message, allow_module_level=module_level)
+
+
+def require(condition: object, message: str, module_level: bool = False) -> None:
+    """`missing(message)` unless `condition` holds."""
+    if not condition:
+        missing(message, module_level)
+
+
+def need_tool(name: str, apt: str) -> str:
+    """The path of the program `name`; missing (apt-get install `apt`) where it is not."""
+    path = shutil.which(name)
+    require(path, f"{name} not installed (apt-get install {apt}: scripts/apt-packages.txt)")
+    assert path is not None
+    return path
+
+
+def need_file(path: str | Path, apt: str) -> Path:
+    """A file a Debian package installs (a header, a data file)."""
+    p = Path(path)
+    require(p.exists(), f"{p} missing (apt-get install {apt}: scripts/apt-packages.txt)")
+    return p
+
+
+def need_module(name: str, pip: str) -> ModuleType:
+    """The imported Python module `name`; missing (pip install `pip`) where it is not."""
+    try:
+        return importlib.import_module(name)
+    except ImportError as e:
+        missing(f"Python module {name} missing ({e}; pip install {pip}: pyproject.toml)")
+
+
+def need_shared(*parts: str) -> Path:
+    """A path in the shared data beside the clone (../shared/PARTS): CI has it, a user's
+    clone may not."""
+    path = ROOT.parent.joinpath("shared", *parts)
+    require(path.exists(), f"{path} missing: the shared data belongs beside the clone (../shared)")
+    return path
 
 
 def wait_until(pred: Callable[[], object], timeout: float = 10.0, step: float = 0.02) -> bool:
@@ -38,7 +111,6 @@ class WebService:
         import socket
         import subprocess
         import sys
-        from pathlib import Path
 
         with socket.socket() as s:
             s.bind(("127.0.0.1", 0))
@@ -53,7 +125,7 @@ class WebService:
             f'[http]\nhost = "{host}"\nport = {self.port}\n' + config
         )
         self.log_path = self.folder / "service.log"
-        root = Path(__file__).resolve().parent.parent
+        root = ROOT
         cmd = [sys.executable, "-m", "device", "run", "--config", str(self.config),
                "--camera", str(video), "--loop", "--web", f"{host}:{self.port}"]  # fmt: skip
         with open(self.log_path, "w") as out:

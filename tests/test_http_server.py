@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import wait_until
+from helpers import need_tool, wait_until
 
 from device.http_server import HttpError, HttpServer, MjpegStream
 
@@ -144,14 +144,10 @@ def test_slow_client_never_blocks_the_producer(server):
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
-@pytest.mark.skipif(
-    CHROMIUM is None and not os.environ.get("CI"),
-    reason="chromium not installed (scripts/apt-packages.txt installs it)",
-)
 def test_headless_chromium_shows_the_stream(tmp_path):
     """`facear render --live --sink mjpeg` opened by headless Chromium: a screenshot of
     the face."""
-    assert CHROMIUM, "chromium is in scripts/apt-packages.txt: setup should install it"
+    chromium = CHROMIUM or need_tool("chromium", "chromium")
     import cv2
 
     with socket.socket() as s:
@@ -189,7 +185,7 @@ def test_headless_chromium_shows_the_stream(tmp_path):
         profile.mkdir()
         subprocess.run(
             [
-                CHROMIUM,
+                chromium,
                 "--headless",
                 "--no-sandbox",
                 "--disable-gpu",

@@ -11,17 +11,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from helpers import need_tool
 
 from device import cli, config
 from device.cmd_install_service import render_rules, requirement_closure
 from device.outputs import build_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
-SYSTEMD_ANALYZE = shutil.which("systemd-analyze")
-needs_systemd = pytest.mark.skipif(
-    SYSTEMD_ANALYZE is None or shutil.which("systemd-sysusers") is None,
-    reason="systemd not installed (apt-get install systemd)",
-)
 
 
 def install(root: Path, *extra: str) -> dict:
@@ -35,7 +31,14 @@ def install(root: Path, *extra: str) -> dict:
 
 
 @pytest.fixture(scope="module")
-def image(tmp_path_factory) -> tuple[Path, dict, dict]:
+def systemd_analyze() -> str:
+    """systemd-analyze; the image needs systemd-sysusers and systemctl --root as well."""
+    need_tool("systemd-sysusers", "systemd")
+    return need_tool("systemd-analyze", "systemd")
+
+
+@pytest.fixture(scope="module")
+def image(tmp_path_factory, systemd_analyze) -> tuple[Path, dict, dict]:
     root = tmp_path_factory.mktemp("image")
     (root / "etc").mkdir()
     for f in ("passwd", "group", "shadow", "gshadow"):  # the system the image is made from
@@ -46,7 +49,6 @@ def image(tmp_path_factory) -> tuple[Path, dict, dict]:
     return root, first, second
 
 
-@needs_systemd
 def test_install_is_idempotent(image):
     root, first, second = image
     print("\nfirst run:  " + ", ".join(f"{k} {v['state']}" for k, v in first.items()))
@@ -61,7 +63,6 @@ def test_install_is_idempotent(image):
     assert link.is_symlink() and str(link.readlink()) == "/etc/systemd/system/facear.service"
 
 
-@needs_systemd
 def test_the_user_has_only_its_device_groups(image):
     root, first, _ = image
     passwd = (root / "etc/passwd").read_text()
@@ -72,8 +73,7 @@ def test_the_user_has_only_its_device_groups(image):
     assert members == {"video", "dialout", "input", "render", "gpio"}
 
 
-@needs_systemd
-def test_unit_verifies_and_scores_ok(image, tmp_path):
+def test_unit_verifies_and_scores_ok(image, systemd_analyze, tmp_path):
     root, _, _ = image
     unit = (root / "etc/systemd/system/facear.service").read_text()
     assert "ExecStart=/opt/facear/venv/bin/facear run --config /etc/facear/config.toml" in unit
@@ -88,10 +88,10 @@ def test_unit_verifies_and_scores_ok(image, tmp_path):
     # verify the installed unit with its paths resolved on this host (the image's venv)
     local = tmp_path / "facear.service"
     local.write_text(unit.replace("/opt/facear", str(root / "opt/facear")))
-    proc = subprocess.run([SYSTEMD_ANALYZE, "verify", str(local)], capture_output=True,
+    proc = subprocess.run([systemd_analyze, "verify", str(local)], capture_output=True,
                           text=True, timeout=120)  # fmt: skip
     assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
-    proc = subprocess.run([SYSTEMD_ANALYZE, "security", "--offline=yes", str(local)],
+    proc = subprocess.run([systemd_analyze, "security", "--offline=yes", str(local)],
                           capture_output=True, text=True, timeout=120)  # fmt: skip
     line = next(x for x in (proc.stdout + proc.stderr).splitlines() if "Overall exposure" in x)
     m = re.search(r"exposure level for \S+: ([\d.]+) (\w+)", line)
@@ -100,7 +100,6 @@ def test_unit_verifies_and_scores_ok(image, tmp_path):
     assert m.group(2) in ("OK", "SAFE", "PERFECT") and float(m.group(1)) < 5.0
 
 
-@needs_systemd
 def test_the_installed_program_runs_from_its_venv(image):
     root, _, _ = image
     python = root / "opt/facear/venv/bin/python"

@@ -4,11 +4,11 @@ corrupt ones included. The sketch runs against a host stand-in for Arduino.h and
 (firmware/host/arduino_stub): the stand-in is the only mock, for a board we do not have."""
 
 import random
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from helpers import need_tool
 
 from device.outputs import wire
 from hw_sim.serial_sim import FacearDecoder
@@ -19,16 +19,9 @@ SKETCH = ROOT / "examples" / "arduino" / "facear_servo" / "facear_servo.ino"
 CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 
 
-def _need(tool: str) -> str:
-    path = shutil.which(tool)
-    if path is None:
-        pytest.skip(f"{tool} not installed (scripts/apt-packages.txt lists it)")
-    return path
-
-
 @pytest.fixture(scope="module")
 def decoder_exe(tmp_path_factory) -> Path:
-    gcc = _need("gcc")
+    gcc = need_tool("gcc", "gcc")
     exe = tmp_path_factory.mktemp("fw") / "decode_stream"
     subprocess.run([gcc, *CFLAGS, f"-I{FW / 'facear/src'}", str(FW / "facear/src/facear_frame.c"),
                     str(FW / "host/decode_stream.c"), "-o", str(exe)], check=True)  # fmt: skip
@@ -118,7 +111,7 @@ def test_random_damage_never_yields_a_frame_that_was_not_sent(decoder_exe):
 
 @pytest.fixture(scope="module")
 def sketch_exe(tmp_path_factory) -> Path:
-    gcc, gxx = _need("gcc"), _need("g++")
+    gcc, gxx = need_tool("gcc", "gcc"), need_tool("g++", "g++")
     out = tmp_path_factory.mktemp("sketch")
     obj = out / "facear_frame.o"
     subprocess.run([gcc, *CFLAGS, "-c", str(FW / "facear/src/facear_frame.c"), "-o", str(obj)],

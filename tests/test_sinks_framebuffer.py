@@ -2,11 +2,11 @@
 against <linux/fb.h>."""
 
 import ctypes
-import shutil
 import subprocess
 
 import numpy as np
 import pytest
+from helpers import need_tool
 
 from device.outputs.sinks.framebuffer import (
     FBIOGET_FSCREENINFO,
@@ -141,12 +141,12 @@ int main(void) {
 """
 
 
-@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_structs_match_linux_fb_h(tmp_path):
+    gcc = need_tool("gcc", "gcc linux-libc-dev")
     src = tmp_path / "fbprobe.c"
     src.write_text(PROBE)
     exe = tmp_path / "fbprobe"
-    subprocess.run(["gcc", "-o", str(exe), str(src)], check=True)
+    subprocess.run([gcc, "-o", str(exe), str(src)], check=True)
     lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout.split(
         "\n"
     )

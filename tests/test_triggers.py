@@ -43,8 +43,8 @@ def wait_until(pred, timeout=5.0):
 # ---------------------------------------------------------------- evdev
 
 
-@pytest.mark.skipif(not HEADER.exists(), reason="linux-libc-dev not installed")
 def test_key_names_match_the_kernel_header():
+    helpers.need_file(HEADER, "linux-libc-dev")
     pattern = r"#define\s+((?:KEY|BTN)_\w+)\s+(0x[0-9a-fA-F]+|\d+|(?:KEY|BTN)_\w+)"
     defined = dict(re.findall(pattern, HEADER.read_text()))
 
@@ -114,7 +114,7 @@ def test_evdev_key_press_on_a_fifo_device_and_replug(tmp_path, caplog):
 
 
 def test_the_real_gpiod_package_has_the_api_the_fake_mirrors():
-    gpiod = pytest.importorskip("gpiod")
+    gpiod = helpers.need_module("gpiod", "gpiod (pyproject.toml lists it)")
     params = inspect.signature(gpiod.request_lines).parameters
     assert {"path", "config", "consumer"} <= set(params)
     for name in ("wait_edge_events", "read_edge_events", "set_value", "release"):

@@ -5,11 +5,11 @@ ABI with gcc -m32 (the layout of armhf and other 32-bit boards: 32-bit long and 
 so a 68-byte v4l2_buffer and other request numbers)."""
 
 import ctypes
-import shutil
 import subprocess
 from pathlib import Path
 
 import pytest
+from helpers import missing, need_tool
 
 from device.v4l2 import abi, formats
 
@@ -17,17 +17,17 @@ PROBE = Path(__file__).resolve().parents[1] / "hw_sim" / "v4l2_abi_probe.c"
 
 
 def probe(tmp_path: Path, *flags: str) -> dict[str, dict]:
-    if shutil.which("gcc") is None:
-        pytest.fail("gcc is missing (scripts/apt-packages.txt lists it)")
+    gcc = need_tool("gcc", "gcc")
     exe = tmp_path / ("probe" + "".join(flags).replace("-", "_"))
     build = subprocess.run(
-        ["gcc", "-std=gnu11", "-Wall", "-Werror", *flags, str(PROBE), "-o", str(exe)],
+        [gcc, "-std=gnu11", "-Wall", "-Werror", *flags, str(PROBE), "-o", str(exe)],
         capture_output=True,
         text=True,
     )
     if build.returncode != 0:
         if flags and ("bits/" in build.stderr or "gnu/stubs" in build.stderr):
-            pytest.skip(f"gcc {' '.join(flags)} has no 32-bit libc headers (gcc-multilib)")
+            flag = " ".join(flags)
+            missing(f"gcc {flag} has no 32-bit libc headers (apt-get install gcc-multilib)")
         pytest.fail(f"the probe does not compile:\n{build.stderr}")
     out: dict[str, dict] = {"size": {}, "offset": {}, "ioctl": {}, "const": {}}
     for line in subprocess.run(

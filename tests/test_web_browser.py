@@ -9,18 +9,14 @@ import threading
 import time
 from pathlib import Path
 
-import pytest
-from helpers import JAW_YAW_CHANNELS, WebService, wait_until
+from helpers import JAW_YAW_CHANNELS, WebService, require, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
 from device.web.browser import headless_chromium, unavailable_reason
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
-if unavailable_reason():
-    if os.environ.get("CI"):  # .ci/run installs them: a skip there would hide a broken set-up
-        raise RuntimeError(f"no browser in CI: {unavailable_reason()}")
-    pytest.skip(f"no browser: {unavailable_reason()}", allow_module_level=True)
+require(not unavailable_reason(), f"no browser: {unavailable_reason()}", module_level=True)
 
 
 def bar_values(driver, container: str) -> dict[str, float]:

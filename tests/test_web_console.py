@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import WebService, wait_until
+from helpers import WebService, require, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -161,8 +161,10 @@ def test_camera_view_has_the_landmarks_drawn(service):
 
 def test_rendered_face_stream(service):
     doc = status(service)
-    if doc["render"].get("error"):
-        pytest.skip(f"no OpenGL here: {doc['render']['error']}")
+    require(
+        not doc["render"].get("error"),
+        f"no OpenGL here: {doc['render'].get('error')} (apt-get install libegl1 libgl1-mesa-dri)",
+    )
     assert doc["web"]["face_stream"] == "/stream.mjpg"
     code, _, body = stream(service, "/stream.mjpg", 2.0)
     assert code == 200
