@@ -90,7 +90,8 @@ def test_rotation_degrees_scale_and_signs():
     pitch, yaw, _ = seed.rotation_degrees(seed.rotation_features(lm), ref)
     assert pitch == pytest.approx(0.011 * math.degrees(1 / 0.11))  # 5.73 degrees
     assert pitch == pytest.approx(5.7296, abs=1e-3)
-    assert yaw == pytest.approx(0.06 * math.degrees(1 / 0.60))  # 5.73 degrees
+    # by hand: 0.06 / 0.60 = 0.1 rad = 5.7296 degrees (the tip 0.60 head widths in front)
+    assert yaw == pytest.approx(5.7296, abs=1e-3)
     assert yaw > 0
 
 

@@ -20,18 +20,16 @@ def test_crc_check_value():
         assert wire.crc16_ccitt_false(data) == binascii.crc_hqx(data, 0xFFFF)
 
 
-def test_facear_frame_bytes_match_the_spec_example():
-    # docs/serial-protocol.md, example 1: seq 5, face tracked, 1500/1000/2000 us
+def test_facear_frame_bytes_match_the_spec_examples():
+    # docs/serial-protocol.md's examples, CRC bytes included, copied from the page
     frame = wire.encode_facear(5, wire.FLAG_FACE, [1500, 1000, 2000])
-    assert frame.hex(" ") == "fa ce 01 05 01 03 05 dc 03 e8 07 d0 " + EXAMPLE_1_CRC
+    assert frame.hex(" ") == "fa ce 01 05 01 03 05 dc 03 e8 07 d0 59 8f"
     assert len(frame) == 8 + 2 * 3
-
-
-EXAMPLE_1_CRC = (
-    wire.crc16_ccitt_false(bytes.fromhex("01 05 01 03 05 dc 03 e8 07 d0"))
-    .to_bytes(2, "big")
-    .hex(" ")
-)
+    frame = wire.encode_facear(42, wire.FLAG_FAILSAFE, [1500, 0, 1250])
+    assert frame.hex(" ") == "fa ce 01 2a 04 03 05 dc 00 00 04 e2 ff 97"
+    frame = wire.encode_facear(200, wire.flags_byte(True, True, False), [1000] * 6)
+    assert frame.hex(" ") == "fa ce 01 c8 03 06" + " 03 e8" * 6 + " 89 c8"
+    assert wire.encode_facear(0, 0, []).hex(" ") == "fa ce 01 00 00 00 f2 74"
 
 
 def test_facear_flags_and_gaps():
