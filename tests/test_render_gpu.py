@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import in_ci
 
 from headless_render.context import BACKENDS, ContextError, create_context, probe
 from headless_render.procedural import builtin_face
@@ -153,19 +154,60 @@ def test_each_seed_shape_moves_its_own_side(rig):
     assert np.linalg.norm(rig.deltas[rig.index["jawOpen"]], axis=1).max() > 0.2
 
 
+# Each golden image's regions, [y0:y1, x0:x1] in its 192x192 pixels, measured by hand on
+# the images (where each shape moves pixels): a wrong eye, brow or mouth shows in its box.
+REGIONS = {
+    "neutral": {
+        "left eye": (56, 82, 100, 134), "right eye": (56, 82, 58, 92),
+        "left brow": (40, 60, 100, 146), "right brow": (40, 60, 46, 92),
+        "mouth": (100, 140, 70, 122),
+    },
+    "jaw-smile-turn": {
+        "left eye": (52, 78, 128, 152), "right eye": (50, 77, 86, 122),
+        "left brow": (38, 56, 128, 156), "right brow": (38, 56, 68, 122),
+        "mouth": (88, 144, 90, 160),
+    },
+}  # fmt: skip
+# Mean |difference| (0..255 per channel) allowed in one region. EGL and OSMesa on this
+# machine's llvmpipe match the golden images exactly (0.00 in every region); the wrong faces of
+# test_the_golden_comparison_sees_a_wrong_face differ by 3.9 or more where they are wrong:
+# 1.0 leaves room for another llvmpipe's rounding and edge smoothing, and no more.
+REGION_TOLERANCE = 1.0
+TURN_POSE = (
+    {"jawOpen": 0.5, "mouthSmileLeft": 1, "mouthSmileRight": 1, "eyeBlinkLeft": 1},
+    (5, 25, 0),
+)
+
+
+def region_differences(name: str, img: np.ndarray) -> dict[str, float]:
+    """Mean |img - golden| over the whole image and in each of the golden's regions."""
+    import cv2
+
+    ref = cv2.imread(str(GOLDEN / f"{name}.png"))[:, :, ::-1].astype(int)
+    diff = np.abs(ref - img.astype(int))
+    out = {"whole": float(diff.mean())}
+    for region, (y0, y1, x0, x1) in REGIONS[name].items():
+        out[region] = float(diff[y0:y1, x0:x1].mean())
+    return out
+
+
+def wrong_regions(name: str, img: np.ndarray) -> list[str]:
+    """The regions where `img` is not the golden image (none: it matches)."""
+    diffs = region_differences(name, img)
+    return [r for r, d in diffs.items() if r != "whole" and d >= REGION_TOLERANCE]
+
+
 def _golden(name: str, img: np.ndarray) -> None:
     import cv2
 
     path = GOLDEN / f"{name}.png"
     if os.environ.get("FACEAR_UPDATE_GOLDEN") or not path.exists():
-        if os.environ.get("CI") and not path.exists():
+        if in_ci() and not path.exists():
             pytest.fail(f"golden image {path} missing")
         cv2.imwrite(str(path), img[:, :, ::-1])
-    ref = cv2.imread(str(path))[:, :, ::-1].astype(int)
-    diff = np.abs(ref - img.astype(int))
-    # llvmpipe versions may differ in rounding and MSAA: small, sparse differences only
-    assert diff.mean() < 1.5, diff.mean()
-    assert np.percentile(diff, 99.5) < 40, np.percentile(diff, 99.5)
+    diffs = region_differences(name, img)
+    assert not wrong_regions(name, img), diffs
+    assert diffs["whole"] < REGION_TOLERANCE, diffs
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -173,15 +215,55 @@ def test_golden_images(rig, backend):
     r = Renderer(rig, (192, 192), backend)
     try:
         _golden("neutral", r.render({}))
-        _golden(
-            "jaw-smile-turn",
-            r.render(
-                {"jawOpen": 0.5, "mouthSmileLeft": 1, "mouthSmileRight": 1, "eyeBlinkLeft": 1},
-                (5, 25, 0),
-            ),
-        )
+        _golden("jaw-smile-turn", r.render(*TURN_POSE))
     finally:
         r.release()
+
+
+def _without(weights: dict, *names: str) -> dict:
+    return {k: v for k, v in weights.items() if k not in names}
+
+
+def test_the_golden_comparison_sees_a_wrong_face(rig):
+    """Faces a broken renderer or name map would draw, each caught in the region where it
+    is wrong; the right face passes."""
+    turn, rot = TURN_POSE
+    wrong = {  # name: (golden, weights, rotation, the regions that must be flagged)
+        "left blink dropped": ("jaw-smile-turn", _without(turn, "eyeBlinkLeft"), rot,
+                               {"left eye"}),
+        "blink on the other eye": ("jaw-smile-turn",
+                                   {**_without(turn, "eyeBlinkLeft"), "eyeBlinkRight": 1}, rot,
+                                   {"left eye", "right eye"}),
+        "smile dropped": ("jaw-smile-turn",
+                          _without(turn, "mouthSmileLeft", "mouthSmileRight"), rot, {"mouth"}),
+        "left smile dropped": ("jaw-smile-turn", _without(turn, "mouthSmileLeft"), rot,
+                               {"mouth"}),
+        "a brow raised": ("jaw-smile-turn", {**turn, "browOuterUpLeft": 1}, rot, {"left brow"}),
+        "neutral, one blink": ("neutral", {"eyeBlinkLeft": 1}, (0, 0, 0), {"left eye"}),
+        "neutral, one smile": ("neutral", {"mouthSmileRight": 1}, (0, 0, 0), {"mouth"}),
+        "neutral, a brow down": ("neutral", {"browDownRight": 1}, (0, 0, 0), {"right brow"}),
+    }  # fmt: skip
+    r = Renderer(rig, (192, 192), "auto")
+    try:
+        print()
+        for golden, weights, rotation in (
+            ("neutral", {}, (0, 0, 0)),
+            ("jaw-smile-turn", *TURN_POSE),
+        ):
+            img = r.render(weights, rotation)
+            print(f"right face ({golden}): " + _figures(region_differences(golden, img)))
+            assert not wrong_regions(golden, img), region_differences(golden, img)
+        for what, (golden, weights, rotation, where) in wrong.items():
+            img = r.render(weights, rotation)
+            print(f"{what}: " + _figures(region_differences(golden, img)))
+            flagged = set(wrong_regions(golden, img))
+            assert where <= flagged, (what, region_differences(golden, img))
+    finally:
+        r.release()
+
+
+def _figures(diffs: dict[str, float]) -> str:
+    return ", ".join(f"{k} {v:.2f}" for k, v in diffs.items())
 
 
 def test_renderer_resize_and_sizes(rig):
