@@ -420,7 +420,45 @@ def test_config_errors_exit_78_naming_the_key(tmp_path, capsys):
         assert rc == 78 and key in err and "expected" in err, err
 
 
-def test_the_service_renders_into_its_sinks(calib_test_video, tmp_path):
+class RenderRecorder:
+    """Wraps the render loop's renderer (in the service's process, whether it draws there or
+    in its child process) to keep every (weights, frame) it renders."""
+
+    def __init__(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        from headless_render.loop import RenderLoop
+
+        self.frames: list[tuple[dict[str, float], np.ndarray]] = []
+        make = RenderLoop._make_renderer
+
+        def recording(loop: RenderLoop):
+            renderer = make(loop)
+            render = renderer.render
+
+            def record(weights, rotation=(0.0, 0.0, 0.0)):
+                img = render(weights, rotation)
+                self.frames.append((dict(weights), img))
+                return img
+
+            renderer.render = record
+            return renderer
+
+        monkeypatch.setattr(RenderLoop, "_make_renderer", recording)
+
+    def where(self, pred) -> list[np.ndarray]:
+        return [img for w, img in list(self.frames) if pred(w)]
+
+
+def _neutral(w: dict[str, float]) -> bool:
+    return max(w.values(), default=0.0) < 0.1
+
+
+def _jaw_open(w: dict[str, float]) -> bool:
+    return w.get("jawOpen", 0.0) > 0.6
+
+
+def test_the_service_renders_into_its_sinks(calib_test_video, tmp_path, monkeypatch):
+    """The file sink gets the rendered face (not a blank frame), and the face follows the
+    tracker: a jawOpen frame differs from a neutral one in the mouth."""
     out = tmp_path / "face.png"
     cfg = f"""
 [render]
@@ -429,15 +467,36 @@ file = "{out}"
 size = "160x120"
 fps = 10.0
 """
+    rec = RenderRecorder(monkeypatch)
     service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
     run = Running(service)
     try:
         run.ready()
         assert wait_until(out.exists, timeout=30), service.render_error
         assert wait_until(lambda: service.render.stats()["rendered"] > 3, timeout=30)
+        # the video's calibration take opens the jaw about 2 s in
+        assert wait_until(lambda: rec.where(_jaw_open), timeout=60), rec.frames[-1][0]
     finally:
         run.stop()
-    assert cv2.imread(str(out)).shape == (120, 160, 3)
+    png = cv2.imread(str(out))[:, :, ::-1]
+    assert png.shape == (120, 160, 3)
+    assert any(np.array_equal(png, img) for _, img in rec.frames), "the sink's frame is rendered"
+    # the face: its middle differs from the background at the frame's edge on the same rows
+    img = png.astype(int)
+    background = img[:, :8].mean(axis=1, keepdims=True)
+    face = np.abs(img[20:100, 60:100] - background[20:100]).mean()
+    edge = np.abs(img[:, -8:] - background).mean()
+    print(f"\nface vs background {face:.1f}, far edge vs background {edge:.1f}")
+    assert face > 40 and edge < 5, (face, edge)
+    # the mouth opens with jawOpen: rows 62..95, columns 62..98 hold the mouth and chin at
+    # 160x120 (the head pitches a little between the two, so no pixel-exact comparison);
+    # the open mouth is dark inside, the closed one is skin and lips
+    neutral = rec.where(_neutral)[-1].astype(int)
+    jaw = rec.where(_jaw_open)[-1].astype(int)
+    mouth = np.abs(jaw - neutral)[62:95, 62:98].mean()
+    dark = [int((f[62:95, 62:98].max(axis=2) < 90).sum()) for f in (neutral, jaw)]
+    print(f"jawOpen vs neutral in the mouth: mean |diff| {mouth:.1f}, dark pixels {dark}")
+    assert mouth > 15 and dark[0] <= 5 and dark[1] >= 50, (mouth, dark)
 
 
 def test_default_config_lists_the_service_sections():
