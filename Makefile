@@ -1,5 +1,5 @@
 # The two commands the README opens with: `make demo` and `make test`.
-.PHONY: setup demo test lint bench
+.PHONY: setup demo test lint bench mutate
 
 setup:
 	bash scripts/setup.sh
@@ -14,3 +14,7 @@ lint: setup
 	.venv/bin/ruff check .
 	.venv/bin/ruff format --check .
 	.venv/bin/mypy device/arkit.py device/seed.py device/filters.py device/calibration.py device/expressions.py device/face3d.py device/appearance.py device/priority.py device/web/overlay.py device/web/qr.py hw_sim/evaluate.py
+
+# a handful of plausible bugs, one at a time in a copy of the tree: each must fail a test
+mutate: setup
+	.venv/bin/python scripts/mutate.py
