@@ -32,18 +32,19 @@ def in_ci() -> bool:
     return os.environ.get("CI", "").lower() not in ("", "0", "false", "no")
 
 
-def missing(message: str, module_level: bool = False) -> NoReturn:
+def missing(message: str) -> NoReturn:
     """A needed part is missing: fail in CI, skip elsewhere, with `message` (what is
-    missing and what to install). `module_level` for a call at import time."""
+    missing and what to install). Call it in a test or fixture, not at import time (a
+    failed collection would stop the whole run): a module-wide need is an autouse fixture."""
     if in_ci():
         pytest.fail(f"{message} [CI: a missing part fails instead of skipping]", pytrace=False)
-    pytest.skip(message, allow_module_level=module_level)
+    pytest.skip(message)
 
 
-def require(condition: object, message: str, module_level: bool = False) -> None:
+def require(condition: object, message: str) -> None:
     """`missing(message)` unless `condition` holds."""
     if not condition:
-        missing(message, module_level)
+        missing(message)
 
 
 def need_tool(name: str, apt: str) -> str:
@@ -66,7 +67,8 @@ def need_module(name: str, pip: str) -> ModuleType:
     try:
         return importlib.import_module(name)
     except ImportError as e:
-        missing(f"Python module {name} missing ({e}; pip install {pip}: pyproject.toml)")
+        error = str(e)
+    missing(f"Python module {name} missing ({error}; pip install {pip}: pyproject.toml)")
 
 
 def need_shared(*parts: str) -> Path:

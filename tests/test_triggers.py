@@ -114,7 +114,7 @@ def test_evdev_key_press_on_a_fifo_device_and_replug(tmp_path, caplog):
 
 
 def test_the_real_gpiod_package_has_the_api_the_fake_mirrors():
-    gpiod = helpers.need_module("gpiod", "gpiod (pyproject.toml lists it)")
+    gpiod = helpers.need_module("gpiod", "gpiod")
     params = inspect.signature(gpiod.request_lines).parameters
     assert {"path", "config", "consumer"} <= set(params)
     for name in ("wait_edge_events", "read_edge_events", "set_value", "release"):

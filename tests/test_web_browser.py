@@ -9,6 +9,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from helpers import JAW_YAW_CHANNELS, WebService, require, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
@@ -16,7 +17,11 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 from device.web.browser import headless_chromium, unavailable_reason
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
-require(not unavailable_reason(), f"no browser: {unavailable_reason()}", module_level=True)
+
+@pytest.fixture(autouse=True, scope="module")
+def browser_installed() -> None:
+    """A failure per test in CI (not a collection error that stops the whole run)."""
+    require(not unavailable_reason(), f"no browser: {unavailable_reason()}")
 
 
 def bar_values(driver, container: str) -> dict[str, float]:
