@@ -38,7 +38,8 @@ UP = "FACEAR-GUEST-UP"
 
 
 class VMUnavailable(Exception):
-    """qemu cannot run here at all (binary, kernel or initramfs tool missing): tests skip."""
+    """qemu cannot run here at all (binary, kernel or initramfs tool missing): tests skip
+    (fail in CI)."""
 
 
 class VMFailed(Exception):
