@@ -253,13 +253,20 @@ def test_the_golden_comparison_sees_a_wrong_face(rig):
             img = r.render(weights, rotation)
             print(f"right face ({golden}): " + _figures(region_differences(golden, img)))
             assert not wrong_regions(golden, img), region_differences(golden, img)
+        sheet = []
         for what, (golden, weights, rotation, where) in wrong.items():
             img = r.render(weights, rotation)
+            sheet.append(img)
             print(f"{what}: " + _figures(region_differences(golden, img)))
             flagged = set(wrong_regions(golden, img))
             assert where <= flagged, (what, region_differences(golden, img))
     finally:
         r.release()
+    if os.environ.get("FACEAR_E2E_OUT"):  # the wrong faces, left to right, to look at
+        import cv2
+
+        out = Path(os.environ["FACEAR_E2E_OUT"]) / "golden-wrong-faces.png"
+        cv2.imwrite(str(out), np.hstack(sheet)[:, :, ::-1])
 
 
 def _figures(diffs: dict[str, float]) -> str:
