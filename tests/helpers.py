@@ -72,9 +72,9 @@ def need_module(name: str, pip: str) -> ModuleType:
 
 
 def need_shared(*parts: str) -> Path:
-    """A path in the shared data beside the clone (../shared/PARTS): CI has it, a user's
-    clone may not."""
-    path = ROOT.parent.joinpath("shared", *parts)
+    """A path in the shared data beside the clone (../shared/PARTS, or $FACEAR_SHARED/PARTS
+    where a developer keeps it elsewhere): CI has it, a user's clone may not."""
+    path = Path(os.environ.get("FACEAR_SHARED") or ROOT.parent / "shared").joinpath(*parts)
     require(path.exists(), f"{path} missing: the shared data belongs beside the clone (../shared)")
     return path
 
@@ -152,27 +152,3 @@ class WebService:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
         return self.proc.wait(20)
-
-
-def shared_dir():
-    """The read-only development data (../shared beside the repository, as in the lead's
-    checkout; $FACEAR_SHARED where it lies elsewhere), or None: tests using it skip."""
-    import os
-    from pathlib import Path
-
-    env = os.environ.get("FACEAR_SHARED")
-    path = Path(env) if env else Path(__file__).resolve().parent.parent.parent / "shared"
-    return path if (path / "devdata").is_dir() else None
-
-
-def shared_path(*parts: str):
-    """A path in the development data (shared_dir()); skips the test with the reason where
-    it is absent (a user's clone has none)."""
-    import pytest
-
-    root = shared_dir()
-    path = root.joinpath(*parts) if root else None
-    if path is None or not path.exists():
-        pytest.skip(f"development data absent: no {'/'.join(parts)} in ../shared beside the "
-                    "repository or $FACEAR_SHARED")  # fmt: skip
-    return path

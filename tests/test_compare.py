@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import shared_path
+from helpers import need_shared
 
 from device import agreement
 
@@ -204,7 +204,7 @@ def test_compare_bad_input_names_the_file_and_line(tmp_path: Path) -> None:
 
 
 def test_bench_real_on_one_real_clip() -> None:
-    clips = shared_path("devdata", "real_clips")
+    clips = need_shared("devdata", "real_clips")
     done = facear_here("bench", "real", "--clips", str(clips), "--only", "lp_d0", "--json")
     assert done.returncode == 0, done.stderr
     assert "clip 1 of 1 lp_d0, 78 frames" in done.stderr  # progress

@@ -9,7 +9,7 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from helpers import shared_dir
+from helpers import need_shared
 
 from device import mesh
 from device.detect import BlazeFaceDetector
@@ -125,11 +125,10 @@ def test_facear_track_with_mesh_and_blazeface_writes_68_points(calib_test_video,
     assert all(len(rec["landmarks"]) == 68 for rec in records)
 
 
-@pytest.mark.skipif(shared_dir() is None, reason="no ../shared development data here")
 def test_mesh_tracks_a_real_clip_on_every_frame(tracker_parts):
     from device.sources import VideoFile
 
-    camera = VideoFile(shared_dir() / "devdata" / "real_clips" / "lp_d0.mp4")
+    camera = VideoFile(need_shared("devdata", "real_clips", "lp_d0.mp4"))
     try:
         tracker = MeshTracker(*tracker_parts)
         seen = [tracker.track(f.gray) for f in camera.frames()]
