@@ -211,8 +211,10 @@ class RenderLoop:
         try:
             renderer = self._make_renderer()
         except Exception as e:
+            from .rig import RigError  # noqa: PLC0415
+
             self.exception = e
-            self.error = f"renderer: {e}"
+            self.error = f"renderer: rig: {e}" if isinstance(e, RigError) else f"renderer: {e}"
             log.error("%s", self.error)
             self._ready.set()
             return

@@ -9,6 +9,9 @@ the neutral's. Materials: `usemtl` with the `Kd` colours of the neutral's .mtl, 
 
 from __future__ import annotations
 
+import math
+import os
+from array import array
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -16,6 +19,7 @@ import numpy as np
 
 from .names import map_names
 from .rig import DEFAULT_SKIN, Rig, RigError
+from .rigfiles import MAX_VALUES, MAX_VERTICES, check_finite, read_regular, resolve_relative
 
 NEUTRAL_NAMES = ("neutral.obj", "Neutral.obj", "base.obj", "Basis.obj")
 
@@ -24,69 +28,73 @@ def read_obj(
     path: Path, faces: bool = True
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, list[str]]:
     """(positions (N, 3), triangles (M, 3), per-triangle material index or None, material
-    names)."""
-    verts: list[list[float]] = []
-    tris: list[tuple[int, int, int]] = []
-    tri_mat: list[int] = []
+    names). RigError ("FILE:LINE: what is wrong") for anything it cannot use."""
+    verts = array("d")
+    tris = array("q")
+    tri_mat = array("i")
     mats: list[str] = []
     current = -1
-    try:
-        text = path.read_text(errors="replace")
-    except OSError as e:
-        raise RigError(f"{path}: cannot read ({e.strerror})") from None
+    text = read_regular(path).decode("utf-8", errors="replace")
     for lineno, line in enumerate(text.splitlines(), 1):
         if line.startswith("v "):
             parts = line.split()
             try:
-                verts.append([float(parts[1]), float(parts[2]), float(parts[3])])
+                verts.extend((float(parts[1]), float(parts[2]), float(parts[3])))
             except (IndexError, ValueError):
-                raise RigError(f"{path}:{lineno}: bad vertex line {line!r}") from None
+                raise RigError(f"{path}:{lineno}: bad vertex line {line[:80]!r}") from None
+            if len(verts) > 3 * MAX_VERTICES:
+                raise RigError(f"{path}:{lineno}: more than {MAX_VERTICES} vertices")
         elif faces and line.startswith("f "):
-            try:
-                idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
-            except ValueError:
-                raise RigError(f"{path}:{lineno}: bad face line {line!r}") from None
-            if len(idx) < 3:
-                raise RigError(f"{path}:{lineno}: a face needs 3 vertices")
-            n = len(verts)
-            idx = [i - 1 if i > 0 else n + i for i in idx]
-            for k in range(1, len(idx) - 1):
-                tris.append((idx[0], idx[k], idx[k + 1]))
-                tri_mat.append(current)
+            _face(path, lineno, line, len(verts) // 3, tris)
+            tri_mat.extend([current] * (len(tris) // 3 - len(tri_mat)))
+            if len(tris) > MAX_VALUES:
+                raise RigError(f"{path}:{lineno}: more than {MAX_VALUES // 3} triangles")
         elif faces and line.startswith("usemtl"):
             name = line.split(maxsplit=1)[1].strip() if len(line.split()) > 1 else ""
             if name not in mats:
                 mats.append(name)
             current = mats.index(name)
-    pos = np.asarray(verts, np.float32).reshape(-1, 3)
-    tri = np.asarray(tris, np.int64).reshape(-1, 3)
+    pos = np.frombuffer(verts, np.float64).astype(np.float32).reshape(-1, 3)
+    tri = np.frombuffer(tris, np.int64).reshape(-1, 3)
     if faces and len(tri) and (tri.min() < 0 or tri.max() >= len(pos)):
         raise RigError(f"{path}: a face refers to a vertex that does not exist")
-    return pos, tri, (np.asarray(tri_mat) if mats else None), mats
+    return pos, tri, (np.frombuffer(tri_mat, np.int32).copy() if mats else None), mats
+
+
+def _face(path: Path, lineno: int, line: str, n: int, tris: array) -> None:
+    try:
+        idx = [int(tok.split("/")[0]) for tok in line.split()[1:]]
+    except ValueError:
+        raise RigError(f"{path}:{lineno}: bad face line {line[:80]!r}") from None
+    if len(idx) < 3:
+        raise RigError(f"{path}:{lineno}: a face needs 3 vertices")
+    idx = [i - 1 if i > 0 else n + i for i in idx]
+    if min(idx) < 0 or max(idx) >= n:
+        raise RigError(f"{path}:{lineno}: a face refers to a vertex that does not exist")
+    for k in range(1, len(idx) - 1):
+        tris.extend((idx[0], idx[k], idx[k + 1]))
 
 
 def _mtl_colours(folder: Path, neutral: Path) -> dict[str, tuple[float, float, float]]:
     colours: dict[str, tuple[float, float, float]] = {}
-    try:
-        lines = neutral.read_text(errors="replace").splitlines()
-    except OSError:
-        return colours
+    lines = read_regular(neutral).decode("utf-8", errors="replace").splitlines()
     for line in lines:
-        if line.startswith("mtllib"):
-            mtl = folder / line.split(maxsplit=1)[1].strip()
-            if not mtl.is_file():
+        if line.startswith("mtllib") and len(line.split()) > 1:
+            mtl = resolve_relative(folder, line.split(maxsplit=1)[1].strip(), f"{neutral}: mtllib")
+            if not mtl.exists():
                 continue
             name = None
-            for m in mtl.read_text(errors="replace").splitlines():
+            for m in read_regular(mtl).decode("utf-8", errors="replace").splitlines():
                 m = m.strip()
-                if m.startswith("newmtl"):
+                if m.startswith("newmtl") and len(m.split()) > 1:
                     name = m.split(maxsplit=1)[1].strip()
                 elif m.startswith("Kd") and name is not None:
                     try:
                         r, g, b = (float(v) for v in m.split()[1:4])
                     except ValueError:
                         continue
-                    colours[name] = (r**2.2, g**2.2, b**2.2)  # sRGB-ish to linear
+                    if all(math.isfinite(v) and v >= 0 for v in (r, g, b)):
+                        colours[name] = (r**2.2, g**2.2, b**2.2)  # sRGB-ish to linear
     return colours
 
 
@@ -96,10 +104,10 @@ def load_obj_folder(
     folder = Path(folder)
     if neutral is None:
         for cand in NEUTRAL_NAMES:
-            if (folder / cand).is_file():
+            if os.path.lexists(folder / cand):  # a FIFO or device here is refused by name
                 neutral = cand
                 break
-    if neutral is None or not (folder / neutral).is_file():
+    if neutral is None or not os.path.lexists(folder / neutral):
         raise RigError(
             f"{folder}: no neutral.obj (an OBJ rig is a folder with neutral.obj "
             "and one OBJ per target)"
@@ -113,6 +121,9 @@ def load_obj_folder(
     )
     source = [p.stem for p in targets]
     deltas = []
+    if len(targets) * len(base) > MAX_VALUES:
+        raise RigError(f"{folder}: {len(targets)} targets x {len(base)} vertices: over "
+                       f"{MAX_VALUES}, too big a rig")  # fmt: skip
     for p in targets:
         pos, *_ = read_obj(p, faces=False)
         if len(pos) != len(base):
@@ -121,6 +132,9 @@ def load_obj_folder(
                 "every target must have the neutral's topology"
             )
         deltas.append(pos - base)
+    check_finite(str(npath), base, np.zeros((0, len(base), 3)), [])
+    for p, d in zip(targets, deltas, strict=True):
+        check_finite(str(p), base + d, np.zeros((0, len(base), 3)), [])
     names, unknown = map_names(source, name_map)
     seen: dict[str, str] = {}
     for src, name in zip(source, names, strict=True):

@@ -85,10 +85,14 @@ def _serve(conn: Any, rig_factory: Callable[[], Any], size: tuple[int, int], bac
     """The child: make the renderer, then answer each pose with its frame until told to stop
     (None) or the parent goes away."""
     from .renderer import Renderer  # noqa: PLC0415
+    from .rig import RigError  # noqa: PLC0415
 
     try:
         renderer = Renderer(rig_factory(), size, backend, samples, antialias=antialias)
-    except Exception as e:  # the parent reports it
+    except RigError as e:  # the parent reports it: "rig: FILE: what is wrong"
+        conn.send_bytes(ERROR + f"rig: {e}".encode())
+        return
+    except Exception as e:
         conn.send_bytes(ERROR + f"{e}".encode())
         return
     conn.send_bytes(FRAME + renderer.gl.describe().encode())
