@@ -67,3 +67,20 @@ def pytest_terminal_summary(terminalreporter) -> None:
     for run in _vm_runs:
         terminalreporter.section("VM harness")
         terminalreporter.write_line(run.report())
+
+
+# --- hypothesis: `make test` runs a few hundred examples per fuzz test, `make fuzz` many more
+# (HYPOTHESIS_PROFILE=fuzz); each example has 2 s (the budget per input).
+try:
+    from hypothesis import HealthCheck, settings
+except ImportError:  # hypothesis is a dev extra: the fuzz tests skip without it
+    pass
+else:
+    import os as _os
+
+    _slow_ok = [HealthCheck.too_slow, HealthCheck.data_too_large]
+    settings.register_profile("default", max_examples=200, deadline=2000,
+                              suppress_health_check=_slow_ok)  # fmt: skip
+    settings.register_profile("fuzz", max_examples=5000, deadline=2000,
+                              suppress_health_check=_slow_ok)  # fmt: skip
+    settings.load_profile(_os.environ.get("HYPOTHESIS_PROFILE", "default"))
