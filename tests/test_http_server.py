@@ -1,11 +1,16 @@
 """The one HTTP server: routes, checks, the MJPEG stream helper, and a real browser."""
 
+import contextlib
 import http.client
+import logging
 import os
+import select
 import shutil
 import socket
+import struct
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -224,30 +229,200 @@ def test_headless_chromium_shows_the_stream(tmp_path):
         proc.wait(10)
 
 
-def test_connections_beyond_the_limit_are_closed_and_the_server_serves_on():
+def test_requests_beyond_the_limit_get_503_and_the_server_serves_on():
+    """max_connections requests are served at once (a thread each); one more is answered
+    503 at once, and the server serves again when one ends."""
     server = HttpServer("127.0.0.1", 0, max_connections=2).start()
+    release = threading.Event()
+    entered = threading.Semaphore(0)
+
+    def block(req):
+        entered.release()
+        release.wait(30)
+        req.send(200, "done")
+
+    server.route("/block", block)
     server.route("/hello", lambda req: req.send(200, "hi"))
-    idle = [socket.create_connection(("127.0.0.1", server.port)) for _ in range(2)]
+    holders = [threading.Thread(target=get, args=(server, "/block")) for _ in range(2)]
     try:
-        time.sleep(0.3)  # both accepted, each holding a thread
-        extra = socket.create_connection(("127.0.0.1", server.port), timeout=5)
-        extra.sendall(b"GET /hello HTTP/1.1\r\nHost: x\r\n\r\n")
-        try:
-            answer = extra.recv(100)
-        except ConnectionResetError:
-            answer = b""
-        assert answer == b""  # closed without an answer
-        extra.close()
-        idle.pop().close()
+        for t in holders:
+            t.start()
+        assert entered.acquire(timeout=10) and entered.acquire(timeout=10)
+        status, headers, body = get(server, "/hello")
+        assert status == 503 and headers["Retry-After"] == "1", body
+        release.set()
+        for t in holders:
+            t.join(10)
+        assert wait_until(lambda: server.stats()["active"] == 0, 10)
+        assert get(server, "/hello")[2] == b"hi"
+        assert server.stats()["busy"] == 1
+    finally:
+        release.set()
+        server.stop()
 
-        def answered() -> bool:  # once the closed connection's thread has let go
-            try:
-                return get(server, "/hello")[0] == 200
-            except (OSError, http.client.HTTPException):
-                return False
 
-        assert wait_until(answered, 5)
+def test_idle_connections_hold_no_thread_and_the_oldest_is_dropped():
+    """Connections waiting for their request heads are read by one thread; past
+    max_pending the oldest is closed, and a new client is served."""
+    server = HttpServer("127.0.0.1", 0, max_connections=2, max_pending=3).start()
+    server.route("/hello", lambda req: req.send(200, "hi"))
+    idle = [socket.create_connection(("127.0.0.1", server.port), timeout=10) for _ in range(3)]
+    try:
+        assert wait_until(lambda: server.stats()["waiting"] == 3, 10)
+        assert get(server, "/hello")[2] == b"hi"  # its connection pushed out the oldest
+        assert idle[0].recv(10) == b""  # closed, without an answer
+        assert server.stats()["dropped_oldest"] >= 1
     finally:
         for s in idle:
             s.close()
         server.stop()
+
+
+def exchange(server, data: bytes, linger: float = 10.0) -> bytes:
+    """Send raw bytes, read until the server closes (or `linger` s of silence)."""
+    with socket.create_connection(("127.0.0.1", server.port), timeout=linger) as s:
+        s.sendall(data)
+        chunks = []
+        with contextlib.suppress(TimeoutError, ConnectionResetError):
+            while chunk := s.recv(65536):
+                chunks.append(chunk)
+    return b"".join(chunks)
+
+
+def status_of(reply: bytes) -> int:
+    assert reply.startswith(b"HTTP/1.1 "), reply[:80]
+    return int(reply.split(b" ", 2)[1])
+
+
+@pytest.mark.parametrize(
+    ("head", "status"),
+    [
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: -1\r\n\r\n", 400),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: abc\r\n\r\n", 400),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 1, 1\r\n\r\nx", 400),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 1\r\nContent-Length: 1\r\n\r\nx", 400),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 99999999999999999\r\n\r\n", 413),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 2000000\r\n\r\n", 413),
+        (
+            b"POST /echo HTTP/1.1\r\nHost: x\r\nTransfer-Encoding: chunked\r\n\r\n"
+            b"5\r\nhello\r\n0\r\n\r\n",
+            411,
+        ),
+        (b"GET /echo HTTP/1.1\r\nHost: a\r\nHost: b\r\n\r\n", 400),
+        (b"GET /echo HTTP/1.1\r\nHost: x\r\n folded\r\n\r\n", 400),
+        (b"GET /echo HTTP/1.1\r\nHost x\r\n\r\n", 400),
+        (b"GET /echo HTTP/2.0\r\nHost: x\r\n\r\n", 505),
+        (b"GET echo HTTP/1.1\r\nHost: x\r\n\r\n", 400),
+        (b"GET /echo\r\n\r\n", 400),
+        (b"\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03\r\n\r\n", 400),  # TLS hello
+        (b"GET /" + b"a" * 20000 + b" HTTP/1.1\r\n\r\n", 431),
+        (b"POST /echo HTTP/1.1\r\nHost: x\r\nExpect: magic\r\n\r\n", 417),
+    ],
+)
+def test_malformed_requests_are_4xx_never_500(server, head, status):
+    server.route("/echo", lambda req: req.send(200, req.body()), methods=("GET", "POST"))
+    reply = exchange(server, head)
+    assert status_of(reply) == status, reply[:200]
+    assert b"Traceback" not in reply
+    ok = exchange(server, b"GET /echo HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+    assert ok.startswith(b"HTTP/1.1 200")
+
+
+def test_keep_alive_pipelining_and_expect_continue(server):
+    server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
+    two = (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 3\r\n\r\nabc"
+           b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 2\r\nConnection: close"
+           b"\r\n\r\nde")  # fmt: skip
+    reply = exchange(server, two)
+    assert reply.count(b"HTTP/1.1 200") == 2 and reply.endswith(b"de"), reply
+    with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
+        s.sendall(b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 4\r\n"
+                  b"Expect: 100-continue\r\n\r\n")  # fmt: skip
+        assert s.recv(100) == b"HTTP/1.1 100 Continue\r\n\r\n"
+        s.sendall(b"wxyz")
+        assert s.recv(1000).endswith(b"wxyz")
+
+
+def test_the_deadline_covers_the_whole_request_not_each_read():
+    """A client sending its head (or body) a byte at a time is cut off once the request's
+    deadline passes, however steadily it sends; it gets 408."""
+    server = HttpServer("127.0.0.1", 0, request_timeout=1.0).start()
+    server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
+    try:
+        for text in (b"GET /echo HTTP/1.1\r\nHost: x\r\nX-Pad: " + b"a" * 400,
+                     b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 400\r\n\r\n"
+                     + b"a" * 400):  # fmt: skip
+            with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
+                got = b""
+                for i in range(len(text)):  # one byte every 20 ms: 8 s for all of it
+                    try:
+                        s.sendall(text[i : i + 1])
+                    except (BrokenPipeError, ConnectionResetError):
+                        break
+                    if select.select([s], [], [], 0.02)[0]:
+                        got = s.recv(1000)
+                        break
+                assert i < len(text) - 1, "the server waited for all of it"
+                assert status_of(got) == 408, got
+        assert server.stats()["timed_out"] >= 1
+    finally:
+        server.stop()
+
+
+def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
+    stream = MjpegStream()
+    server.route("/stream.mjpg", stream.handle)
+    server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
+    stream.publish(np.zeros((480, 640, 3), np.uint8))
+    caplog.set_level(logging.DEBUG, logger="device.http_server")
+    for text in (b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n",
+                 b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nab",
+                 b"GET /stre"):  # fmt: skip
+        s = socket.create_connection(("127.0.0.1", server.port), timeout=10)
+        s.sendall(text)
+        time.sleep(0.1)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+        s.close()  # a reset, not a clean close
+    for _ in range(3):
+        stream.publish(np.zeros((480, 640, 3), np.uint8))
+    assert wait_until(lambda: server.stats()["active"] == 0, 10)
+    assert get(server, "/echo", "POST")[0] == 200
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING or r.exc_info]
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_host_and_origin_are_parsed_exactly():
+    from device.http_head import parse_authority
+    from device.web.security import same_origin
+
+    assert parse_authority("Example.local:8080") == ("example.local", 8080)
+    assert parse_authority("[::1]:80") == ("::1", 80)
+    assert parse_authority("10.0.0.2") == ("10.0.0.2", None)
+    for bad in (
+        "[::1]x",
+        "[::1",
+        "127.0.0.1:abc",
+        "a:1:2",
+        "127.0.0.1:0",
+        "h:99999",
+        "a b",
+        "user@host",
+        "host/path",
+        "",
+        ":80",
+        "[evil.com]",
+        "a..b",
+    ):
+        with pytest.raises(ValueError):
+            parse_authority(bad)
+    assert same_origin("http://127.0.0.1:8080", "127.0.0.1:8080")
+    assert same_origin("http://localhost", "localhost:80")
+    assert same_origin("https://dev.local", "dev.local:443")
+    for origin, host in (("http://127.0.0.1:8081", "127.0.0.1:8080"),
+                         ("http://127.0.0.1", "127.0.0.1:8080"),
+                         ("http://127.0.0.1:8080/x", "127.0.0.1:8080"),
+                         ("ftp://127.0.0.1:8080", "127.0.0.1:8080"),
+                         ("null", "127.0.0.1:8080"),
+                         ("http://evil@127.0.0.1:8080", "127.0.0.1:8080"),
+                         ("http://127.0.0.1:8080", "127.0.0.1:8080:1")):  # fmt: skip
+        assert not same_origin(origin, host), (origin, host)

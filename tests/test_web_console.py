@@ -247,6 +247,44 @@ def test_bad_requests_get_short_answers_not_tracebacks(service):
     assert request(service, "GET", "/api/health")[0] == 200
 
 
+def test_an_authenticated_client_is_served_while_100_slow_sockets_trickle(service):
+    """100 unauthenticated sockets send their request heads a byte at a time and never
+    finish (each reopened when the server drops it); an authenticated client polling
+    /api/status meanwhile gets every answer. The figures: `facear bench web --slow-clients
+    100`."""
+    from device.bench_web import SlowClients, StatusPoller
+
+    def http() -> dict:
+        return status(service)["web"]["http"]
+
+    def processed() -> tuple[int, float]:
+        return status(service)["run"]["processed"], time.monotonic()
+
+    p0 = processed()
+    slow = SlowClients(service.port, 100, interval=0.5)
+    poller = StatusPoller(service.port, service.token, interval=0.1)
+    slow.start()
+    try:
+        assert wait_until(lambda: slow.open == 100 and http()["waiting"] >= 100, 60), http()
+        p1 = processed()
+        poller.start()
+        assert wait_until(lambda: len(poller.results) >= 30, 300), poller.results
+        p2 = processed()
+        waiting = http()["waiting"]
+    finally:
+        poller.stop.set()
+        slow.stop.set()
+        poller.join(70)
+        slow.join(10)
+    summary = poller.summary()
+    fps = [(b[0] - a[0]) / (b[1] - a[1]) for a, b in ((p0, p1), (p1, p2))]
+    print(f"slow sockets: {slow.open} open, {slow.sent} bytes trickled; /api/status "
+          f"{summary['ok']}/{summary['answers']} answered 200, worst {summary['worst_ms']:.0f} ms;"
+          f" tracking {fps[0]:.1f} fps before, {fps[1]:.1f} during")  # fmt: skip
+    assert waiting >= 100  # they were all still held open while it was served
+    assert summary["ok"] == summary["answers"] >= 30, poller.results
+
+
 def test_loopback_console_needs_no_token(tmp_path, calib_test_video):
     svc = WebService(tmp_path, calib_test_video, config="[web]\nface_stream = false\n")
     try:

@@ -209,7 +209,7 @@ class WebConsole:
 
     def api_events(self, req: Request) -> None:
         out = req.start_stream("text/event-stream", {"X-Accel-Buffering": "no"})
-        req.handler.connection.settimeout(req.server.client_timeout)
+        req.connection.settimeout(req.server.client_timeout)
         self.event_clients += 1
         last: Sample | None = None
         next_status = last_write = 0.0
@@ -257,15 +257,21 @@ def _event(name: str, doc: Any) -> bytes:
     return f"event: {name}\ndata: {json.dumps(doc, separators=(',', ':'))}\n\n".encode()
 
 
-def _json_body(req: Request) -> Any:
+def _json_body(req: Request) -> dict[str, Any]:
     """The POST body: empty or a JSON object (what the page and scripts send)."""
-    raw = req.body(64 * 1024)
+    return parse_json_body(req.body(64 * 1024))
+
+
+def parse_json_body(raw: bytes) -> dict[str, Any]:
+    """Empty (or blank) -> {}; a JSON object -> it; anything else -> HttpError 400."""
     if not raw.strip():
         return {}
     try:
         doc = json.loads(raw)
     except (ValueError, UnicodeDecodeError):
         raise HttpError(400, "the body must be JSON (or empty)") from None
+    except RecursionError:
+        raise HttpError(400, "the body's JSON is nested too deeply") from None
     if not isinstance(doc, dict):
         raise HttpError(400, "the body must be a JSON object")
     return doc

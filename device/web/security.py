@@ -25,6 +25,7 @@ from http.cookies import CookieError, SimpleCookie
 from pathlib import Path
 
 from ..atomicio import write_atomic
+from ..http_head import DEFAULT_PORTS, normal_host, parse_authority, parse_origin
 from ..http_server import HttpError, Request
 
 log = logging.getLogger(__name__)
@@ -85,11 +86,9 @@ def host_names() -> set[str]:
 
 
 def host_of(header: str) -> str:
-    """'name:port', '[::1]:port', 'name' -> the host part, lower case."""
-    header = header.strip().lower()
-    if header.startswith("["):
-        return header[1:].partition("]")[0]
-    return header.rpartition(":")[0] if header.count(":") == 1 else header
+    """'name:port', '[::1]:port', 'name' -> the host part, lower case (ValueError when the
+    header is not exactly one of those)."""
+    return normal_host(parse_authority(header.strip())[0])
 
 
 def is_ip(host: str) -> bool:
@@ -119,8 +118,11 @@ class Guard:
         self.check_host(req)
         if req.method == "POST":
             self.check_same_site(req)
-        if self.token is not None and not self.is_public(req.path):
-            self.check_token(req)
+        if self.token is not None:
+            if self.is_public(req.path):
+                req.anonymous = True  # served from a smaller share of the server's threads
+            else:
+                self.check_token(req)
 
     def is_public(self, path: str) -> bool:
         return path in self.public or path.startswith(self.public_prefix)
@@ -129,7 +131,10 @@ class Guard:
         header = req.headers.get("Host")
         if not header:
             raise HttpError(400, "a Host header is required")
-        host = host_of(header)
+        try:
+            host = host_of(header)
+        except ValueError:
+            raise HttpError(400, "malformed Host header (expected NAME[:PORT])") from None
         if not (is_ip(host) or host in self.allowed_hosts):
             log.warning("refused Host %r from %s (not in web.allowed_hosts)", header, req.client[0])
             raise HttpError(
@@ -141,10 +146,8 @@ class Guard:
         if site not in (None, "same-origin", "none"):
             raise HttpError(403, f"cross-site request refused (Sec-Fetch-Site: {site})")
         origin = req.headers.get("Origin")
-        if origin is not None:
-            where = origin.partition("://")[2].lower()
-            if where != (req.headers.get("Host") or "").strip().lower():
-                raise HttpError(403, f"cross-site request refused (Origin {origin})")
+        if origin is not None and not same_origin(origin, req.headers.get("Host") or ""):
+            raise HttpError(403, f"cross-site request refused (Origin {origin})")
         content_type = (req.headers.get("Content-Type") or "").split(";")[0].strip().lower()
         tokened = req.headers.get("Authorization") or req.headers.get(TOKEN_HEADER)
         if content_type != "application/json" and not tokened:
@@ -176,6 +179,18 @@ class Guard:
         if not self.valid(token):
             log.warning("refused a bad web token from %s for %s", req.client[0], req.path)
             raise HttpError(403, "wrong token")
+
+
+def same_origin(origin: str, host_header: str) -> bool:
+    """Origin (scheme://host[:port]) names the host and port the request was sent to (the
+    Host header; its port defaults to the Origin scheme's). "null", another scheme, a path
+    or anything malformed is not the same origin."""
+    try:
+        scheme, o_host, o_port = parse_origin(origin.strip())
+        h_host, h_port = parse_authority(host_header.strip())
+    except ValueError:
+        return False
+    return o_host == normal_host(h_host) and o_port == (h_port or DEFAULT_PORTS[scheme])
 
 
 def cookie_token(header: str | None) -> str | None:
