@@ -54,7 +54,9 @@ def read_obj(
             if name not in mats:
                 mats.append(name)
             current = mats.index(name)
-    pos = np.frombuffer(verts, np.float64).astype(np.float32).reshape(-1, 3)
+    with np.errstate(over="ignore"):  # beyond float32 becomes inf, refused just below
+        pos = np.frombuffer(verts, np.float64).astype(np.float32).reshape(-1, 3)
+    check_finite(str(path), pos, np.zeros((0, len(pos), 3)), [])
     tri = np.frombuffer(tris, np.int64).reshape(-1, 3)
     if faces and len(tri) and (tri.min() < 0 or tri.max() >= len(pos)):
         raise RigError(f"{path}: a face refers to a vertex that does not exist")
@@ -132,9 +134,6 @@ def load_obj_folder(
                 "every target must have the neutral's topology"
             )
         deltas.append(pos - base)
-    check_finite(str(npath), base, np.zeros((0, len(base), 3)), [])
-    for p, d in zip(targets, deltas, strict=True):
-        check_finite(str(p), base + d, np.zeros((0, len(base), 3)), [])
     names, unknown = map_names(source, name_map)
     seen: dict[str, str] = {}
     for src, name in zip(source, names, strict=True):

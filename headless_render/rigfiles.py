@@ -64,13 +64,14 @@ def read_regular(path: Path, limit: int = MAX_FILE, what: str = "") -> bytes:
     except OSError as e:
         raise RigError(f"{label}: cannot read ({e.strerror})") from None
     with os.fdopen(fd, "rb") as f:
-        _check_regular(label, os.fstat(fd), limit)  # the file opened is the file checked
+        st = os.fstat(fd)
+        _check_regular(label, st, limit)  # the file opened is the file checked
         try:
-            data = f.read(limit + 1)
+            data = f.read(st.st_size + 1)  # (read(n) allocates n bytes up front)
         except OSError as e:
             raise RigError(f"{label}: cannot read ({e.strerror})") from None
-    if len(data) > limit:
-        raise RigError(f"{label}: larger than {_mib(limit)} (grew while read)")
+    if len(data) > st.st_size:
+        raise RigError(f"{label}: changed while it was read")
     return data
 
 
@@ -131,7 +132,7 @@ def check_finite(label: str, positions: np.ndarray, deltas: np.ndarray, names: l
         i = int(np.argmax(bad))
         raise RigError(
             f"{label}: vertex {i} is not finite ({', '.join(f'{v:g}' for v in positions[i])}): "
-            "NaN or Inf coordinates cannot be drawn"
+            "NaN, Inf or beyond 32-bit floats: it cannot be drawn"
         )
     for name, d in zip(names, deltas, strict=False):
         bad = ~np.isfinite(d).all(axis=1)

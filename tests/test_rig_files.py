@@ -191,7 +191,7 @@ def test_non_finite_vertices_are_refused(tmp_path, bad):
     pos = np.frombuffer(blob, np.float32).copy()
     pos[4] = bad
     doc["buffers"][0]["uri"] = "data:;base64," + base64.b64encode(pos.tobytes()).decode()
-    with pytest.raises(RigError, match=r"rig.gltf: vertex 1 is not finite .*cannot be drawn"):
+    with pytest.raises(RigError, match=r"rig.gltf: vertex 1 is not finite .*it cannot be drawn"):
         load_gltf(write(tmp_path, doc))
     pos[4], pos[13] = 0, bad  # the target's delta for vertex 1
     doc["buffers"][0]["uri"] = "data:;base64," + base64.b64encode(pos.tobytes()).decode()
