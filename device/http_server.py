@@ -266,15 +266,24 @@ class _Loop:
         try:
             while not self.app.stopping.is_set():
                 for key, _ in self.sel.select(self._timeout()):
-                    if key.data == "accept":
-                        self._accept()
-                    elif key.data == "wake":
-                        self._take_returned()
-                    else:
-                        self._readable(key.data)
+                    try:
+                        self._event(key.data)
+                    except Exception:  # a bug here must not end the server for everyone
+                        log.exception("http: serving a connection")
+                        if isinstance(key.data, _Conn):
+                            self._forget(key.data)
+                            key.data.close()
                 self._expire()
         finally:
             self._close_all()
+
+    def _event(self, data: Any) -> None:
+        if data == "accept":
+            self._accept()
+        elif data == "wake":
+            self._take_returned()
+        else:
+            self._readable(data)
 
     def wake(self) -> None:
         with contextlib.suppress(OSError):
