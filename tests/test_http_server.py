@@ -261,6 +261,36 @@ def test_requests_beyond_the_limit_get_503_and_the_server_serves_on():
         server.stop()
 
 
+def test_anonymous_requests_get_at_most_half_the_threads():
+    """Requests a check marks anonymous (the console's public page in token mode) may take
+    half of max_connections; the rest stay for the others."""
+    server = HttpServer("127.0.0.1", 0, max_connections=2).start()
+    release = threading.Event()
+    entered = threading.Semaphore(0)
+
+    def block(req):
+        entered.release()
+        release.wait(30)
+        req.send(200, "done")
+
+    def mark(req):
+        req.anonymous = req.path.startswith("/public")
+
+    server.add_check(mark)
+    server.route("/public", block, prefix=True)
+    server.route("/private", lambda req: req.send(200, "private"))
+    holder = threading.Thread(target=get, args=(server, "/public/a"))
+    try:
+        holder.start()
+        assert entered.acquire(timeout=10)
+        assert get(server, "/public/b")[0] == 503
+        assert get(server, "/private")[2] == b"private"
+    finally:
+        release.set()
+        holder.join(10)
+        server.stop()
+
+
 def test_idle_connections_hold_no_thread_and_the_oldest_is_dropped():
     """Connections waiting for their request heads are read by one thread; past
     max_pending the oldest is closed, and a new client is served."""
