@@ -1,5 +1,5 @@
 # The two commands the README opens with: `make demo` and `make test`.
-.PHONY: setup demo test lint bench
+.PHONY: setup demo test lint bench synth-people
 
 setup:
 	bash scripts/setup.sh
@@ -14,3 +14,8 @@ lint: setup
 	.venv/bin/ruff check .
 	.venv/bin/ruff format --check .
 	.venv/bin/mypy device/arkit.py device/seed.py device/filters.py device/calibration.py device/expressions.py device/face3d.py device/appearance.py device/priority.py device/web/overlay.py device/web/qr.py hw_sim/evaluate.py
+
+# Every person of ../shared/devdata/faces (or $FACEAR_FACES) in the scenarios `facear accuracy
+# --people` reads, into $XDG_CACHE_HOME/facear (about 4 min a person on one core, 50 MB a person).
+synth-people: setup
+	.venv/bin/python -c "from hw_sim import synth; synth.cache_people('all')"

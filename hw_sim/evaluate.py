@@ -134,3 +134,128 @@ def format_scores(scores: list[ShapeScore], title: str = "") -> str:
         lines.append(f"{s.shape:<18} {s.spearman_driven:>16.3f} {s.pearson_all:>13.3f} "
                      f"{s.crosstalk:>11.3f} {s.driven_frames:>7d}")  # fmt: skip
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class ShapeSamples:
+    """One shape's paired values over a take: where it is driven (estimate, truth), and the
+    estimates where another shape is driven and it is not (cross-talk)."""
+
+    est: np.ndarray
+    true: np.ndarray
+    quiet: np.ndarray
+
+
+def shape_samples(
+    records: list[dict[str, Any]], truth: dict[str, Any], take: str = "test", lag: int = 0
+) -> dict[str, ShapeSamples]:
+    """Per driven shape of `truth`, its samples (to pool over several videos)."""
+    frames = _paired(records, truth, take, lag)
+    out = {}
+    for shape in truth["shapes"]:
+        est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
+        true = np.array([gt["amounts"].get(shape, 0.0) for _, gt in frames])
+        others = np.array([any(v > 0 for k, v in gt["amounts"].items() if k != shape)
+                           for _, gt in frames], dtype=bool)  # fmt: skip
+        driven = true > 0
+        out[shape] = ShapeSamples(est[driven], true[driven], est[others & ~driven])
+    return out
+
+
+def pooled_scores(per_video: list[dict[str, ShapeSamples]]) -> list[ShapeScore]:
+    """Spearman on the driven frames and cross-talk over every video's samples together
+    (pearson_all is left NaN: it needs each video's whole take)."""
+    names = list(dict.fromkeys(k for v in per_video for k in v))
+    scores = []
+    for shape in names:
+        parts = [v[shape] for v in per_video if shape in v]
+        est = np.concatenate([p.est for p in parts])
+        true = np.concatenate([p.true for p in parts])
+        quiet = np.concatenate([p.quiet for p in parts])
+        scores.append(ShapeScore(
+            shape=shape,
+            spearman_driven=spearman(est, true) if len(est) > 2 else float("nan"),
+            pearson_all=float("nan"),
+            crosstalk=float(quiet.mean()) if len(quiet) else float("nan"),
+            driven_frames=len(est),
+        ))  # fmt: skip
+    return scores
+
+
+HEAD_AXES = ("roll", "yaw", "pitch")
+
+
+def _sweeps(truth: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """(sweep take, its still reference take, axis) of a head video: "pitch" is measured from
+    "neutral", "smile-pitch" from "smile"."""
+    out = []
+    for take in truth["takes"]:
+        ref, _, axis = take.rpartition("-")
+        if axis in HEAD_AXES:
+            out.append((take, ref or "neutral", axis))
+    return out
+
+
+def head_leakage(
+    records: list[dict[str, Any]], truth: dict[str, Any], lag: int = 0
+) -> dict[str, dict[str, float]]:
+    """Per sweep take of a head video, per shape: the largest change of its weight from its
+    median over the last 10 frames of the still take before it (a frame without a face counts
+    as a change of 1), with the records `lag` frames behind the truth."""
+    by_frame = {rec["frame"] - lag: rec for rec in records}
+    names = sorted({k for rec in records for k in (rec["weights"] or {})})
+
+    def weights(a: int, b: int) -> np.ndarray:
+        rows = []
+        for i in range(a, b):
+            rec = by_frame.get(i)
+            ok = rec is not None and rec["face"] and rec["weights"]
+            rows.append([rec["weights"].get(k, np.nan) if ok else np.nan for k in names])
+        return np.array(rows, dtype=np.float64).reshape(-1, len(names))
+
+    out = {}
+    for take, ref, _ in _sweeps(truth):
+        a, b = truth["takes"][ref]
+        rest = np.nanmedian(weights(max(a, b - 10), b), axis=0)
+        change = np.nan_to_num(np.abs(weights(*truth["takes"][take]) - rest), nan=1.0).max(axis=0)
+        out[take] = dict(zip(names, change.tolist(), strict=True))
+    return out
+
+
+def head_pose_error(
+    records: list[dict[str, Any]], truth: dict[str, Any], lag: int = 0
+) -> dict[str, dict[str, float]]:
+    """Per axis, over the neutral face's sweep of that axis (takes "roll", "yaw", "pitch"):
+    the tracked angle against the truth's head angle, as mean absolute error and mean signed
+    error (bias), both absolute (against the truth's "head": the photo's estimated pose plus
+    the scripted turn) and relative (each side less its median on the "neutral" take: the
+    scripted turn alone, exact). Degrees; frames without a face are left out."""
+    by_frame = {rec["frame"] - lag: rec for rec in records}
+
+    def series(take: str, axis: str) -> tuple[np.ndarray, np.ndarray]:
+        a, b = truth["takes"][take]
+        pairs = [(by_frame[i]["rotation"][axis], truth["frames"][i]["head"][axis])
+                 for i in range(a, b) if i in by_frame and by_frame[i]["face"]
+                 and by_frame[i]["rotation"][axis] is not None]  # fmt: skip
+        arr = np.array(pairs, dtype=np.float64).reshape(-1, 2)
+        return arr[:, 0], arr[:, 1]
+
+    out = {}
+    for axis in HEAD_AXES:
+        if axis not in truth["takes"] or "neutral" not in truth["takes"]:
+            continue
+        est, true = series(axis, axis)
+        rest_est, rest_true = series("neutral", axis)
+        rel = (
+            (est - np.median(rest_est)) - (true - np.median(rest_true))
+            if len(rest_est)
+            else est * np.nan
+        )
+        out[axis] = {
+            "mae": float(np.abs(est - true).mean()) if len(est) else float("nan"),
+            "bias": float((est - true).mean()) if len(est) else float("nan"),
+            "mae_relative": float(np.abs(rel).mean()) if len(rel) else float("nan"),
+            "bias_relative": float(rel.mean()) if len(rel) else float("nan"),
+            "frames": len(est),
+        }
+    return out
