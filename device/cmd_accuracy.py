@@ -124,6 +124,7 @@ def measure_person(
         "head_video": str(head),
         "lag_frames": lag,
         "shapes": [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)],
+        "head_face_share": sum(bool(r["face"]) for r in head_records) / max(1, len(head_records)),
         "head_leakage": evaluate.head_leakage(head_records, head_truth, lag),
         "head_pose_error": evaluate.head_pose_error(head_records, head_truth, lag),
         "landmark_error": evaluate.landmark_error(records, truth),
@@ -174,9 +175,8 @@ def run_people(cfg: config.Config, args: argparse.Namespace) -> int:
 
 
 def format_people(doc: dict[str, Any]) -> str:
-    seven = [s for s in synth.SEED_EXPRESSIONS]
     shapes = [s["shape"] for s in doc["pooled"]]
-    shown = [s for s in seven if s in shapes] or shapes
+    shown = [s for s in synth.SEED_EXPRESSIONS if s in shapes] or shapes
     short = {s: s.replace("mouth", "m").replace("brow", "b").replace("eye", "e") for s in shapes}
     lines = [f"profile {doc['profile']} ({doc['detector']} + {doc['landmarks']}), scenario "
              f"{doc['scenario']}, {len(doc['persons'])} people of {doc['people']}, "
@@ -196,16 +196,24 @@ def format_people(doc: dict[str, Any]) -> str:
     lines.append("mean of the per-person Spearman: "
                  + ", ".join(f"{short[s]} {mean[s]:.3f}" for s in shapes))  # fmt: skip
     lines.append("")
-    lines.append("largest change of each seed shape under +/-20 degrees of pure head motion "
-                 "(max over the people), neutral face | with held expressions:")  # fmt: skip
-    lines.append(f"{'shape':<18}" + "".join(f"{a:>16}" for a in evaluate.HEAD_AXES))
+    lines.append(
+        "largest change of each seed shape under +/-20 degrees of pure head motion, "
+        "median | max over the people, neutral face (with the held expressions):"
+    )
+    lines.append(f"{'shape':<18}" + "".join(f"{a:>31}" for a in evaluate.HEAD_AXES))
     for s in synth.SEED_EXPRESSIONS:
         cells = []
         for axis in evaluate.HEAD_AXES:
-            n = max(_largest(r["head_leakage"], s, axis, False) for r in doc["persons"])
-            h = max(_largest(r["head_leakage"], s, axis, True) for r in doc["persons"])
-            cells.append(f"{n:.3f} | {h:.3f}")
-        lines.append(f"{s:<18}" + "".join(f"{c:>16}" for c in cells))
+            n = [_largest(r["head_leakage"], s, axis, False) for r in doc["persons"]]
+            h = [_largest(r["head_leakage"], s, axis, True) for r in doc["persons"]]
+            cells.append(f"{np.nanmedian(n):.3f} | {np.nanmax(n):.3f} "
+                         f"({np.nanmedian(h):.2f} | {np.nanmax(h):.2f})")  # fmt: skip
+        lines.append(f"{s:<18}" + "".join(f"{c:>31}" for c in cells))
+    lost = [f"{r['person']} {1 - r['head_face_share']:.0%}" for r in doc["persons"]
+            if r.get("head_face_share", 1.0) < 1.0]  # fmt: skip
+    if lost:
+        lines.append("head video frames without a face (each counts as a change of 1): "
+                     + ", ".join(lost))  # fmt: skip
     lines.append("")
     lines.append(
         "head angles on the neutral sweeps, degrees (mean over the people): relative "

@@ -221,3 +221,22 @@ def test_an_unknown_person_is_named_with_the_folder(tmp_path):
         synth.person_names(tmp_path)
     with pytest.raises(FileNotFoundError, match="landmarks.json: no such file"):
         synth.load_person("x", tmp_path / "none")
+
+
+@needs_faces
+def test_synth_cli_writes_one_person_and_names_an_unknown_one(tmp_path):
+    import subprocess
+    import sys
+
+    def facear(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "device", *args], capture_output=True,
+                              text=True, timeout=300)  # fmt: skip
+
+    name = synth.people("report")[2]
+    done = facear("synth", str(tmp_path / "p.avi"), "--person", name, "--scenario", "sampler")
+    assert done.returncode == 0, done.stderr
+    truth = synth.load_truth(tmp_path / "p.truth.json")
+    assert truth["person"] == name and truth["split"] == "report" and truth["codec"] == "MJPG"
+    bad = facear("synth", str(tmp_path / "x.mkv"), "--person", "Nobody_00")
+    assert bad.returncode == 2 and "no person 'Nobody_00'" in bad.stderr
+    assert not (tmp_path / "x.mkv").exists()
