@@ -16,6 +16,6 @@ lint: setup
 	.venv/bin/mypy device/arkit.py device/seed.py device/filters.py device/calibration.py device/expressions.py device/face3d.py device/appearance.py device/priority.py device/web/overlay.py device/web/qr.py hw_sim/evaluate.py
 
 # Every person of ../shared/devdata/faces (or $FACEAR_FACES) in the scenarios `facear accuracy
-# --people` reads, into $XDG_CACHE_HOME/facear (about 4 min a person on one core, 50 MB a person).
+# --people` reads, into $XDG_CACHE_HOME/facear (3-4 min and 100-160 MB a person: about 15 GB).
 synth-people: setup
 	.venv/bin/python -c "from hw_sim import synth; synth.cache_people('all')"

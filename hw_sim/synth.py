@@ -860,7 +860,7 @@ def driven_runs(script: Script) -> dict[str, list[list[int]]]:
 
 # The file's suffix picks the codec: FFV1 (lossless, about 340 KB a frame for the astronaut,
 # 150 KB for a person) unless it is .avi: MJPG by OpenCV's own encoder at quality MJPG_QUALITY
-# (about 30-56 KB a person's frame, PSNR 46 dB against the lossless frames; each frame coded
+# (about 40-70 KB a person's frame, PSNR 46 dB against the lossless frames; each frame coded
 # alike, so a still region stays bit-identical from frame to frame, which FFmpeg's MJPG, whose
 # quantiser varies per frame, does not do). The people's cached videos are .avi.
 CODECS = {".mkv": "FFV1", ".avi": "MJPG"}
