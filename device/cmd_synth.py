@@ -13,7 +13,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "synth",
         help="write a synthetic face video (known expressions and landmarks) for testing",
         description="Warps a photograph to scripted expressions and head poses. Writes OUT "
-        "(.avi: MJPG, a third to a fifth of the size; any other suffix: FFV1, lossless) and "
+        "(.avi: MJPG, about a third of the size; any other suffix: FFV1, lossless) and "
         "OUT's stem + .truth.json (per-frame true landmarks, iris "
         "centres, expression amounts, pose and head angles). The photo is the public-domain "
         "astronaut unless --person or --people names people of the faces folder (120 photos "
