@@ -1,5 +1,5 @@
 # The two commands the README opens with: `make demo` and `make test`.
-.PHONY: setup demo test lint bench mutate fuzz
+.PHONY: setup demo test lint bench mutate fuzz synth-people
 
 setup:
 	bash scripts/setup.sh
@@ -22,3 +22,8 @@ lint: setup
 # a handful of plausible bugs, one at a time in a copy of the tree: each must fail a test
 mutate: setup
 	.venv/bin/python scripts/mutate.py
+
+# Every person of ../shared/devdata/faces (or $FACEAR_FACES) in the scenarios `facear accuracy
+# --people` reads, into $XDG_CACHE_HOME/facear (3-4 min and 100-160 MB a person: about 15 GB).
+synth-people: setup
+	.venv/bin/python -c "from hw_sim import synth; synth.cache_people('all')"
