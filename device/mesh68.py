@@ -10,7 +10,7 @@ them), as it follows closing lids further than the mesh does.
 
 import numpy as np
 
-from .meshfit import MeshFit
+from .meshfit import N_MESH_POINTS, MeshFit
 
 # The Iris model's first 16 contour points per eye and the mesh vertices they refine: the
 # lower lid from the outer corner to the inner one, then the upper lid (outer to inner,
@@ -71,10 +71,21 @@ def refined_points(fit: MeshFit) -> np.ndarray:
     return xy
 
 
+def _averaging() -> np.ndarray:
+    """IBUG_FROM_MESH as one (68, 468) matrix: each row averages its point's vertices."""
+    m = np.zeros((len(IBUG_FROM_MESH), N_MESH_POINTS), np.float32)
+    for row, vertices in enumerate(IBUG_FROM_MESH):
+        m[row, list(vertices)] = 1.0 / len(vertices)
+    return m
+
+
+_AVERAGE = _averaging()
+_JAW_SCALE = np.asarray(JAW_SCALE, np.float32)[:, None]
+
+
 def ibug68(fit: MeshFit) -> np.ndarray:
     """(68, 2) float32 iBUG points in image pixels."""
     xy = refined_points(fit)
-    points = np.array([xy[list(v)].mean(axis=0) for v in IBUG_FROM_MESH], dtype=np.float32)
-    centre = xy.mean(axis=0)
-    points[:17] += np.asarray(JAW_SCALE, np.float32)[:, None] * (points[:17] - centre)
+    points = _AVERAGE @ xy
+    points[:17] += _JAW_SCALE * (points[:17] - xy.mean(axis=0))
     return points

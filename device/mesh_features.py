@@ -16,12 +16,13 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .face3d import euler_degrees
 from .mesh_model import CANONICAL_MESH
-from .meshfit import MeshFit
+from .meshfit import N_MESH_POINTS, MeshFit
 
 # Forehead, nose bridge and tip, cheekbones, temples and the eye corners: the points that
 # follow the skull, not the expression.
@@ -115,72 +116,74 @@ def _mesh_lids(mesh: np.ndarray) -> np.ndarray:
     return np.array(lids)
 
 
-def _y(f: FrontalFace, *idx: int) -> float:
-    return float(f.mesh[list(idx), 1].mean())
+# The lengths below also measure many faces at once, stacked along a last axis (how
+# `_linear_form` reads their weights): hence means along the first axis, and `Length`.
+Length = Any  # a float, or an array of floats for stacked faces
 
 
-def _x(f: FrontalFace, *idx: int) -> float:
-    return float(f.mesh[list(idx), 0].mean())
+def _y(f: FrontalFace, *idx: int) -> Length:
+    return f.mesh[list(idx), 1].mean(axis=0)
 
 
-def _z(f: FrontalFace, *idx: int) -> float:
-    return float(f.mesh[list(idx), 2].mean())
+def _x(f: FrontalFace, *idx: int) -> Length:
+    return f.mesh[list(idx), 0].mean(axis=0)
 
 
-def _midline(f: FrontalFace) -> float:
+def _z(f: FrontalFace, *idx: int) -> Length:
+    return f.mesh[list(idx), 2].mean(axis=0)
+
+
+def _midline(f: FrontalFace) -> Length:
     return _x(f, 168, 6, 197, 195, 5, 4)
 
 
-def _mouth_y(f: FrontalFace) -> float:
+def _mouth_y(f: FrontalFace) -> Length:
     return _y(f, 0, 17, 13, 14)
 
 
-def _mouth_x(f: FrontalFace) -> float:
+def _mouth_x(f: FrontalFace) -> Length:
     return _x(f, 0, 17, 13, 14)
 
 
-def _eye_line(f: FrontalFace) -> float:
+def _eye_line(f: FrontalFace) -> Length:
     return _y(f, 33, 133, 362, 263)
 
 
-def _eye_width(f: FrontalFace, eye: int) -> float:
+# The eyes' features below are lengths that `measure` divides by the eye's width
+# (MeshFeature.eye): an eye's opening is about a third of its width, whoever's eye it is.
+
+
+def _aperture(f: FrontalFace, eye: int) -> Length:
+    """Lid to lid across the eye's middle: about a third of the eye's width open, 0 shut."""
     c = f.lids[eye]
-    return float(np.linalg.norm(c[OUTER] - c[INNER]))
+    return c[list(LID_MIDDLE_LOWER), 1].mean(axis=0) - c[list(LID_MIDDLE_UPPER), 1].mean(axis=0)
 
 
-def _aperture(f: FrontalFace, eye: int) -> float:
-    """Lid to lid across the eye's middle, in eye widths: about a third open, 0 shut."""
+def _lower_lid(f: FrontalFace, eye: int) -> Length:
+    """The lower lid raised towards the corners' line."""
     c = f.lids[eye]
-    gap = c[list(LID_MIDDLE_LOWER), 1].mean() - c[list(LID_MIDDLE_UPPER), 1].mean()
-    return float(gap) / _eye_width(f, eye)
+    return (c[INNER, 1] + c[OUTER, 1]) / 2 - c[list(LID_MIDDLE_LOWER), 1].mean(axis=0)
 
 
-def _lower_lid(f: FrontalFace, eye: int) -> float:
-    """The lower lid raised towards the corners' line, in eye widths."""
+def _gaze(f: FrontalFace, eye: int, axis: int) -> Length:
+    """The iris centre from the eye's centre (its corners across, its lids up and down)."""
     c = f.lids[eye]
-    corners = (c[INNER, 1] + c[OUTER, 1]) / 2
-    return float(corners - c[list(LID_MIDDLE_LOWER), 1].mean()) / _eye_width(f, eye)
-
-
-def _gaze(f: FrontalFace, eye: int, axis: int) -> float:
-    """The iris centre from the eye's centre (corners and lids), in eye widths; 0 without
-    the iris model."""
-    if f.iris is None:
-        return 0.0
-    c = f.lids[eye]
-    centre = (c[INNER, axis] + c[OUTER, axis]) / 2 if axis == 0 else c[:, 1].mean()
-    return float(f.iris[eye, axis] - centre) / _eye_width(f, eye)
+    centre = (c[INNER, axis] + c[OUTER, axis]) / 2 if axis == 0 else c[:, 1].mean(axis=0)
+    iris = f.iris[eye, axis] if f.iris is not None else centre
+    return iris - centre
 
 
 @dataclass(frozen=True)
 class MeshFeature:
     name: str
-    measure: Callable[[FrontalFace], float]
+    measure: Callable[[FrontalFace], Length]
     positive: str | None  # ARKit shape driven by an increase
     negative: str | None  # ARKit shape driven by a decrease
     extent_pos: float  # default distance from neutral to a full expression
     extent_neg: float
     doc: str
+    eye: int | None = None  # measured in this eye's widths (0 the subject's left)
+    gaze: bool = False  # needs the iris model (0 without it)
 
 
 # Extents: see the note in docs/mesh-features.md (derived on the `derive` people).
@@ -233,21 +236,21 @@ FEATURES: tuple[MeshFeature, ...] = (
     MeshFeature("lip_up_right", lambda f: _y(f, 13) - _y(f, 82, 81, 80), "mouthUpperUpRight",
                 None, 0.02, 0.0, "upper lip beside the centre (82, 81, 80) above its centre"),
     MeshFeature("eye_open_left", lambda f: _aperture(f, 0), "eyeWideLeft", "eyeBlinkLeft", 0.1,
-                0.3, "lids apart across the eye's middle, in eye widths (iris model)"),
+                0.3, "lids apart across the eye's middle, in eye widths (iris model)", eye=0),
     MeshFeature("eye_open_right", lambda f: _aperture(f, 1), "eyeWideRight", "eyeBlinkRight", 0.1,
-                0.3, "lids apart across the eye's middle, in eye widths (iris model)"),
+                0.3, "lids apart across the eye's middle, in eye widths (iris model)", eye=1),
     MeshFeature("lower_lid_left", lambda f: _lower_lid(f, 0), "eyeSquintLeft", None, 0.05, 0.0,
-                "lower lid raised towards the corners' line, in eye widths"),
+                "lower lid raised towards the corners' line, in eye widths", eye=0),
     MeshFeature("lower_lid_right", lambda f: _lower_lid(f, 1), "eyeSquintRight", None, 0.05, 0.0,
-                "lower lid raised towards the corners' line, in eye widths"),
+                "lower lid raised towards the corners' line, in eye widths", eye=1),
     MeshFeature("gaze_x_left", lambda f: _gaze(f, 0, 0), "eyeLookOutLeft", "eyeLookInLeft", 0.15,
-                0.15, "left iris towards the image's right (the subject's left: outwards)"),
+                0.15, "left iris towards the image's right (outwards)", eye=0, gaze=True),
     MeshFeature("gaze_x_right", lambda f: _gaze(f, 1, 0), "eyeLookInRight", "eyeLookOutRight",
-                0.15, 0.15, "right iris towards the image's right (towards the nose)"),
+                0.15, 0.15, "right iris towards the image's right (inwards)", eye=1, gaze=True),
     MeshFeature("gaze_y_left", lambda f: _gaze(f, 0, 1), "eyeLookDownLeft", "eyeLookUpLeft",
-                0.08, 0.08, "left iris below the eye's centre line"),
+                0.08, 0.08, "left iris below the eye's centre line", eye=0, gaze=True),
     MeshFeature("gaze_y_right", lambda f: _gaze(f, 1, 1), "eyeLookDownRight", "eyeLookUpRight",
-                0.08, 0.08, "right iris below the eye's centre line"),
+                0.08, 0.08, "right iris below the eye's centre line", eye=1, gaze=True),
     MeshFeature("cheek_left", lambda f: _eye_line(f) - _y(f, 280, 346, 347), "cheekSquintLeft",
                 None, 0.02, 0.0, "cheek (280, 346, 347) raised towards the eyes' line"),
     MeshFeature("cheek_right", lambda f: _eye_line(f) - _y(f, 50, 117, 118), "cheekSquintRight",
@@ -291,8 +294,41 @@ NOT_COMPUTED: dict[str, str] = {
 }
 
 
+N_INPUTS = N_MESH_POINTS * 3 + 2 * 16 * 2 + 2 * 2  # mesh x, y, z; lids x, y; irises x, y
+
+
+def _inputs(face: FrontalFace) -> np.ndarray:
+    iris = face.iris if face.iris is not None else np.full((2, 2), np.nan)
+    return np.concatenate([face.mesh.ravel(), face.lids.ravel(), iris.ravel()])
+
+
+def _stacked(inputs: np.ndarray) -> FrontalFace:
+    """The faces whose inputs are the columns of `inputs` (N_INPUTS, n), stacked."""
+    n = inputs.shape[1]
+    mesh = inputs[: N_MESH_POINTS * 3].reshape(N_MESH_POINTS, 3, n)
+    lids = inputs[N_MESH_POINTS * 3 : N_MESH_POINTS * 3 + 64].reshape(2, 16, 2, n)
+    return FrontalFace(mesh, lids, inputs[-4:].reshape(2, 2, n))
+
+
+def _linear_form() -> np.ndarray:
+    """Every feature's lengths are sums of coordinates with fixed weights: read once by
+    measuring the unit inputs (all at once, stacked), they make `measure` one product."""
+    units = _stacked(np.eye(N_INPUTS))
+    return np.array([f.measure(units) for f in FEATURES])
+
+
+_COEFFICIENTS = _linear_form()
+_EYE = np.array([-1 if f.eye is None else f.eye for f in FEATURES])
+_GAZE = np.array([f.gaze for f in FEATURES])
+
+
 def measure(face: FrontalFace) -> np.ndarray:
-    return np.array([f.measure(face) for f in FEATURES])
+    """Every feature of one frontal face, in FEATURES order."""
+    x = _inputs(face)
+    values = _COEFFICIENTS @ np.nan_to_num(x)
+    widths = np.linalg.norm(face.lids[:, OUTER] - face.lids[:, INNER], axis=1)
+    values = np.where(_EYE >= 0, values / widths[np.maximum(_EYE, 0)], values)
+    return np.where(_GAZE & (face.iris is None), 0.0, values)
 
 
 def default_extents() -> tuple[np.ndarray, np.ndarray]:
