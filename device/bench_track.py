@@ -3,7 +3,9 @@ run, each in its own child process pinned to one CPU with one OpenCV thread (so 
 is its own and background detection shares that core).
 
 Speed: frames per second and per-frame latency (frame in memory -> weights out; decoding is
-done beforehand), share of frames that ran the detector, peak RSS. On the synthetic videos
+done beforehand), share of frames that ran the detector, peak RSS (with every decoded frame
+held in memory); then `facear track` on the same input as a user runs it, on one CPU: the
+whole process's wall time and peak RSS, frames streamed. On the synthetic videos
 (ground truth): landmark error, per-shape Spearman / Pearson / cross-talk on the
 calibration-then-test video, jitter (std of each seed shape's unclamped weight on a still face
 with camera noise), lag (frames from a step in jawOpen to half its height), and the weights'
@@ -168,6 +170,26 @@ def _child(profile: str, video: Path | None, synth_dir: Path | None) -> dict[str
     return json.loads(done.stdout)
 
 
+def _whole_track(profile: str, video: Path) -> dict[str, float]:
+    """`facear track VIDEO` as a user runs it, on one CPU: the whole process's wall time
+    (start-up, model loading and decoding included) and its peak RSS, frames streamed from
+    the decoder (the bench children hold every decoded frame in memory, which their RSS
+    counts)."""
+    cpu = min(os.sched_getaffinity(0))
+    cmd = ["taskset", "-c", str(cpu), sys.executable, "-m", "device", "track", str(video),
+           "--profile", profile, "--out", os.devnull]  # fmt: skip
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    start = time.perf_counter()
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    seconds = time.perf_counter() - start
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        err = proc.stderr.read().decode(errors="replace") if proc.stderr else ""
+        raise RuntimeError(f"facear track for {profile} failed:\n{err[-2000:]}")
+    return {"track_process_s": seconds, "track_peak_rss_mb": usage.ru_maxrss / 1024}
+
+
 def run_bench(video: Path | None, synth_dir: Path | None = None) -> dict[str, Any]:
     if video is None:
         from hw_sim import synth
@@ -180,6 +202,14 @@ def run_bench(video: Path | None, synth_dir: Path | None = None) -> dict[str, An
     for profile in PROFILES:
         print(f"bench: running profile {profile} on one CPU", file=sys.stderr, flush=True)
         results[profile] = _child(profile, video, synth_dir)
+    whole = video
+    if whole is None:
+        from hw_sim import synth
+
+        whole = synth.cached_video("calib-test", folder=synth_dir)
+    for profile in PROFILES:
+        print(f"bench: facear track on one CPU, profile {profile}", file=sys.stderr, flush=True)
+        results[profile].update(_whole_track(profile, whole))
     return {"input": str(video) if video else "synthetic", "profiles": results}
 
 
@@ -197,6 +227,10 @@ def format_table(report: dict[str, Any]) -> str:
     row("frames that ran detection", seed["detection_share"], default["detection_share"],
         "{:.1%}", ratio=False)  # fmt: skip
     row("peak RSS (MB)", seed["peak_rss_mb"], default["peak_rss_mb"], "{:.0f}")
+    row("  facear track, whole process (s)", seed["track_process_s"],
+        default["track_process_s"], "{:.1f}")  # fmt: skip
+    row("  facear track, peak RSS (MB)", seed["track_peak_rss_mb"],
+        default["track_peak_rss_mb"], "{:.0f}")  # fmt: skip
     if "jitter" in seed:
         row("landmark error (% IOD)", seed["landmark_error_pct_iod"],
             default["landmark_error_pct_iod"])  # fmt: skip
