@@ -43,6 +43,16 @@ class ShapeScore:
     driven_frames: int
 
 
+def _shape_arrays(frames: list, shape: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One shape over paired frames: its estimates, its true amounts, and where another
+    shape is driven and it is not (where its estimate is cross-talk)."""
+    est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
+    true = np.array([gt["amounts"].get(shape, 0.0) for _, gt in frames])
+    others = np.array([any(v > 0 for k, v in gt["amounts"].items() if k != shape)
+                       for _, gt in frames], dtype=bool)  # fmt: skip
+    return est, true, others & ~(true > 0)
+
+
 def shape_scores(
     records: list[dict[str, Any]], truth: dict[str, Any], take: str = "test", lag: int = 0
 ) -> list[ShapeScore]:
@@ -51,12 +61,8 @@ def shape_scores(
     frames = _paired(records, truth, take, lag)
     scores = []
     for shape in truth["shapes"]:
-        est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
-        true = np.array([gt["amounts"].get(shape, 0.0) for _, gt in frames])
-        others = np.array([any(v > 0 for k, v in gt["amounts"].items() if k != shape)
-                           for _, gt in frames], dtype=bool)  # fmt: skip
+        est, true, quiet = _shape_arrays(frames, shape)
         driven = true > 0
-        quiet = others & ~driven
         rho = spearman(est[driven], true[driven]) if driven.sum() > 2 else float("nan")
         scores.append(ShapeScore(
             shape=shape,
@@ -153,12 +159,9 @@ def shape_samples(
     frames = _paired(records, truth, take, lag)
     out = {}
     for shape in truth["shapes"]:
-        est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
-        true = np.array([gt["amounts"].get(shape, 0.0) for _, gt in frames])
-        others = np.array([any(v > 0 for k, v in gt["amounts"].items() if k != shape)
-                           for _, gt in frames], dtype=bool)  # fmt: skip
+        est, true, quiet = _shape_arrays(frames, shape)
         driven = true > 0
-        out[shape] = ShapeSamples(est[driven], true[driven], est[others & ~driven])
+        out[shape] = ShapeSamples(est[driven], true[driven], est[quiet])
     return out
 
 
