@@ -212,8 +212,8 @@ def head_leakage(
         rows = []
         for i in range(a, b):
             rec = by_frame.get(i)
-            ok = rec is not None and rec["face"] and rec["weights"]
-            rows.append([rec["weights"].get(k, np.nan) if ok else np.nan for k in names])
+            w = rec["weights"] if rec is not None and rec["face"] and rec["weights"] else {}
+            rows.append([w.get(k, np.nan) for k in names])
         return np.array(rows, dtype=np.float64).reshape(-1, len(names))
 
     out = {}
