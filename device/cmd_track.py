@@ -115,4 +115,6 @@ def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -
             )
         if args.max_frames and stats.frames >= args.max_frames:
             break
+    if args.calibrate_frames and pipeline.take is not None:  # --max-frames ended the input
+        pipeline.finish_calibration()
     return stats

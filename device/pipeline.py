@@ -129,13 +129,15 @@ def track_frames(
     pipeline: Pipeline, frames: Iterable[Frame], calibrate_frames: int | None = None
 ) -> Iterator[TrackResult]:
     """Run `pipeline` over `frames`. With `calibrate_frames` N, the first N frames are the
-    calibration take (as the paper's live procedure): the take ends at frame N whatever
-    number of samples it collected."""
+    calibration take (as the paper's live procedure): the take ends with frame N-1 (or with
+    the input) whatever number of samples it collected."""
     if calibrate_frames:
         pipeline.start_calibration(10**9)  # ended by the frame count, not the sample count
     for i, frame in enumerate(frames):
-        if calibrate_frames and i == calibrate_frames:
+        result = pipeline.process(frame)
+        # before the yield: a consumer that stops after frame N-1 still gets its calibration
+        if calibrate_frames and i + 1 == calibrate_frames:
             pipeline.finish_calibration()
-        yield pipeline.process(frame)
+        yield result
     if calibrate_frames and pipeline.take is not None:
         pipeline.finish_calibration()

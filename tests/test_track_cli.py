@@ -1,6 +1,7 @@
 """`facear track` as a user runs it: a real subprocess on real files."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -118,6 +119,15 @@ def test_calibrate_frames_then_weights_and_saved_calibration(short_clip, tmp_pat
     recs2 = read_jsonl(again)
     assert len(recs2) == 50 and all(rec["calibrated"] for rec in recs2)
     assert recs2[45]["weights"] == recs[45]["weights"]
+
+    # an input that ends with the take (--max-frames N = --calibrate-frames N) makes the same
+    # calibration: the take completes at the end of its last frame
+    short = tmp_path / "short.json"
+    r = facear("track", str(short_clip), "--profile", "seed", "--calibrate-frames", "40",
+               "--max-frames", "40", "--save-calibration", str(short),
+               "--out", os.devnull)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads(short.read_text())["shapes"] == doc["shapes"]
 
 
 def test_bad_calibration_file_exit_4(short_clip, tmp_path):
