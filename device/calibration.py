@@ -1,7 +1,9 @@
 """Per-person calibration: collecting a take, the result, and its one JSON file format.
 
 The same file serves `facear track`, `facear run` and the service. Shapes are keyed by the
-profile's own shape names; `neutral` is optional (the seed profile has none).
+profile's own shape names; `neutral` is optional (the seed profile has none). A file is
+checked at load time against the profile that will use it (`Requirements`): one that parses
+but does not fit is a CalibrationFileError, never a KeyError on the first frame.
 """
 
 import json
@@ -20,7 +22,23 @@ from .errors import CalibrationFileError
 
 SCHEMA = 1
 KIND = "facear-calibration"
+ROTATION_KEYS = ("pitch", "yaw", "roll")
+# Landmark backends whose points a profile measures alike (the same 68 iBUG points): a
+# calibration made with one fits the other with a warning. Any other backend (the mesh one
+# measures the eyes on its own contours and irises) is its own family: its feature scales
+# differ, so a calibration made with it fits only it.
+LANDMARK_FAMILIES = {"dlib": "ibug68", "lbf": "ibug68"}
 log = logging.getLogger("facear.calibration")
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What the profile that will use a calibration needs of it (profiles.requirements)."""
+
+    profile: str
+    shapes: tuple[str, ...]
+    neutral: bool  # every shape needs a "neutral" (the default profile's solver reads it)
+    landmarks: str  # the landmark backend tracking runs with
 
 
 @dataclass
@@ -37,6 +55,43 @@ class Calibration:
 
     def arrays(self, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
         return np.array([self.lo[n] for n in names]), np.array([self.hi[n] for n in names])
+
+    def check(self, req: Requirements, where: str = "calibration") -> list[str]:
+        """CalibrationFileError naming `where` unless this calibration fits the profile `req`
+        describes; returns the warnings (another backend of the same landmark family)."""
+        problem = self._misfit(req)
+        if problem:
+            raise CalibrationFileError(f"{where}: {problem}")
+        if self.landmarks and self.landmarks != req.landmarks:
+            return [f"{where}: made with the {self.landmarks} landmarks, tracking with "
+                    f"{req.landmarks}: the ranges may be a little off"]  # fmt: skip
+        return []
+
+    def _misfit(self, req: Requirements) -> str | None:
+        redo = "make a new take (facear calibrate, or track --calibrate-frames N)"
+        if self.profile != req.profile:
+            return (f'made with profile "{self.profile}", tracking uses profile '
+                    f'"{req.profile}" (other shapes and scales); {redo}')  # fmt: skip
+        missing = [n for n in req.shapes if n not in self.lo]
+        if missing:
+            return f"shapes missing for profile {req.profile}: {_names(missing)}; {redo}"
+        if req.neutral:
+            missing = [n for n in req.shapes if n not in self.neutral]
+            if missing:
+                return f'no "neutral" for shapes {_names(missing)} (profile {req.profile} needs it)'
+        missing = [k for k in ROTATION_KEYS if k not in self.rotation_reference]
+        if missing:
+            return (
+                f'"rotation_reference" needs {", ".join(ROTATION_KEYS)}; missing {_names(missing)}'
+            )
+        for n in req.shapes:
+            lo, hi = self.lo[n], self.hi[n]
+            if lo > hi or (n in self.neutral and not lo <= self.neutral[n] <= hi):
+                return f'shape "{n}": needs min <= neutral <= max'
+        if self.landmarks and _family(self.landmarks) != _family(req.landmarks):
+            return (f"made with the {self.landmarks} landmark backend, tracking uses "
+                    f"{req.landmarks} (its features have other scales); {redo}")  # fmt: skip
+        return None
 
     def to_json(self) -> dict[str, Any]:
         shapes: dict[str, dict[str, float]] = {}
@@ -94,7 +149,7 @@ class Calibration:
                 mirror=bool(doc.get("mirror", False)),
                 created=str(doc.get("created", "")),
             )
-        except (TypeError, KeyError, ValueError, AttributeError) as e:
+        except (TypeError, KeyError, ValueError, AttributeError, OverflowError) as e:
             raise bad(f"malformed field ({e})") from None
 
     @classmethod
@@ -113,17 +168,16 @@ class Calibration:
         return cls.from_json(doc, where=str(p))
 
 
-def load_calibration(path: str | os.PathLike[str], profile: str | None = None) -> Calibration:
-    """Load a calibration file (CalibrationFileError when it is corrupt, truncated or of
-    another schema) and warn when it was made with another profile than `profile`."""
+def load_calibration(
+    path: str | os.PathLike[str], requirements: Requirements | None = None
+) -> Calibration:
+    """Load a calibration file: CalibrationFileError when it is corrupt, truncated, of
+    another schema or (given the `requirements` of the profile that will use it) does not
+    fit that profile; a warning when it fits with a caveat."""
     calibration = Calibration.load(path)
-    if profile is not None and calibration.profile != profile:
-        log.warning(
-            "%s was made with profile %r, tracking with %r: ranges may not fit",
-            path,
-            calibration.profile,
-            profile,
-        )
+    if requirements is not None:
+        for warning in calibration.check(requirements, where=str(path)):
+            log.warning("%s", warning)
     return calibration
 
 
@@ -131,6 +185,14 @@ def stale_temp_files(path: str | os.PathLike[str]) -> list[Path]:
     """Temp files that write_atomic left beside `path` when it was killed mid-write."""
     p = Path(path)
     return sorted(p.parent.glob(f".{p.name}.*.tmp"))
+
+
+def _family(backend: str) -> str:
+    return LANDMARK_FAMILIES.get(backend, backend)
+
+
+def _names(names: list[str]) -> str:
+    return ", ".join(names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
 
 
 def _number(v: Any) -> float:

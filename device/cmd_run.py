@@ -22,6 +22,7 @@ from .notify import Notifier
 from .outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
 from .outputs.sample import Sample
 from .outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
+from .profiles import requirements
 from .service import Service, check_config
 
 log = logging.getLogger("facear.run")
@@ -229,8 +230,8 @@ def run(args: argparse.Namespace) -> int:
     if args.video_speed <= 0:
         raise ConfigError("--video-speed", args.video_speed, "a factor > 0")
     check_config(cfg)  # across keys, before any device or file is opened
-    profile = cfg["tracking"]["profile"]
-    calibration = load_calibration(args.calibration, profile) if args.calibration else None
+    fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    calibration = load_calibration(args.calibration, fit) if args.calibration else None
 
     def make_opener(c: config.Config) -> Callable[[], Camera]:
         return camera_opener(args.camera or c["camera"]["device"], c, args.loop, args.video_speed)

@@ -13,6 +13,7 @@ from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
 from .pipeline import Pipeline, track_frames
+from .profiles import requirements
 from .sources import open_input
 
 log = logging.getLogger("facear.track")
@@ -64,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, flag)
         if value is not None and value < 1:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
-    profile = cfg["tracking"]["profile"]
-    calibration = load_calibration(args.calibration, profile) if args.calibration else None
+    fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    calibration = load_calibration(args.calibration, fit) if args.calibration else None
     camera = open_input(args.input)
     pipeline = build_pipeline(cfg, calibration)
     if calibration is None and not args.calibrate_frames:

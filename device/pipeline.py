@@ -9,7 +9,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from .calibration import Calibration, CalibrationTake
+from .calibration import Calibration, CalibrationTake, Requirements
 from .detect import Box
 from .frame import Frame
 from .profiles import Profile
@@ -72,10 +72,18 @@ class Pipeline:
         self.tracker = tracker
         self.profile = profile
         self.landmarks_name = landmarks_name
+        if calibration is not None:  # CalibrationFileError now, not a KeyError per frame
+            calibration.check(self.requirements)
         self.calibration = calibration
         self.take: CalibrationTake | None = None
         self._default_calibration = profile.default_calibration()
         self._t0: float | None = None
+
+    @property
+    def requirements(self) -> Requirements:
+        """What a calibration must hold for this pipeline's profile and landmarks."""
+        p = self.profile
+        return Requirements(p.name, p.shapes, p.needs_neutral, self.landmarks_name)
 
     def start_calibration(self, samples: int) -> None:
         """Begin a take of `samples` smoothed samples; weights keep the old calibration

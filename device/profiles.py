@@ -12,7 +12,7 @@ import numpy as np
 from . import expressions, seed
 from .appearance import eye_contrasts, eye_patch_model, refine_points
 from .arkit import SEED_SHAPES, arkit_name, swap_side
-from .calibration import Calibration, CalibrationTake
+from .calibration import Calibration, CalibrationTake, Requirements
 from .face3d import EYE_LINE_POINTS, HEAD_POSE_POINTS, HEAD_WIDTH_MM, PoseEstimator
 from .filters import MovingAverage, OneEuro
 
@@ -38,6 +38,7 @@ class Solution:
 class Profile(Protocol):
     name: str
     shapes: tuple[str, ...]
+    needs_neutral: bool  # its calibrations must hold a neutral per shape
 
     def measure(self, t: float, landmarks: np.ndarray, gray: np.ndarray) -> Measurement:
         """Smooth and measure one frame's landmarks (`gray` is the frame they were fitted
@@ -61,6 +62,7 @@ class SeedProfile:
 
     name = "seed"
     shapes = SEED_SHAPES
+    needs_neutral = False
 
     def __init__(self, mirror: bool = False, window: int = 5) -> None:
         self.mirror = mirror
@@ -139,6 +141,7 @@ class DefaultProfile:
 
     name = "default"
     shapes = expressions.FEATURE_NAMES
+    needs_neutral = True
 
     def __init__(self, mirror: bool = False, settings: dict[str, Any] | None = None) -> None:
         s = {**DEFAULT_SETTINGS, **(settings or {})}
@@ -274,6 +277,18 @@ AUTO_NEUTRAL_DRIFT = 0.001
 DRIVEN_FRACTION = 0.5
 
 PROFILES = ("seed", "default")
+
+
+def requirements(profile: str, landmarks: str) -> Requirements:
+    """What a calibration file must hold for `profile` tracking with the `landmarks`
+    backend (checked at load time: calibration.load_calibration)."""
+    classes: dict[str, type[SeedProfile] | type[DefaultProfile]] = {
+        "seed": SeedProfile, "default": DefaultProfile,
+    }  # fmt: skip
+    if profile not in classes:
+        raise ValueError(f"unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
+    cls = classes[profile]
+    return Requirements(profile, cls.shapes, cls.needs_neutral, landmarks)
 
 
 def make_profile(

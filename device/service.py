@@ -31,10 +31,11 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .calibration import Calibration, load_calibration, stale_temp_files
+from .calibration import Calibration, Requirements, load_calibration, stale_temp_files
 from .config import Config, Key, section
 from .control import ControlServer
 from .errors import CalibrationFileError, ConfigError, FaceARError
@@ -43,6 +44,7 @@ from .notify import Notifier
 from .outputs.sample import Sample
 from .outputs.worker import Mailbox, Output
 from .pipeline import Pipeline, TrackResult
+from .profiles import requirements
 from .triggers import build_led, build_triggers
 from .triggers import check_config as check_trigger_config
 
@@ -546,15 +548,18 @@ def resolve_control_socket(cfg: Config, environ: Mapping[str, str]) -> Path | No
 
 class CalibrationStore:
     """The persisted calibration: one JSON file in the state folder, written atomically
-    (temp file, fsync, rename, fsync of the folder). A file that is corrupt, truncated or of
-    another schema is reported and ignored; temp files of a save that was killed are removed."""
+    (temp file, fsync, rename, fsync of the folder). A file that is corrupt, truncated, of
+    another schema or does not fit the profile is reported once and moved aside to
+    NAME.rejected-TIMESTAMP (never deleted; the next start does not meet it again); temp
+    files of a save that was killed are removed."""
 
     def __init__(self, folder: Path | None, name: str = "calibration.json") -> None:
         self.path = folder / name if folder is not None else None
         self.error: str | None = None  # why the last load or save failed
         self.saved_at: str | None = None
+        self.rejected: Path | None = None  # where the last rejected file was moved
 
-    def load(self, profile: str) -> Calibration | None:
+    def load(self, requirements: Requirements) -> Calibration | None:
         if self.path is None:
             return None
         for leftover in stale_temp_files(self.path):
@@ -565,13 +570,35 @@ class CalibrationStore:
             log.info("no saved calibration at %s", self.path)
             return None
         try:
-            calibration = load_calibration(self.path, profile)
+            calibration = load_calibration(self.path, requirements)
         except CalibrationFileError as e:
-            self.error = str(e)
-            log.warning("ignoring the saved calibration: %s", e)
+            self.reject(str(e))
             return None
         log.info("calibration loaded from %s (%s)", self.path, calibration.created)
         return calibration
+
+    def reject(self, why: str) -> None:
+        """Report a saved file that cannot be used (one line) and move it aside."""
+        self.error = why
+        try:
+            self.rejected = self._move_aside(f"rejected-{datetime.now(UTC):%Y%m%dT%H%M%SZ}")
+        except OSError as e:
+            log.warning("ignoring the saved calibration: %s (could not move it aside: %s)",
+                        why, e.strerror or e)  # fmt: skip
+            return
+        moved = f"; moved to {self.rejected}" if self.rejected else ""
+        log.warning("ignoring the saved calibration: %s%s", why, moved)
+
+    def _move_aside(self, suffix: str) -> Path | None:
+        if self.path is None or not self.path.exists():
+            return None
+        aside = self.path.with_name(f"{self.path.name}.{suffix}")
+        n = 1
+        while aside.exists():  # two rejections in one second: keep both
+            n += 1
+            aside = self.path.with_name(f"{self.path.name}.{suffix}-{n}")
+        os.replace(self.path, aside)
+        return aside
 
     def set_aside(self) -> Path | None:
         """Move the saved file to NAME.previous (a reset keeps the person's last take)."""
@@ -591,6 +618,7 @@ class CalibrationStore:
             calibration.save(self.path)
         except OSError as e:
             self.error = f"{self.path}: {e.strerror or e}"
+            self.rejected = None  # the error shown is this one
             log.error("calibration not saved: %s", self.error)
             return False
         self.error = None
@@ -617,7 +645,8 @@ def status_line(snap: Mapping[str, Any]) -> str:
     if snap["config"].get("error"):
         parts.append("reload rejected")
     if cal.get("error"):
-        parts.append("calibration not saved" if cal["state"] != "defaults" else "bad saved file")
+        bad_file = cal.get("rejected") or cal["state"] == "defaults"
+        parts.append("bad saved file set aside" if bad_file else "calibration not saved")
     return ", ".join(parts)
 
 
@@ -671,6 +700,10 @@ def render_sinks(cfg: Config) -> list[str]:
     if web["enabled"] and web["face_stream"] and "mjpeg" not in names:
         names.append("mjpeg")
     return names
+
+
+def _requirements(cfg: Config) -> Requirements:
+    return requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
 
 
 def changed_sections(old: Config, new: Config) -> list[str]:
@@ -817,7 +850,7 @@ class Service:
         if calibration is not None:
             self.calibration_source = "--calibration"
         else:
-            calibration = self.store.load(cfg["tracking"]["profile"])
+            calibration = self.store.load(_requirements(cfg))
             if calibration is not None:
                 self.calibration_source = str(self.store.path)
         pipeline = self._new_pipeline(cfg, calibration)
@@ -1208,10 +1241,13 @@ class Service:
         plan: dict[str, Any] = {"changes": changes}
         if {"tracking", "calibration"} & set(changes):
             current = self.loop.pipeline.calibration
-            profile = new["tracking"]["profile"]
-            if current is not None and current.profile != profile:
-                log.warning("the calibration was made with profile %r, tracking with %r now",
-                            current.profile, profile)  # fmt: skip
+            if current is not None:  # the rule of a start: one that does not fit is set aside
+                where = self.calibration_source or "the calibration in use"
+                try:
+                    for warning in current.check(_requirements(new), where):
+                        log.warning("%s", warning)
+                except CalibrationFileError as e:
+                    plan["misfit"], current = str(e), None
             plan["pipeline"] = self.make_pipeline(new, current)
         if {"serial", "osc", "tracking"} & set(changes):
             plan["outputs"] = self._merge_outputs(new, changes)
@@ -1237,6 +1273,12 @@ class Service:
         assert self.loop is not None
         loop = self.loop
         changes = plan["changes"]
+        if "misfit" in plan:
+            if self.calibration_source == str(self.store.path):
+                self.store.reject(plan["misfit"])
+            else:  # --calibration: the user's own file stays where it is
+                log.warning("not using the calibration: %s", plan["misfit"])
+            self.calibration_source = None
         if "pipeline" in plan:
             pipeline = plan["pipeline"]
             self._has_defaults = pipeline.profile.default_calibration() is not None
@@ -1331,6 +1373,7 @@ class Service:
             "state": state, "collected": collected, "needed": needed, "takes": self.takes,
             "source": self.calibration_source, "file": str(self.store.path or "") or None,
             "saved": self.store.saved_at, "error": self.store.error,
+            "rejected": str(self.store.rejected) if self.store.rejected else None,
             "last_take_s": round(self.last_take_s, 2) if self.last_take_s else None,
             "take_source": self.take_source,
         }  # fmt: skip

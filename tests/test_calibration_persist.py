@@ -10,8 +10,11 @@ import signal
 
 import pytest
 
-from device.calibration import Calibration, stale_temp_files
+from device.calibration import Calibration, Requirements, stale_temp_files
 from device.service import CalibrationStore
+
+# what the test files fit: the default profile's requirements over their own shape names
+FITS = Requirements("default", tuple(f"shape{i}" for i in range(60)), True, "dlib")
 
 
 def calibration(n: int, shapes: int = 60) -> Calibration:
@@ -72,7 +75,7 @@ def test_kill_9_during_saves_leaves_the_old_or_the_new_file(tmp_path):
     assert max(versions) > 0  # it was killed at different points, not always at the start
     # the next start cleans up what killed saves left behind, and loads the file
     store = CalibrationStore(tmp_path)
-    assert store.load("default").samples == Calibration.load(path).samples
+    assert store.load(FITS).samples == Calibration.load(path).samples
     assert stale_temp_files(path) == []
 
 
@@ -89,14 +92,15 @@ def test_kill_9_during_saves_leaves_the_old_or_the_new_file(tmp_path):
 def test_a_bad_saved_file_is_reported_and_ignored(tmp_path, caplog, content, why):
     (tmp_path / "calibration.json").write_text(content)
     store = CalibrationStore(tmp_path)
-    assert store.load("default") is None  # never an exception
+    assert store.load(FITS) is None  # never an exception
     assert why in store.error
     assert "ignoring the saved calibration" in caplog.text
+    assert store.rejected is not None and store.rejected.read_text() == content  # kept aside
 
 
 def test_store_saves_atomically_and_reports_an_unwritable_folder(tmp_path, caplog):
     store = CalibrationStore(tmp_path / "state")
-    assert store.load("default") is None and store.error is None  # nothing saved yet
+    assert store.load(FITS) is None and store.error is None  # nothing saved yet
     assert store.save(calibration(7))
     assert Calibration.load(tmp_path / "state" / "calibration.json").samples == 7
     assert oct(os.stat(tmp_path / "state" / "calibration.json").st_mode & 0o777) == "0o644"
@@ -105,6 +109,6 @@ def test_store_saves_atomically_and_reports_an_unwritable_folder(tmp_path, caplo
     bad = CalibrationStore(blocked / "state")  # a folder that cannot be made
     assert bad.save(calibration(1)) is False and "not saved" in caplog.text
     assert CalibrationStore(None).save(calibration(1)) is False  # not persisted, no error
-    # another profile's calibration loads with a warning (ranges may not fit)
-    assert store.load("seed").samples == 7
-    assert "made with profile 'default', tracking with 'seed'" in caplog.text
+    # another profile's calibration does not fit (tests/test_calibration_fit.py): set aside
+    assert store.load(Requirements("seed", FITS.shapes, False, "dlib")) is None
+    assert 'made with profile "default", tracking uses profile "seed"' in store.error
