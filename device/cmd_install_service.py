@@ -387,11 +387,9 @@ class Installer:
             f"Metadata-Version: 2.1\nName: {DIST}\nVersion: {__version__}\n"
         )
         (info / "INSTALLER").write_text("facear install-service\n")
-        (info / "entry_points.txt").write_text("[console_scripts]\nfacear = device.cli:main\n")
+        (info / "entry_points.txt").write_text("[console_scripts]\nfacear = device.cli:entry\n")
         script = venv / "bin" / "facear"
-        script.write_text(
-            f"#!{venv}/bin/python\nimport sys\nfrom device.cli import main\nsys.exit(main())\n"
-        )
+        script.write_text(f"#!{venv}/bin/python\nfrom device.cli import entry\nentry()\n")
         script.chmod(0o755)
         (info / "RECORD").write_text("")
 

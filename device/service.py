@@ -232,6 +232,12 @@ class RunLoop:
                 self._camera.close()
         for t in self._threads + closers:
             t.join(max(0.0, deadline - self.clock()))
+        late = [t for t in self._threads if t.is_alive()]
+        if late:  # a frame still in dlib or cv2 (a slow or busy board): the servos are at
+            # neutral; wait for it, so that nobody exits under a thread in native code
+            log.info("waiting for %s to finish its frame", ", ".join(t.name for t in late))
+            for t in late:
+                t.join(LATE_THREAD_S)
         self.stats.calibrated = self.pipeline.calibration is not None
         log.info("stopped (%s): %s", self.reason, self.summary())
 
@@ -700,6 +706,10 @@ def render_sinks(cfg: Config) -> list[str]:
     if web["enabled"] and web["face_stream"] and "mjpeg" not in names:
         names.append("mjpeg")
     return names
+
+
+# How long stop() waits beyond its deadline for the capture and processing threads.
+LATE_THREAD_S = 5.0
 
 
 def _requirements(cfg: Config) -> Requirements:
