@@ -1,5 +1,5 @@
 # The two commands the README opens with: `make demo` and `make test`.
-.PHONY: setup demo test lint bench
+.PHONY: setup demo test fuzz lint bench
 
 setup:
 	bash scripts/setup.sh
@@ -9,6 +9,10 @@ demo: setup
 
 test: setup
 	.venv/bin/python -m pytest -q
+
+# the fuzz tests with many more examples per parser (tests/conftest.py's "fuzz" profile)
+fuzz: setup
+	HYPOTHESIS_PROFILE=fuzz .venv/bin/python -m pytest -q tests/test_fuzz_*.py
 
 lint: setup
 	.venv/bin/ruff check .

@@ -1,10 +1,22 @@
 """Shared fixtures. The synthetic face videos are generated once per test session."""
 
+import os
 from pathlib import Path
 
 import pytest
 
 from hw_sim import synth
+
+try:  # the fuzz tests' profiles: a few hundred examples per parser in `make test`, many more
+    # in `make fuzz` (HYPOTHESIS_PROFILE=fuzz); 2 s per example either way
+    from hypothesis import HealthCheck, settings
+except ImportError:  # not installed: the fuzz tests skip
+    pass
+else:
+    _common = {"deadline": 2000, "suppress_health_check": [HealthCheck.too_slow]}
+    settings.register_profile("default", max_examples=200, **_common)
+    settings.register_profile("fuzz", max_examples=5000, **_common)
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
 @pytest.fixture(scope="session")
