@@ -10,6 +10,7 @@ import json
 import logging
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -23,6 +24,10 @@ from .errors import CalibrationFileError
 SCHEMA = 1
 KIND = "facear-calibration"
 ROTATION_KEYS = ("pitch", "yaw", "roll")
+# A real file is a few kB and 3 levels deep; the limits stop a hostile one before json
+# allocates it or recurses into it (RecursionError).
+MAX_BYTES = 1 << 20
+MAX_DEPTH = 32
 # Landmark backends whose points a profile measures alike (the same 68 iBUG points): a
 # calibration made with one fits the other with a warning. Any other backend (the mesh one
 # measures the eyes on its own contours and irises) is its own family: its feature scales
@@ -156,16 +161,44 @@ class Calibration:
     def load(cls, path: str | os.PathLike[str]) -> "Calibration":
         p = Path(path)
         try:
-            doc = json.loads(p.read_text())
+            with open(p, "rb") as f:
+                data = f.read(MAX_BYTES + 1)
         except FileNotFoundError:
             raise CalibrationFileError(f"{p}: no such calibration file") from None
-        except (OSError, UnicodeDecodeError) as e:
+        except OSError as e:
             raise CalibrationFileError(f"{p}: cannot read calibration file ({e})") from None
-        except json.JSONDecodeError as e:
+        if len(data) > MAX_BYTES:
+            raise CalibrationFileError(f"{p}: larger than {MAX_BYTES} bytes: not a calibration")
+        if json_depth(data) > MAX_DEPTH:
+            raise CalibrationFileError(f"{p}: nested deeper than {MAX_DEPTH} levels")
+        try:
+            doc = json.loads(data.decode())
+        except UnicodeDecodeError as e:
+            raise CalibrationFileError(f"{p}: cannot read calibration file ({e})") from None
+        except (ValueError, RecursionError) as e:  # JSONDecodeError; an int of 5000 digits
             raise CalibrationFileError(
                 f"{p}: corrupt or truncated calibration JSON ({e})"
             ) from None
         return cls.from_json(doc, where=str(p))
+
+
+def json_depth(data: bytes) -> int:
+    """How deep the arrays and objects of a JSON text nest (strings skipped; stops counting
+    past MAX_DEPTH), without parsing it."""
+    depth = deepest = 0
+    for match in _JSON_TOKENS.finditer(data):
+        token = match[0]
+        if token in (b"[", b"{"):
+            depth += 1
+            deepest = max(deepest, depth)
+            if deepest > MAX_DEPTH:
+                break
+        elif token in (b"]", b"}"):
+            depth -= 1
+    return deepest
+
+
+_JSON_TOKENS = re.compile(rb'"(?:[^"\\]|\\.)*"|[\[\]{}]')
 
 
 def load_calibration(

@@ -1,5 +1,14 @@
 """Errors a user sees, each with the exit status the CLI returns for it."""
 
+import reprlib
+
+# A value in a message is shown cut short: a hostile config's megabyte string or deep table
+# must not become a megabyte message (or a RecursionError in repr).
+_SHORT = reprlib.Repr()
+_SHORT.maxstring = _SHORT.maxother = 200
+_SHORT.maxlevel = 3
+_SHORT.maxlist = _SHORT.maxtuple = _SHORT.maxdict = _SHORT.maxset = 12
+
 
 class FaceARError(Exception):
     """An error with a message meant for the user (no traceback) and an exit status."""
@@ -26,7 +35,9 @@ class ConfigError(FaceARError):
 
     def __init__(self, key: str, value: object, accepted: str, where: str = "") -> None:
         place = f"{where}: " if where else ""
-        super().__init__(f"{place}{key} = {value!r} is not accepted; expected {accepted}")
+        super().__init__(
+            f"{place}{key} = {_SHORT.repr(value)} is not accepted; expected {accepted}"
+        )
         self.key = key
         self.value = value
         self.accepted = accepted
