@@ -176,3 +176,29 @@ def test_a_port_can_be_a_pyserial_url():
     out.close()
     conn.close()
     srv.close()
+
+
+def test_a_blocked_port_never_plays_old_poses_when_it_drains(pty):
+    """The controller stops reading: the pty's queue (about 20 KiB) fills with one pose and
+    writes time out. From then on what is queued is discarded before each write, so when the
+    controller reads again it gets at most what its own side of the pty had taken in (4 KiB,
+    as a controller's receive FIFO) before the newest pose, not the whole queue of old ones."""
+    out = make_output(pty.path, rate_hz=200.0, write_timeout_s=0.01)
+    out.start()
+    out.send(sample(jaw=0.3))  # the old pose: 1300 us
+    assert wait_until(lambda: out.stats()["timeouts"] > 0, timeout=20)
+    out.send(sample(jaw=0.8))  # the live pose: 1800 us
+    sent = out.stats()["sent"]
+    assert wait_until(lambda: out.stats()["sent"] > sent + 5)  # written, behind what is queued
+    sim = ServoControllerSim(pty)
+    with sim:
+        assert wait_until(lambda: sim.last_targets().get(0) == 1800.0)
+    out.close()
+    first_live = next(i for i, r in enumerate(sim.received) if r.targets.get(0) == 1800.0)
+    frame = 6 + 2 * 3 + 2
+    stale = first_live * frame
+    st = out.stats()
+    print(f"\nqueued before the live pose: {stale} bytes ({first_live} old frames); "
+          f"discards {st['discards']}, timeouts {st['timeouts']}")  # fmt: skip
+    assert stale <= 4096 + 2 * frame  # not the ~20 KiB the queue held
+    assert st["discards"] > 0

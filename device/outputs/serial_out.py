@@ -4,6 +4,12 @@ such as loop:// or socket://host:port), in one of three wire protocols.
 The writer thread sends at `rate_hz` (and on every new sample), so slew limits and the
 failsafe keep moving the servos even when the pipeline sends nothing. A port that refuses to
 open or goes away (USB unplug) is re-opened with exponential backoff; the pipeline never waits.
+What is queued in the driver is discarded when a port is opened and before a lost one is
+closed; once a write has timed out (the controller stopped reading: the queue is full of old
+poses) it is discarded before every write until the port is re-opened, so at most the newest
+frame waits there. The servos never play seconds of old poses when the port drains (counters
+"discards" and "discarded_bytes"). On a link that keeps up, nothing is queued by the next
+write and nothing is lost.
 """
 
 import contextlib
@@ -69,6 +75,7 @@ class SerialOutput(ThreadedOutput):
         self._next_retry = 0.0
         self._backoff = reconnect_min_s
         self._timeout_streak = 0
+        self._blocked = False  # a write timed out since the port was opened
         self._seq = 0
 
     # -- the writer thread --
@@ -131,6 +138,9 @@ class SerialOutput(ThreadedOutput):
             self._next_retry = now + self._backoff
             self._backoff = min(self._backoff * 2, self.backoff_range[1])
             return
+        # a previous writer's frames, or ours from before a blocked port was re-opened
+        self._discard("re-opened" if self._ever_opened else "")
+        self._blocked = False
         if self._ever_opened:
             self.counters.reconnects += 1
             log.info("%s: re-opened (reconnect %d)", self.name, self.counters.reconnects)
@@ -144,11 +154,14 @@ class SerialOutput(ThreadedOutput):
         if self._port is None:
             self.counters.dropped += 1
             return
+        if self._blocked:  # what still waits there is older than this frame
+            self._discard("blocked")
         try:
             n = self._port.write(data)
         except serial.SerialTimeoutException:
             self.counters.timeouts += 1
             self.counters.dropped += 1
+            self._blocked = True
             self._timeout_streak += 1
             if self._timeout_streak * self.period > 1.0:  # stuck for a second: start over
                 log.warning("%s: writes keep timing out; re-opening", self.name)
@@ -164,7 +177,26 @@ class SerialOutput(ThreadedOutput):
         self.counters.sent += 1
         self.counters.bytes += n if isinstance(n, int) else len(data)
 
+    def _discard(self, why: str) -> None:
+        """Throw away what the driver still queues for the controller (reset_output_buffer:
+        tcflush on a tty); a port that cannot is left as it is."""
+        port = self._port
+        if port is None or not hasattr(port, "reset_output_buffer"):
+            return
+        try:
+            queued = int(getattr(port, "out_waiting", 0) or 0)
+            port.reset_output_buffer()
+        except (serial.SerialException, OSError, ValueError) as e:
+            log.debug("%s: cannot discard the queued output (%s)", self.name, e)
+            return
+        if why or queued:  # the first open's reset is counted only when it threw bytes away
+            self.counters.discards += 1
+            self.counters.discarded_bytes += queued
+            if why != "blocked" or queued:
+                log.debug("%s: %s: discarded the queued output (%d bytes)", self.name, why, queued)
+
     def _lost(self) -> None:
+        self._discard("lost")  # a blocked tty's close would wait for it to drain
         self._close_port()
         self._next_retry = self._clock()  # first retry at once, then back off
 

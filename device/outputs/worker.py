@@ -57,6 +57,8 @@ class Counters:
     write_errors: int = 0
     timeouts: int = 0
     bytes: int = 0
+    discards: int = 0  # times what was queued for a port was thrown away (stale poses)
+    discarded_bytes: int = 0  # what the driver said was queued then (a pty says 0)
 
 
 class Output(Protocol):
