@@ -21,7 +21,9 @@ log = logging.getLogger("facear.track")
 EXIT_CODES = """exit status:
   0   every frame processed (frames without a face are records with "face": false)
   1   unexpected error
-  2   INPUT missing, unreadable or not a video, image or image folder; --out not writable
+  2   INPUT missing, unreadable or not a video, image or image folder (a folder: none of
+      its images readable; one that is not is skipped with a warning); an image declaring
+      more than 50 megapixels (refused before decoding); --out not writable
   3   detector or landmark model missing, unreadable or not 68 points
   4   --calibration file corrupt, truncated, of another schema or profile
   78  bad config key or flag value (the message names it and what is accepted)
@@ -81,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
         camera.close()
         if out is not sys.stdout:
             out.close()
+    skipped = getattr(camera, "skipped", 0)
+    if skipped:  # each named in a warning as it went by; the exit status stays 0
+        log.warning("%s: skipped %d unreadable image(s) of %d", args.input, skipped,
+                    skipped + stats.frames)  # fmt: skip
     if stats.faces == 0:
         log.warning("%s: no face found in any of %d frames", args.input, stats.frames)
     if args.save_calibration:

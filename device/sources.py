@@ -1,5 +1,6 @@
 """Offline inputs as cameras: a video file, one image, or a folder of images."""
 
+import logging
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -8,9 +9,14 @@ import numpy as np
 
 from .errors import InputError
 from .frame import Camera, Frame
+from .imagesize import HeaderError, declared_size
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".pgm", ".ppm"}
 DEFAULT_FPS = 30.0
+# An image whose header declares more pixels than this is refused before it is decoded (a few
+# kB of PNG can declare 30000x30000: 900 MB decoded). A 50 MP camera's photo still fits.
+MAX_IMAGE_PIXELS = 50_000_000
+log = logging.getLogger("facear.sources")
 
 
 def to_gray(image: np.ndarray) -> np.ndarray:
@@ -39,6 +45,7 @@ class VideoFile:
         self.fps = fps if fps and 1.0 <= fps <= 1000.0 else DEFAULT_FPS
         count = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
         self.frame_count = count if count > 0 else None
+        self._warned_short = False
 
     def frames(self) -> Iterator[Frame]:
         seq = 0
@@ -48,9 +55,20 @@ class VideoFile:
             else:
                 ok, image = self._cap.read()
                 if not ok:
+                    self._check_length(seq)
                     return
             yield Frame(to_gray(image), seq / self.fps, seq)
             seq += 1
+
+    def _check_length(self, frames: int) -> None:
+        """Warn (once) when the video ended well before the frame count its container
+        declares: a file cut short. A frame or two (1 %) short is the estimate's rounding."""
+        declared = self.frame_count
+        if declared is None or self._warned_short or declared - frames <= max(2, declared // 100):
+            return
+        self._warned_short = True
+        log.warning("%s: the video ended after %d of the %d frames its container declares "
+                    "(cut short?)", self.path, frames, declared)  # fmt: skip
 
     def rewind(self) -> None:
         self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
@@ -60,9 +78,15 @@ class VideoFile:
 
 
 class ImageFiles:
-    """One image or every image in a folder (sorted by name), one frame each at `fps`."""
+    """One image or every image in a folder (sorted by name), one frame each at `fps`; a
+    frame's seq is the file's place in the folder. In a folder, an image that cannot be read
+    (or declares more than MAX_IMAGE_PIXELS) is skipped with a warning and counted in
+    `skipped`; a folder with no readable image, or one image that cannot be read, is an
+    InputError."""
 
-    def __init__(self, paths: list[Path], name: str, fps: float = DEFAULT_FPS) -> None:
+    def __init__(
+        self, paths: list[Path], name: str, fps: float = DEFAULT_FPS, folder: bool = True
+    ) -> None:
         if not paths:
             raise InputError(
                 f"{name}: folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})"
@@ -70,17 +94,53 @@ class ImageFiles:
         self.paths = paths
         self.name = name
         self.fps = fps
+        self.folder = folder
         self.frame_count: int | None = len(paths)
+        self.skipped = 0
 
     def frames(self) -> Iterator[Frame]:
+        read = 0
         for seq, path in enumerate(self.paths):
-            image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            if image is None:
-                raise InputError(f"{path}: not a readable image")
+            try:
+                image = read_image(path)
+            except InputError as e:
+                if not self.folder:
+                    raise
+                self.skipped += 1
+                log.warning("skipping %s", e)
+                continue
+            read += 1
             yield Frame(image, seq / self.fps, seq)
+        if read == 0:
+            raise InputError(f"{self.name}: none of its {len(self.paths)} images can be read")
 
     def close(self) -> None:
         pass
+
+
+def read_image(path: Path) -> np.ndarray:
+    """An image file as grey levels; InputError naming it when it cannot be read or its
+    header declares more than MAX_IMAGE_PIXELS (checked before anything is decoded)."""
+    try:
+        with open(path, "rb") as f:
+
+            def read(offset: int, n: int) -> bytes:
+                f.seek(offset)
+                return f.read(n)
+
+            w, h = declared_size(read)
+    except OSError as e:
+        raise InputError(f"{path}: cannot read ({e.strerror or e})") from None
+    except HeaderError as e:
+        raise InputError(f"{path}: not a readable image ({e})") from None
+    if w * h > MAX_IMAGE_PIXELS:
+        limit = MAX_IMAGE_PIXELS // 1_000_000
+        raise InputError(f"{path}: declares {w}x{h} pixels, more than the {limit} megapixel "
+                         "limit; not decoded")  # fmt: skip
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise InputError(f"{path}: not a readable image")
+    return image
 
 
 def open_input(source: str) -> Camera:
@@ -94,5 +154,5 @@ def open_input(source: str) -> Camera:
         images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
         return ImageFiles(images, str(path))
     if path.suffix.lower() in IMAGE_SUFFIXES and path.is_file():
-        return ImageFiles([path], str(path))
+        return ImageFiles([path], str(path), folder=False)
     return VideoFile(path)

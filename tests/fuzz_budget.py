@@ -1,8 +1,11 @@
 """The fuzz tests' budget per example, and what they saw: each parser call runs under
-tracemalloc (peak below 500 MB) and hypothesis's deadline (2 s, tests/conftest.py); the
+tracemalloc and hypothesis's deadline (2 s, tests/conftest.py); its memory is the larger of
+the Python heap's peak and the growth of the process's peak RSS (what C code such as OpenCV's
+decoders allocates), below 500 MB; the
 outcomes, the examples and the worst time and memory per class of input are printed when the
 module ends (pytest -s shows them; `make fuzz` prints them for the record)."""
 
+import resource
 import time
 import tracemalloc
 from collections import Counter
@@ -18,6 +21,7 @@ class Budget:
 
     def run(self, kind: str, fn: Callable[[], str]) -> str:
         """Call `fn` (which names its outcome), record time, peak memory and the outcome."""
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         tracemalloc.start()
         start = time.perf_counter()
         try:
@@ -26,6 +30,8 @@ class Budget:
             took = time.perf_counter() - start
             peak = tracemalloc.get_traced_memory()[1]
             tracemalloc.stop()
+            grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss) * 1024
+            peak = max(peak, grown)
         s = self.seen.setdefault(kind, {"n": 0, "s": 0.0, "bytes": 0, "outcomes": Counter()})
         s["n"] += 1
         s["s"] = max(s["s"], took)
