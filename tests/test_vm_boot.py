@@ -1,7 +1,8 @@
 """The boot test: systemd as PID 1 in the qemu VM, on an overlay root that adds what
 `facear install-service --root` installed to the host's read-only root (hw_sim/vm/
 systemd_boot.py, hw_sim/vm/checks/service_boot.py). The unit starts at boot on vivid's
-camera and reaches READY; the evdev button starts a take; vivid's disconnect does not get
+camera and reaches READY (a calibration made with the other profile in its state folder set
+aside, not a crash loop); the evdev button starts a take; vivid's disconnect does not get
 it restarted and it tracks again; SIGSTOP (a hung loop) gets it killed by the watchdog and
 restarted. One boot per test session; the timeline is printed (and written to
 $FACEAR_E2E_OUT/vm-boot-timeline.json when set)."""
@@ -36,6 +37,19 @@ def test_the_installed_unit_starts_at_boot_and_gets_ready(boot):
     assert boot["dev_facear"]["camera"].startswith("/dev/video")  # our udev rule's name
     assert boot["verify"]["rc"] == 0, boot["verify"]["output"]
     assert boot["status_tracking"]["camera"]["state"] == "streaming"
+
+
+def test_a_mismatched_calibration_at_boot_is_set_aside_and_the_unit_stays_up(boot):
+    """The state folder held a seed-profile calibration (systemd_boot.py): it used to crash
+    the default-profile service on its first frame, at every restart."""
+    m = boot["misfit"]
+    assert m["restarts"] == "0" and boot["ready"]["NRestarts"] == "0"
+    assert "calibration.json" not in m["files"]
+    assert any(f.startswith("calibration.json.rejected-") for f in m["files"]), m["files"]
+    assert m["calibration"]["state"] == "defaults"
+    assert len(m["journal"]) == 1, m["journal"]  # reported once
+    assert 'made with profile "seed"' in m["journal"][0] and "moved to" in m["journal"][0]
+    assert boot["status_tracking"]["processed"] > 5  # and it tracks
 
 
 def test_the_web_console_works_under_the_hardened_unit(boot):

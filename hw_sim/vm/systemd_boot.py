@@ -20,6 +20,7 @@ facear.service because install-service enabled it; facear-vm-checks.service runs
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -128,6 +129,11 @@ def prepare_layer(layer: Path, results: Path) -> None:
     (layer / "etc/modprobe.d/facear-vm.conf").write_text(
         f"options vivid {KERNEL_MODULES['vivid']}\n"
     )
+    # a calibration made with the other profile (seed) in the state folder: the service must
+    # set it aside and run on the defaults, not crash-loop at boot
+    state = layer / "var/lib/facear"
+    state.mkdir(parents=True, exist_ok=True)
+    (state / "calibration.json").write_text(json.dumps(other_profiles_calibration()) + "\n")
     # the service's output on the serial console too: the console log tells what happened
     dropin = system / "facear.service.d"
     dropin.mkdir(exist_ok=True)
@@ -156,6 +162,18 @@ ExecStart=/bin/sh /etc/facear-vm/run-checks.sh
     wants = system / "multi-user.target.wants"
     wants.mkdir(exist_ok=True)
     _symlink("/etc/systemd/system/facear-vm-checks.service", wants / "facear-vm-checks.service")
+
+
+def other_profiles_calibration() -> dict:
+    """A seed-profile calibration file, for the VM's default-profile service."""
+    from device.arkit import SEED_SHAPES
+    from device.calibration import Calibration
+
+    return Calibration(
+        profile="seed", landmarks="dlib", lo=dict.fromkeys(SEED_SHAPES, 0.1),
+        hi=dict.fromkeys(SEED_SHAPES, 0.4), samples=56,
+        rotation_reference={"pitch": 0.1, "yaw": 0.5, "roll": -90.0},
+    ).to_json()  # fmt: skip
 
 
 def _symlink(target: str, link: Path) -> None:

@@ -1,6 +1,7 @@
 """Guest check of the systemd boot (hw_sim/vm/systemd_boot.py): the unit that
 `facear install-service` installed and enabled starts at boot on vivid's camera and reaches
-READY; the udev names appear; the evdev button (a uinput device) starts a take; vivid's
+READY, with another profile's calibration in its state folder set aside; the udev names
+appear; the evdev button (a uinput device) starts a take; vivid's
 Disconnect control does not get the service restarted and it tracks again after vivid
 reconnects; a hung loop (SIGSTOP) is killed by the watchdog and restarted. Times are the
 guest's CLOCK_MONOTONIC (seconds since boot), the clock systemd stamps units with.
@@ -174,6 +175,15 @@ def service_boot(ctx) -> dict:
     out["status_tracking"] = {"camera": st["camera"], "fps": st["fps"],
                               "processed": st["run"]["processed"]}  # fmt: skip
     ctx.log(f"tracking: {st['fps']} fps, camera {st['camera']['state']}")
+    # the seed calibration the layer left in the state folder (systemd_boot.py): set aside
+    state = "/var/lib/facear"
+    out["misfit"] = {
+        "files": sorted(os.listdir(state)), "calibration": st["calibration"],
+        "journal": [x["message"] for x in _journal()
+                    if "ignoring the saved calibration" in x["message"]],
+        "restarts": _show(UNIT, "NRestarts").get("NRestarts"),
+    }  # fmt: skip
+    ctx.log(f"mismatched calibration: {out['misfit']}")
     out["web"] = _web_console()
     ctx.log(f"web console: {out['web']}")
 
