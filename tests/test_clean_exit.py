@@ -8,6 +8,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parent.parent
 
 # a daemon thread in cv2 (GIL released) while the program exits
@@ -42,6 +44,7 @@ def test_entry_exits_with_mains_status_under_a_thread_in_cv2():
         assert "threads still running (busy-cv2)" in r.stderr
 
 
+@pytest.mark.skipif(sys.version_info >= (3, 14), reason="3.14 parks such a thread instead")
 def test_a_plain_interpreter_exit_there_aborts():
     """What entry() prevents (the test can fail: this is the abort it guards against)."""
     codes = {run("raise SystemExit(cli.main())").returncode for _ in range(3)}
