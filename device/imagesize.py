@@ -140,4 +140,6 @@ def _pnm(head: bytes) -> tuple[int, int]:
         w, h = int(tokens[0]), int(tokens[1])
     except (IndexError, ValueError):
         raise HeaderError("PGM/PPM without a width and height") from None
+    if w < 0 or h < 0:
+        raise HeaderError("PGM/PPM with a negative width or height")
     return w, h

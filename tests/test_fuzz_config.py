@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("hypothesis")
 from fuzz_budget import Budget  # noqa: E402
-from hypothesis import given  # noqa: E402
+from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from device import calibration as calib  # noqa: E402
@@ -73,7 +73,7 @@ def documents(draw) -> str:
     """Real sections and keys with any value, unknown ones, and the default file mutated."""
     kind = draw(st.sampled_from(["tables", "default-mutated", "text", "deep"]))
     if kind == "text":
-        toml_chars = st.sampled_from(list('[]{}="\'.,#\n ab1-_tf'))
+        toml_chars = st.sampled_from(list("[]{}=\"'.,#\n ab1-_tf"))
         return draw(st.text(alphabet=toml_chars, max_size=300) | st.text(max_size=300))
     if kind == "deep":
         n = draw(st.integers(0, 5000))
@@ -115,6 +115,7 @@ def load_config(path: Path) -> str:
 
 
 @given(documents())
+@example("[triggers]\nevdev_key = []")  # found by the fuzz profile: an AttributeError
 def test_fuzz_config_toml_is_a_config_or_a_config_error(tmp_path_factory, text):
     path = tmp_path_factory.mktemp("cfg", numbered=True) / "config.toml"
     path.write_text(text, errors="surrogatepass")

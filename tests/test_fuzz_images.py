@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("hypothesis")
 from fuzz_budget import Budget  # noqa: E402
-from hypothesis import given  # noqa: E402
+from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from device.errors import InputError  # noqa: E402
@@ -60,6 +60,7 @@ def size_of(data: bytes) -> str:
 
 
 @given(image_files())
+@example((".pgm", b"P5 -34 21\n255\n"))  # found by the fuzz profile: a negative width
 def test_fuzz_image_headers_give_a_size_or_header_error(case):
     budget.run("image header", lambda: size_of(case[1]))
 

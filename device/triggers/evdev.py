@@ -70,7 +70,7 @@ KEYS.update({f"BTN_{n}": 0x100 + n for n in range(10)})
 
 def key_code(key: str | int) -> int:
     """'KEY_F12' -> 88, 'f12' -> 88, 'BTN_0' -> 256, 28 -> 28, '0x100' -> 256."""
-    if isinstance(key, bool):
+    if isinstance(key, bool) or not isinstance(key, str | int):  # a list from a config, ...
         raise ValueError("a key name (KEY_F12, BTN_0 ...) or a code number")
     if isinstance(key, int):
         code = key
