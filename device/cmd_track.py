@@ -13,6 +13,7 @@ from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
 from .pipeline import Pipeline, track_frames
+from .profiles import requirements
 from .sources import open_input
 
 log = logging.getLogger("facear.track")
@@ -20,7 +21,9 @@ log = logging.getLogger("facear.track")
 EXIT_CODES = """exit status:
   0   every frame processed (frames without a face are records with "face": false)
   1   unexpected error
-  2   INPUT missing, unreadable or not a video, image or image folder; --out not writable
+  2   INPUT missing, unreadable or not a video, image or image folder (a folder: none of
+      its images readable; one that is not is skipped with a warning); an image declaring
+      more than 50 megapixels (refused before decoding); --out not writable
   3   detector or landmark model missing, unreadable or not 68 points
   4   --calibration file corrupt, truncated, of another schema or profile
   78  bad config key or flag value (the message names it and what is accepted)
@@ -64,8 +67,8 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, flag)
         if value is not None and value < 1:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
-    profile = cfg["tracking"]["profile"]
-    calibration = load_calibration(args.calibration, profile) if args.calibration else None
+    fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    calibration = load_calibration(args.calibration, fit) if args.calibration else None
     camera = open_input(args.input)
     pipeline = build_pipeline(cfg, calibration)
     if calibration is None and not args.calibrate_frames:
@@ -80,6 +83,10 @@ def run(args: argparse.Namespace) -> int:
         camera.close()
         if out is not sys.stdout:
             out.close()
+    skipped = getattr(camera, "skipped", 0)
+    if skipped:  # each named in a warning as it went by; the exit status stays 0
+        log.warning("%s: skipped %d unreadable image(s) of %d", args.input, skipped,
+                    skipped + stats.frames)  # fmt: skip
     if stats.faces == 0:
         log.warning("%s: no face found in any of %d frames", args.input, stats.frames)
     if args.save_calibration:
@@ -115,4 +122,6 @@ def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -
             )
         if args.max_frames and stats.frames >= args.max_frames:
             break
+    if args.calibrate_frames and pipeline.take is not None:  # --max-frames ended the input
+        pipeline.finish_calibration()
     return stats

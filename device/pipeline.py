@@ -9,7 +9,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from .calibration import Calibration, CalibrationTake
+from .calibration import Calibration, CalibrationTake, Requirements
 from .detect import Box
 from .frame import Frame
 from .profiles import Profile
@@ -72,10 +72,18 @@ class Pipeline:
         self.tracker = tracker
         self.profile = profile
         self.landmarks_name = landmarks_name
+        if calibration is not None:  # CalibrationFileError now, not a KeyError per frame
+            calibration.check(self.requirements)
         self.calibration = calibration
         self.take: CalibrationTake | None = None
         self._default_calibration = profile.default_calibration()
         self._t0: float | None = None
+
+    @property
+    def requirements(self) -> Requirements:
+        """What a calibration must hold for this pipeline's profile and landmarks."""
+        p = self.profile
+        return Requirements(p.name, p.shapes, p.needs_neutral, self.landmarks_name)
 
     def start_calibration(self, samples: int) -> None:
         """Begin a take of `samples` smoothed samples; weights keep the old calibration
@@ -129,13 +137,15 @@ def track_frames(
     pipeline: Pipeline, frames: Iterable[Frame], calibrate_frames: int | None = None
 ) -> Iterator[TrackResult]:
     """Run `pipeline` over `frames`. With `calibrate_frames` N, the first N frames are the
-    calibration take (as the paper's live procedure): the take ends at frame N whatever
-    number of samples it collected."""
+    calibration take (as the paper's live procedure): the take ends with frame N-1 (or with
+    the input) whatever number of samples it collected."""
     if calibrate_frames:
         pipeline.start_calibration(10**9)  # ended by the frame count, not the sample count
     for i, frame in enumerate(frames):
-        if calibrate_frames and i == calibrate_frames:
+        result = pipeline.process(frame)
+        # before the yield: a consumer that stops after frame N-1 still gets its calibration
+        if calibrate_frames and i + 1 == calibrate_frames:
             pipeline.finish_calibration()
-        yield pipeline.process(frame)
+        yield result
     if calibrate_frames and pipeline.take is not None:
         pipeline.finish_calibration()

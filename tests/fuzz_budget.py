@@ -1,11 +1,17 @@
-"""The fuzz tests' budget per example (issue 14: 2 s and 500 MB): time and peak traced
-memory of each example, asserted, and the worst seen, printed per input class at the end of
-the module (run with -s to see the table)."""
+"""The fuzz tests' budget per example (issue 14: 2 s and 500 MB), and what they saw: each
+example runs under tracemalloc and hypothesis's deadline (2 s, tests/conftest.py); its memory
+is the larger of the Python heap's peak and the growth of the process's peak RSS (what C code
+such as OpenCV's decoders allocates), below 500 MB. The outcomes and the worst time and memory
+per class of input are printed when a module ends (pytest -s shows them; `make fuzz` prints
+them for the record)."""
 
+import resource
 import time
 import tracemalloc
 from collections import Counter
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from typing import Any
 
 MEMORY_LIMIT = 500 << 20
 TIME_LIMIT_S = 2.0
@@ -13,18 +19,19 @@ TIME_LIMIT_S = 2.0
 
 class Budget:
     def __init__(self) -> None:
-        self.classes: dict[str, dict] = {}
+        self.classes: dict[str, dict[str, Any]] = {}
 
     @contextmanager
-    def example(self, name: str):
-        """Measure one example of input class `name`; `outcome(text)` records what it gave."""
+    def example(self, name: str) -> Iterator[dict[str, Any]]:
+        """Measure one example of input class `name`; set box["outcome"] to what it gave."""
         entry = self.classes.setdefault(name, {"n": 0, "outcomes": Counter(), "s": 0.0, "mb": 0.0})
         started = not tracemalloc.is_tracing()
         if started:
             tracemalloc.start()
         tracemalloc.reset_peak()
+        rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         t = time.perf_counter()
-        box: dict = {}
+        box: dict[str, Any] = {}
         try:
             yield box
         finally:
@@ -32,12 +39,20 @@ class Budget:
             peak = tracemalloc.get_traced_memory()[1]
             if started:
                 tracemalloc.stop()
+            grown = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - rss) * 1024
+            peak = max(peak, grown)
             entry["n"] += 1
             entry["outcomes"][box.get("outcome", "?")] += 1
             entry["s"] = max(entry["s"], dt)
             entry["mb"] = max(entry["mb"], peak / (1 << 20))
         assert peak < MEMORY_LIMIT, f"{name}: {peak / (1 << 20):.0f} MB for one input"
         assert dt < TIME_LIMIT_S * 5, f"{name}: {dt:.1f} s for one input"  # hypothesis: 2 s
+
+    def run(self, name: str, fn: Callable[[], str]) -> str:
+        """Measure `fn()`, which returns the name of its outcome."""
+        with self.example(name) as box:
+            box["outcome"] = fn()
+        return box["outcome"]
 
     def table(self) -> str:
         lines = [f"{'input class':<34} {'tried':>6} {'worst s':>8} {'worst MB':>9}  came back"]
