@@ -149,15 +149,16 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
     state.mkdir()
     default_calibration().save(state / "calibration.json")
     conf = tmp_path / "c.toml"
-    base = f'[service]\nstate_dir = "{state}"\ncalibrate_at_start = "never"\n'
-    conf.write_text(base)
-    service = make_service(base, lambda: FileCamera(calib_test_video, loop=True),
+    # the 68-point default profile, whose calibration default_calibration() is
+    base = f'[service]\nstate_dir = "{state}"\ncalibrate_at_start = "never"\n[tracking]\n'
+    conf.write_text(base + 'landmarks = "dlib"\n')
+    service = make_service(conf.read_text(), lambda: FileCamera(calib_test_video, loop=True),
                            load_config=lambda: config.load(conf))  # fmt: skip
     run = Running(service)
     try:
         run.ready()
         assert service.snapshot()["calibration"]["state"] == "calibrated"
-        conf.write_text(base + '[tracking]\nprofile = "seed"\n')
+        conf.write_text(base + 'profile = "seed"\n')
         assert service.reload()  # accepted: the calibration goes, the config stays
         assert wait_until(lambda: service.loop.pipeline.profile.name == "seed", timeout=30)
         done = service.loop.stats.processed
@@ -181,7 +182,7 @@ def test_sighup_in_a_real_process_with_a_misfit_keeps_it_running(calib_test_vide
     state.mkdir()
     default_calibration().save(state / "calibration.json")
     conf, log, sock = tmp_path / "c.toml", tmp_path / "run.log", tmp_path / "control.sock"
-    conf.write_text('[service]\ncalibrate_at_start = "never"\n')
+    conf.write_text('[service]\ncalibrate_at_start = "never"\n[tracking]\nlandmarks = "dlib"\n')
     with open(log, "w") as err:
         proc = subprocess.Popen(
             [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",

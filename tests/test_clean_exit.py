@@ -8,7 +8,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
+from helpers import require
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,8 +44,8 @@ def test_entry_exits_with_mains_status_under_a_thread_in_cv2():
         assert "threads still running (busy-cv2)" in r.stderr
 
 
-@pytest.mark.skipif(sys.version_info >= (3, 14), reason="3.14 parks such a thread instead")
 def test_a_plain_interpreter_exit_there_aborts():
     """What entry() prevents (the test can fail: this is the abort it guards against)."""
+    require(sys.version_info < (3, 14), "Python before 3.14 (3.14 parks such a thread instead)")
     codes = {run("raise SystemExit(cli.main())").returncode for _ in range(3)}
     assert -6 in codes or 134 in codes, codes

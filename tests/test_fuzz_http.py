@@ -8,8 +8,6 @@ import json
 import socket
 
 import pytest
-
-hypothesis = pytest.importorskip("hypothesis")
 from fuzz_budget import Budget  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

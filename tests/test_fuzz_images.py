@@ -6,8 +6,6 @@ loader an image or InputError naming the file, nothing else, within 2 s and 500 
 import cv2
 import numpy as np
 import pytest
-
-pytest.importorskip("hypothesis")
 from fuzz_budget import Budget  # noqa: E402
 from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402

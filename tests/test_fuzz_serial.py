@@ -11,12 +11,11 @@ import resource
 import subprocess
 
 import pytest
-
-pytest.importorskip("hypothesis")
 from fuzz_budget import MEMORY_LIMIT, Budget  # noqa: E402
+from helpers import missing, need_tool  # noqa: E402
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from test_serial_firmware import CFLAGS, FW, _need, c_decode, py_decode  # noqa: E402
+from test_serial_firmware import CFLAGS, FW, c_decode, py_decode  # noqa: E402
 
 from device.outputs import wire  # noqa: E402
 from hw_sim.serial_sim import Decoded, make_decoder  # noqa: E402
@@ -132,14 +131,16 @@ SANITIZE = ["-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
 
 @pytest.fixture(scope="module")
 def c_decoder(tmp_path_factory):
-    gcc = _need("gcc")
+    gcc = need_tool("gcc", "gcc")
     exe = tmp_path_factory.mktemp("fwfuzz") / "decode_stream_asan"
     flags = [f for f in CFLAGS if f != "-O2"] + ["-O1"]
     r = subprocess.run([gcc, *flags, *SANITIZE, f"-I{FW / 'facear/src'}",
                         str(FW / "facear/src/facear_frame.c"), str(FW / "host/decode_stream.c"),
                         "-o", str(exe)], capture_output=True, text=True)  # fmt: skip
     if r.returncode != 0 and "asan" in r.stderr.lower():
-        pytest.skip(f"gcc cannot build with AddressSanitizer here: {r.stderr[-300:]}")
+        missing(
+            f"gcc cannot build with AddressSanitizer here (apt-get install gcc): {r.stderr[-300:]}"
+        )
     assert r.returncode == 0, r.stderr
     return exe
 

@@ -6,15 +6,21 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from helpers import require
 
 from device.face3d import HEAD_POSE_POINTS, MEAN_FACE, PoseEstimator
 from hw_sim import synth
 
 FACES = synth.faces_dir()
-needs_faces = pytest.mark.skipif(
-    not (FACES / "landmarks.json").is_file(),
-    reason=f"no faces folder at {FACES} (../shared/devdata/faces; or set FACEAR_FACES)",
-)
+
+
+@pytest.fixture
+def faces() -> None:
+    where = f"{FACES} (../shared/devdata/faces; or set FACEAR_FACES)"
+    require((FACES / "landmarks.json").is_file(), f"no faces folder at {where}")
+
+
+needs_faces = pytest.mark.usefixtures("faces")
 
 
 def test_split_alternates_over_the_sorted_names():
