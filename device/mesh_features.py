@@ -186,7 +186,10 @@ class MeshFeature:
     gaze: bool = False  # needs the iris model (0 without it)
 
 
-# Extents: see the note in docs/mesh-features.md (derived on the `derive` people).
+# Default extents (what a calibration take replaces): a blink shuts the lids' opening, which
+# is 0.25 of the eye's width on the median of the 60 derive faces; the others are geometric
+# estimates of a full expression in face widths. docs/mesh-features.md says why the synthetic
+# warps' pulls (scripts/derive_mesh_extents.py) are not used.
 FEATURES: tuple[MeshFeature, ...] = (
     MeshFeature("lip_gap", lambda f: _y(f, 14, 87, 317) - _y(f, 13, 82, 312), "jawOpen", None,
                 0.12, 0.0, "inner lips apart (13, 82, 312 to 14, 87, 317), the seed's jaw pair"),
@@ -236,9 +239,9 @@ FEATURES: tuple[MeshFeature, ...] = (
     MeshFeature("lip_up_right", lambda f: _y(f, 13) - _y(f, 82, 81, 80), "mouthUpperUpRight",
                 None, 0.02, 0.0, "upper lip beside the centre (82, 81, 80) above its centre"),
     MeshFeature("eye_open_left", lambda f: _aperture(f, 0), "eyeWideLeft", "eyeBlinkLeft", 0.1,
-                0.3, "lids apart across the eye's middle, in eye widths (iris model)", eye=0),
+                0.25, "lids apart across the eye's middle, in eye widths (iris model)", eye=0),
     MeshFeature("eye_open_right", lambda f: _aperture(f, 1), "eyeWideRight", "eyeBlinkRight", 0.1,
-                0.3, "lids apart across the eye's middle, in eye widths (iris model)", eye=1),
+                0.25, "lids apart across the eye's middle, in eye widths (iris model)", eye=1),
     MeshFeature("lower_lid_left", lambda f: _lower_lid(f, 0), "eyeSquintLeft", None, 0.05, 0.0,
                 "lower lid raised towards the corners' line, in eye widths", eye=0),
     MeshFeature("lower_lid_right", lambda f: _lower_lid(f, 1), "eyeSquintRight", None, 0.05, 0.0,

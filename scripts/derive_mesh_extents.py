@@ -1,13 +1,13 @@
 #!/usr/bin/env python3
-"""Derives the mesh features' default extents (device/mesh_model.py's DERIVED_EXTENTS) from
-synthetic takes of `derive` people (hw_sim/synth.py's multi-person mode over
-../shared/devdata/faces; the `report` half is left for `facear accuracy --people report`):
-per person, the all-shapes and more-shapes scenarios' calibration takes through the default
-profile on the mesh; a side's extent is the 99.5th-percentile pull from the take's resting
-start, where the scenario drives that side's shape; the default is the median over people.
-Sides no scenario drives keep their hand-set extents (mesh_features.FEATURES).
+"""Measures how far the mesh features follow the synthetic generator's expressions: per
+`derive` person (hw_sim/synth.py's multi-person mode over ../shared/devdata/faces), the
+all-shapes and more-shapes scenarios' calibration takes through the default profile on the
+mesh; each side's 99.5th-percentile pull from the take's resting start where the scenario
+drives that side's shape, the median over people, beside the shipped default extent
+(mesh_features.FEATURES). The mesh follows a warped photo's blink or smile a fifth of the way
+a real one goes, so these pulls are reported (docs/mesh-features.md), not shipped as defaults.
 
-    .venv/bin/python scripts/derive_mesh_extents.py [--people N] [--out device/mesh_model.py]
+    .venv/bin/python scripts/derive_mesh_extents.py [--people N] [--json]
 """
 
 from __future__ import annotations
@@ -68,6 +68,8 @@ def pulls(features: np.ndarray, driven: set[str]) -> dict[tuple[str, str], float
 
 
 def derive(names: list[str]) -> dict[str, tuple[float, float]]:
+    """(negative, positive) pull per feature, the median over `names`; the shipped extent
+    where no scenario drives that side."""
     per_side: dict[tuple[str, str], list[float]] = {}
     for i, name in enumerate(names):
         for scenario in SCENARIOS:
@@ -88,28 +90,19 @@ def derive(names: list[str]) -> dict[str, tuple[float, float]]:
     return extents
 
 
-def write(extents: dict[str, tuple[float, float]], out: Path, n: int) -> None:
-    text = out.read_text()
-    head = text.split("\n# Default extents")[0].rstrip() + "\n"
-    rows = "\n".join(f"    {k!r}: {v!r}," for k, v in extents.items())
-    out.write_text(
-        f"{head}\n# Default extents (negative side, positive side) per mesh feature: the median "
-        f"over {n} derive\n# people of the synthetic takes' pulls "
-        "(scripts/derive_mesh_extents.py)\n"
-        f"DERIVED_EXTENTS = {{\n{rows}\n}}\n"
-    )
-    print(f"extents: wrote {out}", file=sys.stderr)
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--people", type=int, default=6, help="how many derive people (by name)")
-    ap.add_argument("--out", type=Path, default=ROOT / "device" / "mesh_model.py")
+    ap.add_argument("--json", action="store_true", help="machine-readable output")
     args = ap.parse_args()
-    names = synth.people("derive")[: args.people]
-    extents = derive(names)
-    print(json.dumps(extents, indent=1))
-    write(extents, args.out, len(names))
+    extents = derive(synth.people("derive")[: args.people])
+    if args.json:
+        print(json.dumps(extents, indent=1))
+        return 0
+    print(f"{'feature':18s} {'- shipped':>10s} {'- synth':>8s} {'+ shipped':>10s} {'+ synth':>8s}")
+    for f in mesh_features.FEATURES:
+        neg, pos = extents[f.name]
+        print(f"{f.name:18s} {f.extent_neg:10.4f} {neg:8.4f} {f.extent_pos:10.4f} {pos:8.4f}")
     return 0
 
 

@@ -120,8 +120,8 @@ def test_parted_lips_open_the_jaw_and_closed_lids_blink_that_eye():
         eyes[0] = closed[0]
 
     w = weights_after(shut_left, "blink")
-    # the lids' middle was 0.95 x 0.3 eye widths apart, the default extent 0.3
-    assert w["eyeBlinkLeft"] == pytest.approx(0.95, abs=0.01)
+    # the lids' middle was 0.95 x 0.3 eye widths apart, the default extent 0.25: shut
+    assert w["eyeBlinkLeft"] == pytest.approx(0.95 * 0.3 / 0.25, abs=0.01)
     assert w["eyeBlinkRight"] == 0.0
 
 
