@@ -146,12 +146,12 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 @pytest.mark.skipif(
     CHROMIUM is None and not os.environ.get("CI"),
-    reason="chromium not installed (scripts/apt-packages.txt installs it)",
+    reason="chromium not installed (scripts/apt-test.txt installs it)",
 )
 def test_headless_chromium_shows_the_stream(tmp_path):
     """`facear render --live --sink mjpeg` opened by headless Chromium: a screenshot of
     the face."""
-    assert CHROMIUM, "chromium is in scripts/apt-packages.txt: setup should install it"
+    assert CHROMIUM, "chromium is in scripts/apt-test.txt: setup should install it"
     import cv2
 
     with socket.socket() as s:

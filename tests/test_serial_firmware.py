@@ -22,7 +22,7 @@ CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 def _need(tool: str) -> str:
     path = shutil.which(tool)
     if path is None:
-        pytest.skip(f"{tool} not installed (scripts/apt-packages.txt lists it)")
+        pytest.skip(f"{tool} not installed (scripts/apt-test.txt lists it)")
     return path
 
 
