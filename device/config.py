@@ -35,8 +35,8 @@ class Key:
         if self.minimum is not None or self.maximum is not None:
             lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
             hi = "inf" if self.maximum is None else f"{self.maximum:g}"
-            return f"a {kind} in [{lo}, {hi}]"
-        return f"a {kind}"
+            return f"{_article(kind)} {kind} in [{lo}, {hi}]"
+        return f"{_article(kind)} {kind}"
 
     def validate(self, value: Any, where: str) -> Any:
         key = f"{where}.{self.name}"
@@ -60,6 +60,10 @@ class Key:
         if self.maximum is not None and value > self.maximum:
             raise ConfigError(key, value, self.accepted())
         return value
+
+
+def _article(word: str) -> str:
+    return "an" if word[:1] in "aeiou" else "a"
 
 
 def _kind_name(default: Any) -> str:
@@ -104,7 +108,14 @@ def validate(doc: dict[str, Any], source: str) -> Config:
     for sname, values in doc.items():
         sec = SECTIONS.get(sname)
         if sec is None:
-            raise ConfigError(sname, "[section]", "one of " + ", ".join(sorted(SECTIONS)), source)
+            raise ConfigError(
+                sname,
+                "[section]",
+                "one of " + ", ".join(sorted(SECTIONS)),
+                source,
+                text=f"[{sname}] is not a known section; expected one of "
+                + ", ".join(sorted(SECTIONS)),
+            )
         if not isinstance(values, dict):
             raise ConfigError(sname, values, "a [table]", source)
         keys = {k.name: k for k in sec.keys}

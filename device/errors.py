@@ -24,9 +24,15 @@ class ConfigError(FaceARError):
 
     exit_code = 78
 
-    def __init__(self, key: str, value: object, accepted: str, where: str = "") -> None:
+    def __init__(
+        self, key: str, value: object, accepted: str, where: str = "", text: str | None = None
+    ) -> None:
+        """`text` replaces the "KEY = VALUE is not accepted" wording where that reads oddly
+        (an unknown section has no value); `where` still comes first."""
         place = f"{where}: " if where else ""
-        super().__init__(f"{place}{key} = {value!r} is not accepted; expected {accepted}")
+        super().__init__(
+            place + (text or f"{key} = {value!r} is not accepted; expected {accepted}")
+        )
         self.key = key
         self.value = value
         self.accepted = accepted

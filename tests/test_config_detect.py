@@ -14,6 +14,28 @@ def test_default_config_text_is_valid_toml_equal_to_defaults():
     doc = tomllib.loads(text)
     assert config.validate(doc, "default") == config.load(None)
     assert "# accepted: one of 'lbp', 'haar', 'hog'" in text
+    # the article follows the kind: "an integer", "a number"
+    assert "# accepted: an integer in [1, 65535]" in text and "a integer" not in text
+
+
+def test_an_unknown_section_reads_as_one(tmp_path):
+    path = tmp_path / "c.toml"
+    path.write_text("[bad]\nx = 1\n")
+    with pytest.raises(ConfigError) as e:
+        config.load(path)
+    assert str(e.value).startswith(f"{path}: [bad] is not a known section; expected one of ")
+    assert "'[section]'" not in str(e.value)
+
+
+def test_help_texts_show_no_format_escapes():
+    """argparse %-formats help strings, not descriptions: a '%%' there reaches the user."""
+    from device.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.choices and "accuracy" in a.choices)
+    for name, p in sub.choices.items():
+        assert "%%" not in p.format_help(), name
+    assert "% of the inter-ocular distance" in sub.choices["accuracy"].format_help()
 
 
 @pytest.mark.parametrize(
