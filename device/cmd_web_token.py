@@ -11,7 +11,7 @@ from pathlib import Path
 
 from . import config
 from .errors import FaceARError, InputError
-from .web.security import TOKEN_FILE, read_token
+from .web.security import TOKEN_FILE, read_address, read_token
 
 DEFAULT_CONFIG = Path("/etc/facear/config.toml")
 DEFAULT_STATE_DIR = Path("/var/lib/facear")
@@ -93,11 +93,18 @@ def run(args: argparse.Namespace) -> int:
     except (OSError, ValueError) as e:
         raise InputError(str(e)) from None
     if token is None:
-        raise InputError(
+        message = (
             f"{folder / TOKEN_FILE}: no token yet; it is written when the service starts with "
             "the web console on ([web] enabled, [http] host not loopback, or web.token = always)"
         )
-    url = console_url(cfg["http"]["host"], cfg["http"]["port"], token)
+        if args.json:  # still JSON for a script, with the exit status of the error
+            doc = {"token": None, "url": None, "file": str(folder / TOKEN_FILE), "error": message}
+            print(json.dumps(doc))
+            return InputError.exit_code
+        raise InputError(message)
+    # the address the service recorded when it started (--web may override the config)
+    host, port = read_address(folder) or (cfg["http"]["host"], cfg["http"]["port"])
+    url = console_url(host, port, token)
     if args.json:
         print(json.dumps({"token": token, "url": url, "file": str(folder / TOKEN_FILE)}))
         return 0

@@ -119,6 +119,23 @@ def test_token_file_log_and_web_token_command(service):
     missing = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing")],
                              cwd=ROOT, capture_output=True, text=True)  # fmt: skip
     assert missing.returncode == 2 and "no token yet" in missing.stderr
+    as_json = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing"), "--json"],
+                             cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    assert as_json.returncode == 2, as_json.stderr
+    doc = json.loads(as_json.stdout)  # a script gets JSON either way
+    assert doc["token"] is None and doc["url"] is None and "no token yet" in doc["error"]
+
+
+def test_web_token_shows_the_port_the_service_listens_on(service, tmp_path):
+    """A config that says nothing of the port (8080 by default) and the state folder of a
+    service started with --web on another port: the address is the service's."""
+    other = tmp_path / "config.toml"
+    other.write_text(f'[service]\nstate_dir = "{service.state}"\n')
+    cmd = [sys.executable, "-m", "device", "web-token", "--config", str(other), "--json"]
+    doc = json.loads(subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
+                                    check=True).stdout)  # fmt: skip
+    assert service.port != 8080
+    assert doc["url"].endswith(f":{service.port}/?token={service.token}"), doc
 
 
 def test_token_in_the_address_becomes_a_cookie(service):

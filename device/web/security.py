@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
+import json
 import logging
 import secrets
 import socket
@@ -30,6 +31,9 @@ from ..http_server import HttpError, Request
 log = logging.getLogger(__name__)
 
 TOKEN_FILE = "web-token"
+# where the running service listens ({"host", "port"}), beside the token: `facear web-token`
+# shows that address, not the config's, when the service was started with --web elsewhere
+ADDRESS_FILE = "web-address.json"
 COOKIE = "facear_token"
 TOKEN_HEADER = "X-FaceAR-Token"
 PUBLIC_PATHS = ("/", "/favicon.ico")  # and everything under /static/
@@ -74,6 +78,23 @@ def load_or_create_token(folder: Path | None) -> tuple[str, Path | None]:
         write_atomic(path, (token + "\n").encode(), mode=0o600)
         log.info("web console token written to %s", path)
     return token, path
+
+
+def write_address(folder: Path, host: str, port: int) -> None:
+    """Record the console's bound address in the state folder (beside the token)."""
+    write_atomic(folder / ADDRESS_FILE, json.dumps({"host": host, "port": port}).encode())
+
+
+def read_address(folder: Path) -> tuple[str, int] | None:
+    """The address the service last listened on, or None (no file, or not one it wrote)."""
+    try:
+        doc = json.loads((folder / ADDRESS_FILE).read_text())
+        host, port = doc["host"], doc["port"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(host, str) or not isinstance(port, int) or isinstance(port, bool):
+        return None
+    return host, port
 
 
 def host_names() -> set[str]:
