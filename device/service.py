@@ -460,9 +460,14 @@ class RunLoop:
 
     def summary(self) -> str:
         s = self.stats
+        camera = self._camera_stats()
+        # frames the camera itself skipped (late: file camera) or lost (V4L2 sequence gaps,
+        # stale buffers drained) never reach `captured`; they are dropped frames all the same
+        by_camera = sum(int(camera.get(k, 0)) for k in ("skipped", "dropped", "drained"))
         parts = [
-            f"{s.captured} frames captured, {s.processed} processed, {s.dropped} dropped, "
-            f"{s.faces} with a face"
+            f"{s.captured} frames captured, {s.processed} processed, "
+            f"{s.dropped + by_camera} dropped ({by_camera} by the camera, {s.dropped} waiting "
+            f"for the pipeline), {s.faces} with a face"
         ]
         if s.camera_lost:
             parts.append(f"camera lost {s.camera_lost}x, re-opened {s.camera_reopens}x")
@@ -1109,12 +1114,25 @@ class Service:
             log.info("web console at %s (loopback only: no token needed)", web.url())
         else:
             where = f"saved in {web.token_path}" if web.token_path else "not saved: no state_dir"
+            if web.token_path is not None:
+                self._record_console_address(web.token_path.parent)
             log.info("web console at %s (token %s; `facear web-token --qr` shows it)",
                      web.url(), where)  # fmt: skip
         if self.render is not None and cfg["web"]["qr_on_display"]:
             from .web.qr import image  # noqa: PLC0415
 
             self.render.show_overlay(image(web.url(), web.url(with_token=False)))
+
+    def _record_console_address(self, folder: Path) -> None:
+        """Where this service listens, for `facear web-token` (it may differ from the config:
+        --web HOST:PORT)."""
+        from .web.security import write_address  # noqa: PLC0415
+
+        assert self.http is not None
+        try:
+            write_address(folder, self.http.host, self.http.port)
+        except OSError as e:
+            log.warning("web console address not recorded in %s: %s", folder, e)
 
     def _start_render(self, cfg: Config, server: HttpServer | None, names: list[str]) -> None:
         if not names:

@@ -232,6 +232,11 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
 
     # the whole video was played and tracked
     assert report["reason"] == "camera ended"
+    # the closing line counts the frames the camera skipped as late among the dropped ones
+    by_camera = report["camera"]["skipped"]
+    dropped = by_camera + report["run"]["dropped"]
+    summary = next(line for line in output.splitlines() if line.startswith("run: "))
+    assert f"{dropped} dropped ({by_camera} by the camera, " in summary, summary
     assert (
         report["run"]["faces"] == report["run"]["processed"] > 0.5 * len(calib_test_truth["frames"])
     )
