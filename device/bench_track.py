@@ -52,15 +52,20 @@ def _frames(path: Path) -> list[Any]:
 
 
 def _run(profile: str, frames: list[Any], calibrate_frames: int | None = None,
-         calibration: Any = None) -> tuple[list[Any], list[float], Any]:  # fmt: skip
+         calibration: Any = None,
+         what: str = "") -> tuple[list[Any], list[float], Any]:  # fmt: skip
     from . import config
     from .factory import build_pipeline
     from .pipeline import track_frames
+    from .progress import Progress
 
     cfg = config.load(None, {"tracking.profile": profile})
     pipeline = build_pipeline(cfg, calibration)
     results, latency = [], []
-    stream = track_frames(pipeline, frames, calibrate_frames)
+    # the progress line is written between frames, outside the timed part
+    stream = Progress(f"bench {profile} {what}".rstrip(), len(frames)).wrap(
+        track_frames(pipeline, frames, calibrate_frames)
+    )
     while True:
         start = time.perf_counter()
         result = next(stream, None)
@@ -128,13 +133,14 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
     cpu = _pin_to_one_cpu()
     out: dict[str, Any] = {"profile": profile, "cpu": cpu}
     if video is not None:
-        results, latency, _ = _run(profile, _frames(video))
+        results, latency, _ = _run(profile, _frames(video), what=video.name)
         out.update(_speed(results, latency), frames=len(results))
     else:
         main = synth.cached_video("calib-test", folder=synth_dir)
         truth = synth.load_truth(synth.truth_path(main))
         results, latency, calibration = _run(profile, _frames(main),
-                                             truth["takes"]["calibration"][1])  # fmt: skip
+                                             truth["takes"]["calibration"][1],
+                                             what="calib-test")  # fmt: skip
         out.update(_speed(results, latency), frames=len(results))
         records = [r.to_json() for r in results]
         lag = evaluate.estimate_lag(records, truth)
@@ -142,14 +148,16 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
         out["alignment_lag_frames"] = lag
         out["shapes"] = [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)]
         still = synth.cached_video("still", noise=STILL_NOISE, folder=synth_dir)
-        out["jitter"] = _jitter(_run(profile, _frames(still), calibration=calibration)[0])
+        out["jitter"] = _jitter(
+            _run(profile, _frames(still), calibration=calibration, what="still")[0]
+        )
         step = synth.cached_video("step", folder=synth_dir)
         step_truth = synth.load_truth(synth.truth_path(step))
-        step_results = _run(profile, _frames(step), calibration=calibration)[0]
+        step_results = _run(profile, _frames(step), calibration=calibration, what="step")[0]
         out["step_lag_frames"] = _lag(step_results, step_truth)
         motion = synth.cached_video("motion", folder=synth_dir)
         motion_truth = synth.load_truth(synth.truth_path(motion))
-        motion_results = _run(profile, _frames(motion), calibration=calibration)[0]
+        motion_results = _run(profile, _frames(motion), calibration=calibration, what="motion")[0]
         out["rotation_leakage"] = _leakage(motion_results, motion_truth)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
@@ -162,9 +170,11 @@ def _child(profile: str, video: Path | None, synth_dir: Path | None) -> dict[str
     if synth_dir is not None:
         cmd += ["--synth-dir", str(synth_dir)]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
-    done = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    # stderr passes through: the child's progress lines and, on failure, its traceback
+    done = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=env, check=False)
     if done.returncode != 0:
-        raise RuntimeError(f"bench child for {profile} failed:\n{done.stderr[-2000:]}")
+        raise RuntimeError(f"bench child for {profile} failed (exit {done.returncode}; its "
+                           "error is above)")  # fmt: skip
     return json.loads(done.stdout)
 
 

@@ -14,6 +14,7 @@ from . import config
 from .cli_args import add_tracking_args, tracking_overrides
 from .factory import build_pipeline
 from .pipeline import track_frames
+from .progress import Progress
 from .sources import VideoFile
 
 log = logging.getLogger("facear.accuracy")
@@ -29,7 +30,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "weight where another shape is driven and this one is not), with the weights aligned for "
         "the pipeline's delay (the frame shift that fits best, reported); and the landmark "
         "error in "
-        "%% of the inter-ocular distance.",
+        "% of the inter-ocular distance.",
     )
     p.add_argument(
         "--video",
@@ -61,8 +62,10 @@ def measure(cfg: config.Config, video: Path, calibrate: bool = True) -> dict[str
     camera = VideoFile(video)
     pipeline = build_pipeline(cfg)
     calib_end = truth["takes"]["calibration"][1] if calibrate else None
+    progress = Progress(f"accuracy {video.name}", len(truth["frames"]))
     try:
-        records = [r.to_json() for r in track_frames(pipeline, camera.frames(), calib_end)]
+        stream = track_frames(pipeline, camera.frames(), calib_end)
+        records = [r.to_json() for r in progress.wrap(stream)]
     finally:
         camera.close()
     lag = evaluate.estimate_lag(records, truth)

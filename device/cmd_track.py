@@ -4,7 +4,6 @@ import argparse
 import json
 import logging
 import sys
-import time
 from typing import IO
 
 from . import config
@@ -13,6 +12,7 @@ from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
 from .pipeline import Pipeline, track_frames
+from .progress import Progress
 from .sources import open_input
 
 log = logging.getLogger("facear.track")
@@ -97,22 +97,16 @@ class _Stats:
 
 def _track(camera, pipeline: Pipeline, out: IO[str], args: argparse.Namespace) -> _Stats:
     stats = _Stats()
-    total = args.max_frames or getattr(camera, "frame_count", None)
+    known = [n for n in (args.max_frames, getattr(camera, "frame_count", None)) if n]
+    total = min(known) if known else None
     own_key = "seed_weights" if pipeline.profile.name == "seed" else None
-    started = last_report = time.monotonic()
+    progress = Progress("track", total)
     for result in track_frames(pipeline, camera.frames(), args.calibrate_frames):
         out.write(json.dumps(result.to_json(own_key)) + "\n")
         stats.frames += 1
         stats.faces += result.face
-        now = time.monotonic()
-        if now - last_report >= 2.0:  # progress for long inputs; wall clock is fine here
-            last_report = now
-            of = f"/{total}" if total else ""
-            print(
-                f"track: {stats.frames}{of} frames, {stats.frames / (now - started):.1f} fps",
-                file=sys.stderr,
-                flush=True,
-            )
+        progress.update(stats.frames)
         if args.max_frames and stats.frames >= args.max_frames:
             break
+    progress.done()
     return stats
