@@ -8,18 +8,32 @@
  *     const NAME NUMBER
  *
  * tests/test_v4l2_abi.py compiles it with gcc against <linux/videodev2.h> (Debian's
- * linux-libc-dev), natively and with -m32 where multilib is installed, and compares every
- * line with the Python definitions. GNU C11 (struct timespec), no project headers.
+ * linux-libc-dev) and runs it natively, and compares every line with the Python definitions.
+ * For another architecture (aarch64-linux-gnu-gcc, arm-linux-gnueabihf-gcc) it is compiled
+ * with -S -DPROBE_ASM instead: every line becomes an `.ascii "probe ..."` directive in the
+ * assembly, with the numbers as the compiler's immediate operands (the kernel's asm-offsets
+ * trick), so nothing has to run on the target. GNU C11 (struct timespec), no project headers.
  */
 #include <stddef.h>
 #include <stdio.h>
 #include <sys/time.h>
 #include <linux/videodev2.h>
 
+#ifdef PROBE_ASM
+/* an immediate prints as 16, $16 (x86) or #16 (arm); 32-bit targets print 0xc0445611 as a
+ * negative number: the reader strips the prefix and takes the values modulo 2^32 */
+#define EMIT(line, v) __asm__ volatile(".ascii \"probe " line " %0\\n\"" : : "i"(v))
+#define SIZE(s) do { EMIT("size " #s, sizeof(struct s)); \
+                     EMIT("align " #s, _Alignof(struct s)); } while (0)
+#define OFF(s, f) EMIT("offset " #s " " #f, offsetof(struct s, f))
+#define IOCTL(n) EMIT("ioctl " #n, (unsigned long)(n))
+#define CONST(n) EMIT("const " #n, (unsigned long)(n))
+#else
 #define SIZE(s) printf("size %s %zu %zu\n", #s, sizeof(struct s), _Alignof(struct s))
 #define OFF(s, f) printf("offset %s %s %zu\n", #s, #f, offsetof(struct s, f))
 #define IOCTL(n) printf("ioctl %s %lu\n", #n, (unsigned long)(n))
 #define CONST(n) printf("const %s %lu\n", #n, (unsigned long)(n))
+#endif
 
 int main(void)
 {

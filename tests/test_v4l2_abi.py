@@ -1,10 +1,14 @@
 """device/v4l2/abi.py against the real ABI: gcc compiles hw_sim/v4l2_abi_probe.c with
 <linux/videodev2.h> and prints every size, alignment, offset, request number and constant the
-package uses; each must match the Python definitions exactly. Natively, and for the 32-bit
-ABI with gcc -m32 (the layout of armhf and other 32-bit boards: 32-bit long and pointers,
-so a 68-byte v4l2_buffer and other request numbers)."""
+package uses; each must match the Python definitions exactly. Natively; for aarch64 and armhf
+with Debian's cross compilers (the probe's values read from the assembly, nothing runs on the
+target), armhf both as time32 (68-byte v4l2_buffer) and with _TIME_BITS=64 (80 bytes); and
+i386 with gcc -m32 where multilib is installed (76 bytes with a 64-bit time_t there: 4-byte
+alignment of 64-bit fields)."""
 
 import ctypes
+import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -14,12 +18,28 @@ import pytest
 from device.v4l2 import abi, formats
 
 PROBE = Path(__file__).resolve().parents[1] / "hw_sim" / "v4l2_abi_probe.c"
+TIME64 = ("-D_TIME_BITS=64", "-D_FILE_OFFSET_BITS=64")
+ILP32 = {"long_t": ctypes.c_int32, "ulong_t": ctypes.c_uint32, "ptr_t": ctypes.c_uint32}
+LP64 = {"long_t": ctypes.c_int64, "ulong_t": ctypes.c_uint64, "ptr_t": ctypes.c_uint64}
+
+
+def parse(lines: list[str]) -> dict[str, dict]:
+    out: dict[str, dict] = {"size": {}, "offset": {}, "ioctl": {}, "const": {}}
+    for line in lines:
+        kind, *rest = line.split()
+        if kind == "size":
+            out["size"][rest[0]] = (int(rest[1]), int(rest[2]))
+        elif kind == "offset":
+            out["offset"][(rest[0], rest[1])] = int(rest[2])
+        else:
+            out[kind][rest[0]] = int(rest[1])
+    return out
 
 
 def probe(tmp_path: Path, *flags: str) -> dict[str, dict]:
     if shutil.which("gcc") is None:
-        pytest.fail("gcc is missing (scripts/apt-packages.txt lists it)")
-    exe = tmp_path / ("probe" + "".join(flags).replace("-", "_"))
+        pytest.fail("gcc is missing (scripts/apt-test.txt lists it)")
+    exe = tmp_path / ("probe" + "".join(flags).replace("-", "_").replace("=", "_"))
     build = subprocess.run(
         ["gcc", "-std=gnu11", "-Wall", "-Werror", *flags, str(PROBE), "-o", str(exe)],
         capture_output=True,
@@ -29,18 +49,37 @@ def probe(tmp_path: Path, *flags: str) -> dict[str, dict]:
         if flags and ("bits/" in build.stderr or "gnu/stubs" in build.stderr):
             pytest.skip(f"gcc {' '.join(flags)} has no 32-bit libc headers (gcc-multilib)")
         pytest.fail(f"the probe does not compile:\n{build.stderr}")
-    out: dict[str, dict] = {"size": {}, "offset": {}, "ioctl": {}, "const": {}}
-    for line in subprocess.run(
-        [str(exe)], capture_output=True, text=True, check=True
-    ).stdout.splitlines():
-        kind, *rest = line.split()
-        if kind == "size":
-            out["size"][rest[0]] = (int(rest[1]), int(rest[2]))
-        elif kind == "offset":
-            out["offset"][(rest[0], rest[1])] = int(rest[2])
-        else:
-            out[kind][rest[0]] = int(rest[1])
-    return out
+    run = subprocess.run([str(exe)], capture_output=True, text=True, check=True)
+    return parse(run.stdout.splitlines())
+
+
+def cross_probe(triplet: str, *flags: str) -> dict[str, dict]:
+    """The probe compiled (-S) by `triplet`-gcc; its values come from the assembly's
+    `.ascii "probe ..."` lines. Skips where the cross compiler is not installed (fails under
+    CI, whose set-up installs it on amd64)."""
+    gcc = shutil.which(f"{triplet}-gcc")
+    if gcc is None:
+        message = f"{triplet}-gcc not installed (gcc-{triplet}: scripts/apt-test.txt)"
+        if os.environ.get("CI") and os.uname().machine == "x86_64":
+            pytest.fail(message)
+        pytest.skip(message)
+    build = subprocess.run(
+        [gcc, "-std=gnu11", "-Wall", "-Werror", "-S", "-DPROBE_ASM", *flags, str(PROBE),
+         "-o", "-"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert build.returncode == 0, f"{triplet}-gcc: the probe does not compile:\n{build.stderr}"
+    values: dict[tuple[str, ...], int] = {}
+    for words, number in re.findall(r'\.ascii\s+"probe ([^"]*?) [$#]?(-?\d+)\\n"', build.stdout):
+        values[tuple(words.split())] = int(number) % (1 << 32) if int(number) < 0 else int(number)
+    lines = []
+    for key, v in values.items():
+        if key[0] == "size":
+            lines.append(f"size {key[1]} {v} {values[('align', key[1])]}")
+        elif key[0] != "align":
+            lines.append(" ".join(key) + f" {v}")
+    assert lines, f"{triplet}-gcc: no probe lines in the assembly"
+    return parse(lines)
 
 
 def python_offsets(ns) -> dict[tuple[str, str], int]:
@@ -87,13 +126,43 @@ def test_native_layout_and_request_numbers_match_the_kernel_headers(tmp_path):
 
 def test_32bit_layout_matches_gcc_m32(tmp_path):
     c = probe(tmp_path, "-m32")
-    ns32 = abi.layout(long_t=ctypes.c_int32, ulong_t=ctypes.c_uint32, ptr_t=ctypes.c_uint32)
+    ns32 = abi.layout(**ILP32)
     compare(c, ns32)
     assert c["size"]["v4l2_buffer"][0] == 68  # timeval of two 32-bit longs
     # a different request number from the 64-bit one: not pasted from one machine
     assert c["ioctl"]["VIDIOC_DQBUF"] != abi.ioctl_numbers(abi._native)["VIDIOC_DQBUF"] or (
         ctypes.sizeof(ctypes.c_long) == 4
     )
+
+
+def test_aarch64_layout_matches_the_cross_compiler():
+    c = cross_probe("aarch64-linux-gnu")
+    compare(c, abi.layout(**LP64))
+    assert c["size"]["v4l2_buffer"] == (88, 8)
+    assert c["ioctl"]["VIDIOC_DQBUF"] == 0xC0585611
+
+
+def test_armhf_time32_layout_is_what_the_package_sends_there():
+    c = cross_probe("arm-linux-gnueabihf")
+    ns = abi.layout(**ILP32)  # what ctypes builds on armhf: c_long is 32 bits
+    compare(c, ns)
+    assert c["size"]["v4l2_buffer"] == (68, 4)
+    assert abi.ioctl_numbers(ns)["VIDIOC_DQBUF"] == c["ioctl"]["VIDIOC_DQBUF"] == 0xC0445611
+
+
+def test_armhf_time64_layout_and_the_request_sent_there():
+    """Built with a 64-bit time_t the header's v4l2_buffer has a 16-byte, 8-aligned timeval:
+    80 bytes and another request number. The package keeps sending the 68-byte time32 one
+    (VIDIOC_DQBUF_TIME32 to the kernel, which serves both: device/v4l2/abi.py)."""
+    c = cross_probe("arm-linux-gnueabihf", *TIME64)
+    compare(c, abi.layout(**ILP32, time_t=ctypes.c_int64))
+    assert c["size"]["v4l2_buffer"] == (80, 8) and c["size"]["timeval"] == (16, 8)
+    assert c["ioctl"]["VIDIOC_DQBUF"] == 0xC0505611  # _IOWR('V', 17, 80)
+    sent = abi.ioctl_numbers(abi.layout(**ILP32))
+    assert sent["VIDIOC_DQBUF"] == 0xC0445611 != c["ioctl"]["VIDIOC_DQBUF"]
+    # the structures without a timeval are the same either way
+    time32 = cross_probe("arm-linux-gnueabihf")
+    assert c["ioctl"]["VIDIOC_G_FMT"] == time32["ioctl"]["VIDIOC_G_FMT"] == sent["VIDIOC_G_FMT"]
 
 
 def test_constants_match_the_kernel_headers(tmp_path):

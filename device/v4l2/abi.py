@@ -11,10 +11,20 @@ timeval: its request number is the kernel's "time32" variant (VIDIOC_DQBUF_TIME3
 kernel with 32-bit compat time serves, and the size and the number stay consistent by
 construction.
 
-`layout(long_t, ulong_t, ptr_t)` builds the same structures for another ABI (the tests build
-the 32-bit one and compare it with `gcc -m32`); the module-level names are the native ones.
-tests/test_v4l2_abi.py compiles hw_sim/v4l2_abi_probe.c against the system's videodev2.h and
-checks every size, offset and request number here.
+`layout(long_t, ulong_t, ptr_t)` builds the same structures for another ABI; the
+module-level names are the native ones. tests/test_v4l2_abi.py compiles
+hw_sim/v4l2_abi_probe.c against the system's videodev2.h natively, and with the aarch64 and
+armhf cross compilers (armhf twice: time32, and _TIME_BITS=64 where glibc's timeval, and so
+the header's v4l2_buffer, grows to 80 bytes), and checks every size, offset and request
+number here.
+
+On that time64 armhf userland this module still sends the 68-byte v4l2_buffer and its
+number, _IOWR('V', 17, 68) = 0xc0445611: that is the kernel's VIDIOC_DQBUF_TIME32. A 32-bit
+ARM kernel translates it to its native VIDIOC_DQBUF (video_translate_cmd() in
+v4l2-ioctl.c), an arm64 kernel serves it to 32-bit tasks as VIDIOC_DQBUF32_TIME32
+(v4l2-compat-ioctl32.c); both need CONFIG_COMPAT_32BIT_TIME, which defaults to y (and is
+set in Debian's kernels). Its 32-bit seconds are enough: V4L2 stamps are CLOCK_MONOTONIC (time
+since boot), not wall-clock time, so they do not run out in 2038.
 """
 
 import ctypes
@@ -90,12 +100,17 @@ STRUCT_NAMES = (
 )
 
 
-def layout(long_t=ctypes.c_long, ulong_t=ctypes.c_ulong, ptr_t=ctypes.c_void_p) -> SimpleNamespace:
+def layout(
+    long_t=ctypes.c_long, ulong_t=ctypes.c_ulong, ptr_t=ctypes.c_void_p, time_t=None
+) -> SimpleNamespace:
     """The structures for an ABI whose `long`, `unsigned long` and pointers are the given
-    ctypes types (native by default). Returns a namespace of Structure classes by C name."""
+    ctypes types (native by default). Returns a namespace of Structure classes by C name.
+    `time_t` (default `long_t`) is the timeval's field type: c_int64 gives the layout of a
+    32-bit userland built with _TIME_BITS=64, which the tests compare, not one this sends."""
+    time_t = long_t if time_t is None else time_t
 
-    class timeval(ctypes.Structure):  # glibc: time_t and suseconds_t are long
-        _fields_ = [("tv_sec", long_t), ("tv_usec", long_t)]
+    class timeval(ctypes.Structure):  # glibc: time_t and suseconds_t are long (or 64-bit)
+        _fields_ = [("tv_sec", time_t), ("tv_usec", time_t)]
 
     class v4l2_capability(ctypes.Structure):
         _fields_ = [
