@@ -22,8 +22,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "demo",
         help="track the built-in synthetic face camera live, weights as bars in the terminal",
         description="Plays the synthetic face video (generated once and cached) as a live "
-        "camera in real time, calibrates on its calibration take, and shows every frame's "
-        "weights and head rotation.",
+        "camera in real time, calibrates on its calibration take, and shows the weights and "
+        "head rotation of every frame it tracks. A machine slower than the video's 30 fps "
+        "drops frames, as a live camera would (the status line shows the fps and the "
+        "frames dropped); the calibration take ends with the video's take all the same.",
     )
     p.add_argument("--scenario", choices=sorted(synth.SCENARIOS), default="calib-test")
     p.add_argument("--loops", type=int, default=1, help="times to play the video (default 1)")
@@ -44,7 +46,9 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     shown = 0
     for loop in range(max(1, args.loops)):
-        camera = FileCamera(video, realtime=True)
+        # real time whatever the machine: skip late frames, up to a second of them in a row
+        # (only a machine that cannot even decode the video in real time falls behind)
+        camera = FileCamera(video, realtime=True, max_skip=max(1, round(truth["fps"])))
         try:
             for result in track_frames(pipeline, camera.frames(), calib_end or None):
                 shown += 1
@@ -57,7 +61,8 @@ def run(args: argparse.Namespace) -> int:
                 fps = shown / max(1e-6, time.monotonic() - started)
                 status = (
                     f"facear demo [{cfg['tracking']['profile']}] loop {loop + 1} "
-                    f"frame {result.frame} t={result.t:5.2f}s {fps:4.1f} fps, {phase}"
+                    f"frame {result.frame} t={result.t:5.2f}s {fps:4.1f} fps "
+                    f"({camera.skipped} dropped), {phase}"
                 )
                 view.show(render(result, seed_shapes + extra, status), result.t)
         finally:

@@ -77,11 +77,14 @@ class Pipeline:
         self._default_calibration = profile.default_calibration()
         self._t0: float | None = None
 
-    def start_calibration(self, samples: int) -> None:
+    def start_calibration(self, samples: int, until: str | None = None) -> None:
         """Begin a take of `samples` smoothed samples; weights keep the old calibration
-        (if any) until the take completes."""
+        (if any) until the take completes. `until`: what ends it instead (for the log)."""
         self.take = CalibrationTake(samples)
-        log.info("calibration started: collecting %d samples", samples)
+        if until:
+            log.info("calibration started: collecting samples until %s", until)
+        else:
+            log.info("calibration started: collecting %d samples", samples)
 
     def finish_calibration(self) -> Calibration | None:
         """End the take now with what it has (None if it has no sample)."""
@@ -130,11 +133,15 @@ def track_frames(
 ) -> Iterator[TrackResult]:
     """Run `pipeline` over `frames`. With `calibrate_frames` N, the first N frames are the
     calibration take (as the paper's live procedure): the take ends at frame N whatever
-    number of samples it collected."""
+    number of samples it collected. Frames count by their sequence numbers from the first
+    one, so a live camera's skipped frames count too: the take ends where the video's does."""
     if calibrate_frames:
-        pipeline.start_calibration(10**9)  # ended by the frame count, not the sample count
-    for i, frame in enumerate(frames):
-        if calibrate_frames and i == calibrate_frames:
+        # ended by the frame count, not the sample count
+        pipeline.start_calibration(10**9, until=f"frame {calibrate_frames}")
+    first: int | None = None
+    for frame in frames:
+        first = frame.seq if first is None else first
+        if calibrate_frames and pipeline.take is not None and frame.seq - first >= calibrate_frames:
             pipeline.finish_calibration()
         yield pipeline.process(frame)
     if calibrate_frames and pipeline.take is not None:

@@ -147,3 +147,33 @@ def test_bad_flag_value_exit_78(short_clip, tmp_path):
     r = facear("track", str(short_clip), "--config", str(cfg))
     assert r.returncode == 78
     assert "tracking.detector = 'sonar'" in r.stderr and "'lbp', 'haar', 'hog'" in r.stderr
+
+
+def test_the_calibration_take_ends_at_its_frame_when_a_live_camera_skips_frames(caplog):
+    """A live camera that cannot keep up skips frames (gaps in the sequence numbers, as the
+    demo's file camera and V4L2 do): the take still ends at the video's frame N, not after N
+    delivered frames (the demo said "calibrating" until frame 452 of a 198-frame take)."""
+    from device.frame import Frame
+    from device.pipeline import track_frames
+
+    class Pipeline:
+        take = None
+        ended_at = None
+        seen = -1
+
+        def start_calibration(self, samples, until=None):
+            self.take = object()
+            self.until = until
+
+        def finish_calibration(self):
+            self.take, self.ended_at = None, self.seen
+
+        def process(self, frame):
+            self.seen = frame.seq
+            return frame.seq
+
+    pipeline = Pipeline()
+    frames = [Frame(None, seq / 30, seq) for seq in range(0, 600, 3)]  # two of three skipped
+    assert list(track_frames(pipeline, frames, calibrate_frames=198)) == list(range(0, 600, 3))
+    assert pipeline.ended_at == 195  # the last frame before 198; 67 frames were delivered
+    assert pipeline.until == "frame 198"  # the log names the end, not 10**9 samples
