@@ -16,6 +16,7 @@ COMMANDS = (
     "device.cmd_track",
     "device.cmd_demo",
     "device.cmd_synth",
+    "device.cmd_cache",
     "device.cmd_accuracy",
     "device.cmd_cameras",
     "device.cmd_render",

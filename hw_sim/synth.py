@@ -8,9 +8,10 @@ it, and the fixed image border) so the face follows. Expressions move whole anat
 its neighbours), not only the points the seed's pairs read, so the accuracy checks are not
 circular. The photo's own expression is the zero point.
 
-Output: a lossless FFV1 video (OpenCV reads it back exactly) and a JSON ground truth with,
-per frame, the true landmark positions, the true amount of each expression and the pose.
-Everything is deterministic from `seed`.
+Output: a VP8 video in Matroska (lossy, ~12 MB a minute at 640x480; `lossless=True`: FFV1,
+which OpenCV reads back exactly, ~600 MB a minute) and a JSON ground truth with, per frame,
+the true landmark positions, the true amount of each expression and the pose. Everything is
+deterministic from `seed`.
 """
 
 from __future__ import annotations
@@ -420,21 +421,36 @@ def render_frames(
         yield image, dst[:68]
 
 
+# the codecs, by their FourCC: VP8 by default (small; coding error ~2.5 grey levels on
+# average), FFV1 where exact pixels matter
+LOSSY_CODEC, LOSSLESS_CODEC = "VP80", "FFV1"
+
+
 def write_video(
-    path: str | Path, scenario: str = "calib-test", seed: int = 0, noise: float = 0.0
+    path: str | Path,
+    scenario: str = "calib-test",
+    seed: int = 0,
+    noise: float = 0.0,
+    lossless: bool = False,
 ) -> dict[str, Any]:
-    """Write the scenario's video to `path` (FFV1 in Matroska: lossless) and its ground truth
-    beside it as <path without suffix>.truth.json. Returns the ground truth."""
+    """Write the scenario's video to `path` (Matroska: VP8, or FFV1 with `lossless`) and its
+    ground truth beside it as <path without suffix>.truth.json, with progress on stderr.
+    Returns the ground truth."""
+    from device.progress import Progress
+
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {', '.join(SCENARIOS)}")
     path = Path(path)
     script = SCENARIOS[scenario](seed)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), FPS, SIZE)
+    codec = LOSSLESS_CODEC if lossless else LOSSY_CODEC
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), FPS, SIZE)
     if not writer.isOpened():
-        raise OSError(f"{path}: OpenCV cannot write an FFV1 video here")
+        raise OSError(f"{path}: OpenCV cannot write a {codec} video here")
     frames = []
+    progress = Progress(f"synth {scenario}", len(script.amounts))
     try:
         for i, (image, lm) in enumerate(render_frames(script, noise, seed)):
+            progress.update(i + 1)
             writer.write(image)
             frames.append({
                 "frame": i,
@@ -445,12 +461,14 @@ def write_video(
             })  # fmt: skip
     finally:
         writer.release()
+        progress.done()
     truth = {
         "kind": "facear-synth-truth",
         "schema": 1,
         "scenario": scenario,
         "seed": seed,
         "noise": noise,
+        "codec": codec,
         "fps": FPS,
         "size": list(SIZE),
         "video": path.name,
@@ -479,16 +497,60 @@ def load_truth(path: str | Path) -> dict[str, Any]:
 GENERATOR_VERSION = 5  # bump when the generator's output changes, to refresh caches
 
 
-def cached_video(
-    scenario: str = "calib-test", seed: int = 0, noise: float = 0.0, folder: Path | None = None
-) -> Path:
-    """The scenario's video, generated once into `folder` (default: $XDG_CACHE_HOME/facear)."""
-    if folder is None:
-        import os
+CACHE_LIMIT_BYTES = 200_000_000  # the cache keeps the most recently used videos under this
 
-        folder = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "facear"
+
+def cache_dir() -> Path:
+    """$XDG_CACHE_HOME/facear (default ~/.cache/facear); `facear cache --clean` empties it."""
+    import os
+
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "facear"
+
+
+def cached_video(
+    scenario: str = "calib-test",
+    seed: int = 0,
+    noise: float = 0.0,
+    folder: Path | None = None,
+    lossless: bool = False,
+) -> Path:
+    """The scenario's video, generated once into `folder` (default: cache_dir()). Videos of
+    older generator versions are removed, and the least recently used ones while the folder
+    holds more than CACHE_LIMIT_BYTES."""
+    folder = cache_dir() if folder is None else folder
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"synth-v{GENERATOR_VERSION}-{scenario}-s{seed}-n{noise:g}.mkv"
-    if not truth_path(path).is_file():  # the truth is written last: its presence means done
-        write_video(path, scenario, seed, noise)
+    codec = "ffv1" if lossless else "vp8"
+    path = folder / f"synth-v{GENERATOR_VERSION}-{scenario}-s{seed}-n{noise:g}-{codec}.mkv"
+    if truth_path(path).is_file():  # the truth is written last: its presence means done
+        path.touch()  # recently used
+        return path
+    write_video(path, scenario, seed, noise, lossless)
+    prune_cache(folder, keep=path)
     return path
+
+
+def prune_cache(folder: Path, keep: Path, limit: int = CACHE_LIMIT_BYTES) -> list[Path]:
+    """Remove stale videos (another generator version or naming) and then the least recently
+    used ones until the folder's videos fit `limit`; never `keep`. Returns what was removed."""
+    current = f"synth-v{GENERATOR_VERSION}-"
+    videos = sorted(folder.glob("synth-*.mkv"), key=lambda p: p.stat().st_mtime)
+    removed = []
+
+    def remove(video: Path) -> None:
+        for p in (video, truth_path(video)):
+            p.unlink(missing_ok=True)
+        removed.append(video)
+
+    for video in videos:
+        named = video.name.startswith(current) and video.stem.endswith(("-vp8", "-ffv1"))
+        if video != keep and not named:
+            remove(video)
+    videos = [v for v in videos if v not in removed]
+    total = sum(v.stat().st_size for v in videos)
+    for video in videos:
+        if total <= limit:
+            break
+        if video != keep:
+            total -= video.stat().st_size
+            remove(video)
+    return removed

@@ -55,3 +55,59 @@ def test_written_video_reads_back_with_its_truth(calib_test_video, calib_test_tr
     for shape in synth.SEED_EXPRESSIONS:  # each at several amounts, not only the maximum
         peaks = {round(a.get(shape, 0), 2) for a in amounts}
         assert len(peaks) > 5
+
+
+def test_the_video_is_small_and_lossy_unless_asked(calib_test_video, calib_test_truth):
+    """VP8: about 12 MB a minute at 640x480 (FFV1 made 600); the truth says which codec."""
+    minutes = len(calib_test_truth["frames"]) / calib_test_truth["fps"] / 60
+    assert calib_test_video.stat().st_size / minutes < 20e6
+    assert calib_test_truth["codec"] == synth.LOSSY_CODEC == "VP80"
+
+
+def _fake_video(folder, name: str, size: int, age: float) -> None:
+    import os
+
+    video = folder / name
+    video.write_bytes(b"\0" * size)
+    synth.truth_path(video).write_text("{}")
+    os.utime(video, (1e9 + age, 1e9 + age))
+
+
+def test_the_cache_drops_stale_then_least_recently_used_videos(tmp_path):
+    v = synth.GENERATOR_VERSION
+    _fake_video(tmp_path, f"synth-v{v - 1}-still-s0-n2-vp8.mkv", 10, 0)  # older generator
+    _fake_video(tmp_path, f"synth-v{v}-still-s0-n2.mkv", 10, 1)  # older naming (FFV1 era)
+    _fake_video(tmp_path, f"synth-v{v}-step-s0-n0-vp8.mkv", 400, 2)  # least recently used
+    _fake_video(tmp_path, f"synth-v{v}-motion-s0-n0-vp8.mkv", 400, 3)
+    keep = tmp_path / f"synth-v{v}-calib-test-s0-n0-vp8.mkv"
+    _fake_video(tmp_path, keep.name, 400, 0)  # just written (its mtime does not matter)
+    removed = synth.prune_cache(tmp_path, keep=keep, limit=1000)
+    assert sorted(p.name for p in removed) == sorted([
+        f"synth-v{v - 1}-still-s0-n2-vp8.mkv", f"synth-v{v}-still-s0-n2.mkv",
+        f"synth-v{v}-step-s0-n0-vp8.mkv",
+    ])  # fmt: skip
+    assert sorted(p.name for p in tmp_path.glob("*.mkv")) == sorted(
+        [keep.name, f"synth-v{v}-motion-s0-n0-vp8.mkv"]
+    )
+    assert not synth.truth_path(tmp_path / f"synth-v{v}-step-s0-n0-vp8.mkv").exists()
+
+
+def test_facear_cache_lists_and_cleans(tmp_path):
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    folder = tmp_path / "facear"
+    folder.mkdir()
+    _fake_video(folder, "synth-v5-still-s0-n2-vp8.mkv", 1000, 0)
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
+    cmd = [sys.executable, "-m", "device", "cache", "--json"]
+    doc = json.loads(subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True,
+                                    check=True).stdout)  # fmt: skip
+    assert doc["folder"] == str(folder) and doc["bytes"] == 1002 and len(doc["files"]) == 2
+    out = subprocess.run([*cmd[:-1], "--clean"], cwd=root, env=env, capture_output=True,
+                         text=True, check=True).stdout  # fmt: skip
+    assert "removed 2 files" in out and not any(folder.iterdir())
