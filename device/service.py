@@ -398,7 +398,9 @@ class RunLoop:
                 self.error = e
                 self.request_stop("pipeline error")
                 return
-            sample = Sample.from_result(result, calibrating=pipeline.take is not None)
+            sample = Sample.from_result(
+                result, calibrating=pipeline.take is not None, captured=frame.timestamp
+            )
             self.stats.processed += 1
             self.stats.faces += result.face
             if result.face:
@@ -447,11 +449,13 @@ class RunLoop:
 
     def report(self) -> dict[str, Any]:
         camera = self._camera_stats()
+        outputs = {o.name: o.stats() for o in self.outputs}
         return {
             "reason": self.reason,
             "run": asdict(self.stats),
             **({"camera": camera} if camera else {}),
-            "outputs": {o.name: o.stats() for o in self.outputs},
+            "outputs": outputs,
+            "latency_ms": end_to_end(outputs),
         }
 
     def _camera_stats(self) -> dict[str, Any]:
@@ -604,6 +608,18 @@ class CalibrationStore:
         return True
 
 
+def end_to_end(outputs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Per output, the camera-to-written latency percentiles (outputs that delivered any)."""
+    return {name: st["latency_ms"] for name, st in outputs.items() if st.get("latency_ms")}
+
+
+def latency_text(latency: Mapping[str, Mapping[str, Any]]) -> str:
+    """'latency serial:/dev/ttyUSB0 12/30/41 ms' (p50/p95/p99 per output), or ''."""
+    parts = [f"{name} {lat['p50_ms']:.0f}/{lat['p95_ms']:.0f}/{lat['p99_ms']:.0f}"
+             for name, lat in latency.items()]  # fmt: skip
+    return "latency p50/p95/p99 ms " + ", ".join(parts) if parts else ""
+
+
 def status_line(snap: Mapping[str, Any]) -> str:
     """The one line systemd shows (STATUS=): fps, face, camera, calibration, problems."""
     cam = snap["camera"]
@@ -623,6 +639,8 @@ def status_line(snap: Mapping[str, Any]) -> str:
         parts.append("reload rejected")
     if cal.get("error"):
         parts.append("calibration not saved" if cal["state"] != "defaults" else "bad saved file")
+    if text := latency_text(snap.get("latency_ms", {})):
+        parts.append(text)
     return ", ".join(parts)
 
 
@@ -1326,6 +1344,7 @@ class Service:
             "health": health or "ok",
             "run": run,
             "outputs": outputs,
+            "latency_ms": end_to_end(outputs),
             "triggers": [t.describe() for t in self.triggers],
             "render": self.render.stats() if self.render else {"error": self.render_error},
             "web": {"enabled": self.cfg["web"]["enabled"], "error": self.http_error,

@@ -271,8 +271,24 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
         overlays={0: (whole, truth_us)},
         title="facear run on the synthetic face: jaw servo vs true jawOpen (x1000 us)",
     )
+    # end-to-end latency: the service's own (capture stamp to bytes written) against the
+    # servo simulator's receive time minus the same frames' capture stamps
+    serial_name = next(k for k in report["outputs"] if k.startswith("serial"))
+    service_lat = report["latency_ms"][serial_name]
+    sim_lat = independent_latency(records, sim.received, outage=(unplug_at, replug_at))
+    assert len(sim_lat) > 100 and service_lat["frames"] > 100
+    assert service_lat["p50_ms"] <= service_lat["p95_ms"] <= service_lat["p99_ms"]
+    sim_p = {f"p{q}_ms": round(float(np.percentile(sim_lat, q)), 2) for q in (50, 95, 99)}
+    vmc_lat = report["latency_ms"][next(k for k in report["outputs"] if k.startswith("vmc"))]
+    rows = [f"{k[:-3]:<6} {service_lat[k]:>8.1f} {sim_p[k]:>10.1f} {vmc_lat[k]:>10.1f}"
+            for k in sim_p]  # fmt: skip
+    print("\nlatency ms   serial  servo-sim   vmc (OSC)\n" + "\n".join(rows))
+    # the same frames, a pty apart: the simulator reads them within a few ms of the write
+    for q in ("p50_ms", "p95_ms"):
+        assert abs(sim_p[q] - service_lat[q]) <= 2 + 0.1 * service_lat[q], (sim_p, service_lat)
     figures = {
         "jaw_pearson": round(r, 3), "jaw_lag_s": lag,
+        "latency_ms": {"service": service_lat, "servo_sim": sim_p},
         "pipeline_latency_s_mean": report["run"]["latency_s_mean"],
         "frames": {k: report["run"][k] for k in ("captured", "processed", "dropped", "faces")},
         "camera": report.get("camera"), "serial": serial_stats, "vmc": vmc_stats,
@@ -288,6 +304,25 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
         (out / "figures.json").write_text(json.dumps(figures, indent=2))
         (out / "servo.png").write_bytes(plot.read_bytes())
     assert r >= 0.8, figures
+
+
+def independent_latency(records, received, outage: tuple[float, float]) -> np.ndarray:
+    """Per frame handed to the outputs (the run's --record: its capture stamp `ts`, when it
+    went out `out`): the servo simulator's receive time of the first packet after `out`,
+    minus `ts`, in ms. The writer wakes for each new sample, so that packet is the frame's,
+    except where a newer frame replaced it in the writer's one-slot mailbox first: then
+    consecutive frames lead to the same packet, which carries the last of them (the others
+    were never written, and the service does not count them either). Frames that went out
+    while the port was unplugged are left out."""
+    times = np.array([r.t for r in received])
+    by_packet: dict[int, dict] = {}
+    for rec in records:
+        if outage[0] <= rec["out"] <= outage[1]:
+            continue
+        i = int(np.searchsorted(times, rec["out"]))
+        if i < len(times):
+            by_packet[i] = rec  # a later frame leading to the same packet replaces it
+    return np.array([1000 * (times[i] - rec["ts"]) for i, rec in by_packet.items()])
 
 
 def _truth_on(grid, records, truth):

@@ -60,7 +60,10 @@ class OscOutput(ThreadedOutput):
         while not self.stopping:
             sample = self.mailbox.take(0.2)
             if sample is not None and not self.stopping:
+                sent = self.counters.sent
                 self._send_all(self._datagrams(sample))
+                if self.counters.sent > sent:
+                    self.delivered(sample)
         if self.protocol == "vmc" and self._sent_names:
             self._send_all(self._pack(engines.vmc_neutral(sorted(self._sent_names))))
         if self._sock is not None:

@@ -21,10 +21,15 @@ class Sample:
     weights: Mapping[str, float] = field(default_factory=dict)
     rotation: tuple[float, float, float] | None = None
     calibrating: bool = False
+    # the frame's capture timestamp on the camera's clock (time.monotonic() for live cameras:
+    # V4L2's CLOCK_MONOTONIC stamps, the file camera's due times), for the outputs' latency
+    captured: float | None = None
 
     @classmethod
-    def from_result(cls, result: Any, calibrating: bool = False) -> "Sample":
-        """From a device.pipeline.TrackResult."""
+    def from_result(
+        cls, result: Any, calibrating: bool = False, captured: float | None = None
+    ) -> "Sample":
+        """From a device.pipeline.TrackResult (and its frame's timestamp)."""
         return cls(
             seq=int(result.frame),
             t=float(result.t),
@@ -32,6 +37,7 @@ class Sample:
             weights=dict(result.weights),
             rotation=tuple(result.rotation) if result.rotation is not None else None,
             calibrating=calibrating,
+            captured=captured,
         )
 
     def value(self, source: str) -> float | None:

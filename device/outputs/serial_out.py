@@ -81,7 +81,10 @@ class SerialOutput(ThreadedOutput):
             now = self._clock()
             command = self.mixer.update(now, sample)
             self._ensure_open(now)
+            sent = self.counters.sent
             self._write(self._encode(command.pulses, command))
+            if sample is not None and self.counters.sent > sent:  # a new frame's bytes
+                self.delivered(sample)
         self._shutdown()
 
     def _shutdown(self) -> None:

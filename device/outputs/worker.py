@@ -5,7 +5,10 @@ writer has not taken yet (counted as dropped). A slow or dead port stalls only i
 """
 
 import logging
+import math
 import threading
+import time
+from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any, Generic, Protocol, TypeVar
 
@@ -59,6 +62,37 @@ class Counters:
     bytes: int = 0
 
 
+class LatencyWindow:
+    """End-to-end latencies of the last `size` frames an output delivered: from the camera's
+    capture timestamp to the moment the bytes were written (serial) or the datagram sent
+    (OSC), on time.monotonic(). Fed by the writer thread, read by any."""
+
+    def __init__(self, size: int = 1000) -> None:
+        self._values: deque[float] = deque(maxlen=size)
+        self._lock = threading.Lock()
+        self.count = 0
+
+    def add(self, seconds: float) -> None:
+        with self._lock:
+            self._values.append(seconds)
+            self.count += 1
+
+    def summary(self) -> dict[str, float | int] | None:
+        """{"frames", "p50_ms", "p95_ms", "p99_ms", "max_ms"} over the window; None if empty."""
+        with self._lock:
+            values = sorted(self._values)
+            count = self.count
+        if not values:
+            return None
+        ms = {f"p{q}_ms": round(1000 * percentile(values, q), 2) for q in (50, 95, 99)}
+        return {"frames": count, **ms, "max_ms": round(1000 * values[-1], 2)}
+
+
+def percentile(ordered: list[float], q: float) -> float:
+    """The nearest-rank q-th percentile of an ascending list."""
+    return ordered[max(0, math.ceil(q / 100 * len(ordered)) - 1)]
+
+
 class Output(Protocol):
     """What the run loop needs of an output."""
 
@@ -81,6 +115,7 @@ class ThreadedOutput:
     def __init__(self) -> None:
         self.mailbox: Mailbox[Sample] = Mailbox()
         self.counters = Counters()
+        self.latency = LatencyWindow()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -109,7 +144,17 @@ class ThreadedOutput:
     def stats(self) -> dict[str, Any]:
         d = asdict(self.counters)
         d["dropped"] += self.mailbox.replaced
+        d["latency_ms"] = self.latency.summary()
         return d
+
+    def delivered(self, sample: Sample) -> None:
+        """`sample` has just been written out: note its end-to-end latency (when its frame
+        has a capture time on the monotonic clock; a video file's position has none)."""
+        if sample.captured is None:
+            return
+        lat = time.monotonic() - sample.captured
+        if 0 <= lat < 60:
+            self.latency.add(lat)
 
     def _main(self) -> None:
         try:

@@ -141,8 +141,10 @@ function onStatus(st) {
     const s = div.querySelector("span");
     s.textContent = state;
     s.className = state === "reconnecting" ? "bad" : "good";
+    const lat = o.latency_ms;  // camera capture to written, over the last 1000 frames
+    const e2e = lat ? `, camera to out p50/p95/p99 ${lat.p50_ms}/${lat.p95_ms}/${lat.p99_ms} ms` : "";
     div.querySelector("small").textContent =
-      `${where}: sent ${o.sent}, dropped ${o.dropped}, reconnects ${o.reconnects}`;
+      `${where}: sent ${o.sent}, dropped ${o.dropped}, reconnects ${o.reconnects}${e2e}`;
     outs.appendChild(div);
   }
   const web = st.web || {};
