@@ -13,7 +13,8 @@
 #
 # ARM64_ROOT (default /var/tmp/facear-arm64/root) is kept between runs: a finished root skips
 # step 1. It is never removed while something is mounted inside it (/proc, /dev, /sys).
-# ARM64_EXTRA_PIP: more packages pip installs into the root's .venv after the set-up.
+# ARM64_EXTRA_PIP, ARM64_EXTRA_PIP_NODEPS: more packages pip installs into the root's .venv
+# after the set-up (the second list with --no-deps).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SRC=$(pwd)
@@ -97,6 +98,11 @@ git ls-files -z -co --exclude-standard | tar -c --null -T - | tar -x -C "$ROOT/o
 inside() { chroot "$ROOT" /usr/bin/env -u PIP_FIND_LINKS HOME=/root PATH=/usr/sbin:/usr/bin:/sbin:/bin "$@"; }
 
 step "inside: uname -m = $(inside uname -m), $(inside cat /etc/debian_version)"
+step "inside: what the set-up's apt step will install on this fresh root (apt-get -s)"
+inside bash -c 'apt-get update -q > /dev/null && cd /opt/facear-src && apt-get install -s \
+    --no-install-recommends --no-upgrade $(bash scripts/setup.sh --list) | grep -E "newly installed"; \
+    apt-get install --assume-no --no-install-recommends --no-upgrade $(bash scripts/setup.sh --list) \
+    2>/dev/null | grep -E "Need to get|After this operation"' >&2 || true
 s=$(date +%s)
 step "inside: scripts/setup.sh (the README's set-up)"
 inside bash -c 'cd /opt/facear-src && bash scripts/setup.sh'
@@ -106,8 +112,18 @@ if [ -n "${ARM64_EXTRA_PIP:-}" ]; then
     # shellcheck disable=SC2086
     inside /opt/facear-src/.venv/bin/python -m pip install -q $ARM64_EXTRA_PIP
 fi
+if [ -n "${ARM64_EXTRA_PIP_NODEPS:-}" ]; then
+    step "inside: pip install --no-deps $ARM64_EXTRA_PIP_NODEPS"
+    # shellcheck disable=SC2086
+    inside /opt/facear-src/.venv/bin/python -m pip install -q --no-deps $ARM64_EXTRA_PIP_NODEPS
+fi
 inside /opt/facear-src/.venv/bin/python -m pip list 2>/dev/null |
-    grep -iE '^(numpy|opencv|dlib|moderngl|glcontext|scipy|scikit-image|gpiod|pyserial|python-osc|segno|ai-edge|face-detection|face-recognition)' >&2
+    grep -iE '^(numpy|opencv|dlib|moderngl|glcontext|scipy|scikit-image|gpiod|pyserial|python-osc|segno|ai-edge|face-detection|face-recognition)' >&2 || true
+if [ -n "${ARM64_EXTRA_PIP:-}${ARM64_EXTRA_PIP_NODEPS:-}" ]; then
+    step "inside: the LiteRT interpreter loads"
+    inside /opt/facear-src/.venv/bin/python -c \
+        'from ai_edge_litert.interpreter import Interpreter; print("ai_edge_litert: Interpreter ok")' >&2 || true
+fi
 
 run() { step "inside: $*"; inside bash -c "cd /tmp && $*"; }
 s=$(date +%s)
