@@ -90,12 +90,20 @@ for f in /etc/pip.conf /etc/xdg/pip "$HOME/.config/pip" "$HOME/.pip" /etc/ssl/ce
     cp -rL "$f" "$ROOT$(dirname "$f")/"
 done
 
+# the host's certificate bundle once more, where the root's own ca-certificates package (the
+# set-up's apt step may install it) does not overwrite it: pip inside is pointed at it
+HOST_CA=${PIP_CERT:-$(python3 -m pip config get global.cert 2>/dev/null || echo /etc/ssl/certs/ca-certificates.crt)}
+cp -L "$HOST_CA" "$ROOT/etc/facear-host-ca.crt"
+
 # the working tree as the user would have it (tracked and untracked, not ignored files)
 rm -rf "$ROOT/opt/facear-src"
 mkdir -p "$ROOT/opt/facear-src"
 git ls-files -z -co --exclude-standard | tar -c --null -T - | tar -x -C "$ROOT/opt/facear-src"
 
-inside() { chroot "$ROOT" /usr/bin/env -u PIP_FIND_LINKS HOME=/root PATH=/usr/sbin:/usr/bin:/sbin:/bin "$@"; }
+inside() {
+    chroot "$ROOT" /usr/bin/env -u PIP_FIND_LINKS HOME=/root PATH=/usr/sbin:/usr/bin:/sbin:/bin \
+        PIP_CERT=/etc/facear-host-ca.crt REQUESTS_CA_BUNDLE=/etc/facear-host-ca.crt "$@"
+}
 
 step "inside: uname -m = $(inside uname -m), $(inside cat /etc/debian_version)"
 step "inside: what the set-up's apt step will install on this fresh root (apt-get -s)"
