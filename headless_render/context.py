@@ -99,9 +99,17 @@ def _describe(ctx: moderngl.Context, backend: str, keep: list[Any]) -> GLContext
     )
 
 
+# the run-time libraries' sonames (libgl1, libegl1): glcontext 2.x (with moderngl 5.8.2, the
+# release aarch64 has wheels for) asks for the unversioned libGL.so/libEGL.so by default,
+# which only Debian's -dev packages provide
+_EGL_LIBS = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
+
+
 def _egl() -> GLContext:
     try:
-        ctx = moderngl.create_context(standalone=True, backend="egl", require=GL_REQUIRE)
+        ctx = moderngl.create_context(
+            standalone=True, backend="egl", require=GL_REQUIRE, **_EGL_LIBS
+        )
     except Exception as e:  # glcontext raises plain Exceptions for a missing libEGL etc.
         raise ContextError(f"egl: {e}") from None
     return _describe(ctx, "egl", [])

@@ -145,8 +145,10 @@ jaw = [round(r["weights"].get("jawOpen", 0.0), 2) for r in rows]
 print(f"track: {len(rows)} records, {faces} with a face; jawOpen at frames 15/45/75: "
       f"{jaw[15]} {jaw[45]} {jaw[75]} (the clip opens the jaw over frames 30-59)")
 EOF
-run "/opt/facear-src/.venv/bin/facear render --weights jawOpen=1 --out /tmp/face.png && ls -l /tmp/face.png"
-run "/opt/facear-src/.venv/bin/facear check || true"
+# softpipe: llvmpipe's LLVM JIT crashes under qemu-user (SIGSEGV in the emulator); a real
+# arm64 board runs llvmpipe. Both are Mesa's software rasterisers behind the same EGL/OSMesa.
+run "GALLIUM_DRIVER=softpipe /opt/facear-src/.venv/bin/facear render --weights jawOpen=1 --out /tmp/face.png && ls -l /tmp/face.png"
+run "GALLIUM_DRIVER=softpipe /opt/facear-src/.venv/bin/facear check || true"
 step "commands: $(($(date +%s) - s)) s"
 
 step "inside: the test toolchain resolves on arm64 (apt-get -s)"
