@@ -146,7 +146,7 @@ print(f"track: {len(rows)} records, {faces} with a face; jawOpen at frames 15/45
       f"{jaw[15]} {jaw[45]} {jaw[75]} (the clip opens the jaw over frames 30-59)")
 EOF
 # softpipe: llvmpipe's LLVM JIT crashes under qemu-user (SIGSEGV in the emulator); a real
-# arm64 board runs llvmpipe. Both are Mesa's software rasterisers behind the same EGL/OSMesa.
+# arm64 board is expected to run llvmpipe (untested here). Both are Mesa's software rasterisers behind the same EGL/OSMesa.
 run "GALLIUM_DRIVER=softpipe /opt/facear-src/.venv/bin/facear render --weights jawOpen=1 --out /tmp/face.png && ls -l /tmp/face.png"
 run "GALLIUM_DRIVER=softpipe /opt/facear-src/.venv/bin/facear check || true"
 step "commands: $(($(date +%s) - s)) s"
