@@ -1,26 +1,35 @@
-# The two commands the README opens with: `make demo` and `make test`.
-.PHONY: setup demo test lint bench mutate fuzz synth-people
+# The two commands the README opens with: `make demo` (run-time packages only) and
+# `make test` (adds the test toolchain).
+.PHONY: setup setup-test demo test test-arm64 lint bench mutate fuzz synth-people
 
 setup:
 	bash scripts/setup.sh
 
+setup-test:
+	bash scripts/setup.sh --test
+
 demo: setup
 	.venv/bin/facear demo
 
-test: setup
+test: setup-test
 	.venv/bin/python -m pytest -q
 
 # the property-based fuzz tests with many more examples (tests/conftest.py's "fuzz" profile)
-fuzz: setup
+fuzz: setup-test
 	HYPOTHESIS_PROFILE=fuzz .venv/bin/python -m pytest -q tests/test_fuzz_*.py
 
-lint: setup
+# a Debian 12 arm64 root under qemu-user: the README's set-up, `facear track`, `facear render`
+# (tens of minutes, root; not part of `make test`: docs/arm64.md)
+test-arm64:
+	nice -n 15 bash scripts/test-arm64.sh
+
+lint: setup-test
 	.venv/bin/ruff check .
 	.venv/bin/ruff format --check .
 	.venv/bin/mypy device/arkit.py device/seed.py device/filters.py device/calibration.py device/expressions.py device/face3d.py device/appearance.py device/priority.py device/web/overlay.py device/web/qr.py device/mesh.py device/mesh68.py device/mesh_features.py device/meshfit.py hw_sim/evaluate.py
 
 # a handful of plausible bugs, one at a time in a copy of the tree: each must fail a test
-mutate: setup
+mutate: setup-test
 	.venv/bin/python scripts/mutate.py
 
 # Every person of ../shared/devdata/faces (or $FACEAR_FACES) in the scenarios `facear accuracy

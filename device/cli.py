@@ -22,6 +22,7 @@ COMMANDS = (
     "device.cmd_track",
     "device.cmd_demo",
     "device.cmd_synth",
+    "device.cmd_cache",
     "device.cmd_accuracy",
     "device.cmd_compare",
     "device.cmd_cameras",

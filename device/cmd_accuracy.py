@@ -16,6 +16,7 @@ from . import config
 from .cli_args import add_tracking_args, tracking_overrides
 from .factory import build_pipeline
 from .pipeline import track_frames
+from .progress import Progress
 from .sources import VideoFile
 
 log = logging.getLogger("facear.accuracy")
@@ -31,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "weight where another shape is driven and this one is not), with the weights aligned for "
         "the pipeline's delay (the frame shift that fits best, reported); and the landmark "
         "error in "
-        "%% of the inter-ocular distance.",
+        "% of the inter-ocular distance.",
     )
     p.add_argument(
         "--video",
@@ -75,8 +76,10 @@ def _track(
     """The records of `video` and the pipeline's calibration after it."""
     camera = VideoFile(video)
     pipeline = build_pipeline(cfg, calibration)
+    progress = Progress(f"accuracy {video.name}", camera.frame_count)
     try:
-        records = [r.to_json() for r in track_frames(pipeline, camera.frames(), calib_end)]
+        stream = track_frames(pipeline, camera.frames(), calib_end)
+        records = [r.to_json() for r in progress.wrap(stream)]
     finally:
         camera.close()
     return records, pipeline.calibration
@@ -144,13 +147,9 @@ def run_people(cfg: config.Config, args: argparse.Namespace) -> int:
     results, samples = [], []
     for i, name in enumerate(names, 1):
         label = f"accuracy: person {i} of {len(names)} ({name})"
-
-        def show(k: int, n: int, label: str = label) -> None:
-            print(f"{label}: generating frame {k}/{n}", end="\n" if k == n else "\r",
-                  file=sys.stderr, flush=True)  # fmt: skip
-
-        video = synth.cached_video(args.scenario, person=name, faces=args.faces, progress=show)
-        head = synth.cached_video("head", person=name, faces=args.faces, progress=show)
+        video = synth.cached_video(args.scenario, person=name, faces=args.faces,
+                                   label=f"{label}, {args.scenario}")  # fmt: skip
+        head = synth.cached_video("head", person=name, faces=args.faces, label=f"{label}, head")
         print(f"{label}: tracking", file=sys.stderr, flush=True)
         result, shape_samples = measure_person(cfg, video, head, not args.uncalibrated)
         results.append(result)

@@ -2,7 +2,6 @@
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 from hw_sim import synth
@@ -13,13 +12,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "synth",
         help="write a synthetic face video (known expressions and landmarks) for testing",
         description="Warps a photograph to scripted expressions and head poses. Writes OUT "
-        "(.avi: MJPG, about a third of the size; any other suffix: FFV1, lossless) and "
-        "OUT's stem + .truth.json (per-frame true landmarks, iris "
-        "centres, expression amounts, pose and head angles). The photo is the public-domain "
-        "astronaut unless --person or --people names people of the faces folder (120 photos "
-        "with 68 points, ../shared/devdata/faces; never shipped): --people writes one video "
-        "per person and scenario into the folder OUT, as NAME-SCENARIO.avi (MJPG). The people are "
-        "split into two halves, derive and report: sorted by name, alternately.",
+        "(a VP8 video in Matroska, about 12 MB a minute; --lossless: FFV1, which reads back "
+        "exactly, about 600 MB a minute; a name ending in .avi: MJPG) and OUT's stem + "
+        ".truth.json (per-frame true landmarks, iris centres, expression amounts, pose and head "
+        "angles). The photo is the public-domain astronaut unless --person or --people names "
+        "people of the faces folder (120 photos with 68 points, ../shared/devdata/faces; never "
+        "shipped): --people writes one video per person and scenario into the folder OUT, as "
+        "NAME-SCENARIO.mkv. The people are split into two halves, derive and report: sorted by "
+        "name, alternately. Progress on stderr.",
     )
     p.add_argument(
         "out", metavar="OUT", help="video to write, .mkv or .avi (a folder with --people)"
@@ -49,16 +49,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "beside the repository)")  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="random seed (the output is deterministic)")
     p.add_argument("--noise", type=float, default=0.0, help="camera noise std in grey levels")
+    p.add_argument(
+        "--lossless", action="store_true", help="FFV1 instead of VP8: exact pixels, 50x larger"
+    )
     p.set_defaults(func=run)
     # fmt: skip
-
-
-def _progress(label: str):  # noqa: ANN202
-    def show(i: int, n: int) -> None:
-        end = "\n" if i == n else "\r"
-        print(f"{label}: frame {i}/{n}", end=end, file=sys.stderr, flush=True)
-
-    return show
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         if args.people:
             names = synth.people(args.people, args.faces)
-            jobs = [(n, s, Path(args.out) / f"{n}-{s}.avi") for n in names for s in scenarios]
+            jobs = [(n, s, Path(args.out) / f"{n}-{s}.mkv") for n in names for s in scenarios]
             Path(args.out).mkdir(parents=True, exist_ok=True)
         else:
             if len(scenarios) > 1:
@@ -75,18 +70,12 @@ def run(args: argparse.Namespace) -> int:
                 return 2
             jobs = [(args.person, scenarios[0], Path(args.out))]
         for k, (name, scenario, out) in enumerate(jobs, 1):
-            label = f"person {k} of {len(jobs)} ({name}, {scenario})" if args.people else name
-            t0 = time.monotonic()
-            show = _progress(label) if args.people else None
+            label = f"synth: person {k} of {len(jobs)} ({name}, {scenario})"
             truth = synth.write_video(out, scenario, args.seed, args.noise, name, args.faces,
-                                      show)  # fmt: skip
+                                      args.lossless, label if args.people else None)  # fmt: skip
             takes = ", ".join(f"{k} {a}-{b}" for k, (a, b) in truth["takes"].items())
-            if args.people:
-                print(f"{out}: {len(truth['frames'])} frames in {time.monotonic() - t0:.1f} s",
-                      file=sys.stderr)  # fmt: skip
-            else:
-                print(f"{out}: {len(truth['frames'])} frames at {truth['fps']:g} fps ({takes}); "
-                      f"truth in {synth.truth_path(out)}")  # fmt: skip
+            print(f"{out}: {len(truth['frames'])} frames at {truth['fps']:g} fps ({takes}); "
+                  f"truth in {synth.truth_path(out)}")  # fmt: skip
     except (FileNotFoundError, KeyError, ValueError, OSError) as e:
         print(f"facear synth: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
         return 2

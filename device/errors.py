@@ -33,10 +33,14 @@ class ConfigError(FaceARError):
 
     exit_code = 78
 
-    def __init__(self, key: str, value: object, accepted: str, where: str = "") -> None:
+    def __init__(
+        self, key: str, value: object, accepted: str, where: str = "", text: str | None = None
+    ) -> None:
+        """`text` replaces the "KEY = VALUE is not accepted" wording where that reads oddly
+        (an unknown section has no value); `where` still comes first."""
         place = f"{where}: " if where else ""
         super().__init__(
-            f"{place}{key} = {_SHORT.repr(value)} is not accepted; expected {accepted}"
+            place + (text or f"{key} = {_SHORT.repr(value)} is not accepted; expected {accepted}")
         )
         self.key = key
         self.value = value

@@ -85,11 +85,14 @@ class Pipeline:
         p = self.profile
         return Requirements(p.name, p.shapes, p.needs_neutral, self.landmarks_name)
 
-    def start_calibration(self, samples: int) -> None:
+    def start_calibration(self, samples: int, until: str | None = None) -> None:
         """Begin a take of `samples` smoothed samples; weights keep the old calibration
-        (if any) until the take completes."""
+        (if any) until the take completes. `until`: what ends it instead (for the log)."""
         self.take = CalibrationTake(samples)
-        log.info("calibration started: collecting %d samples", samples)
+        if until:
+            log.info("calibration started: collecting samples until %s", until)
+        else:
+            log.info("calibration started: collecting %d samples", samples)
 
     def finish_calibration(self) -> Calibration | None:
         """End the take now with what it has (None if it has no sample)."""
@@ -138,13 +141,21 @@ def track_frames(
 ) -> Iterator[TrackResult]:
     """Run `pipeline` over `frames`. With `calibrate_frames` N, the first N frames are the
     calibration take (as the paper's live procedure): the take ends with frame N-1 (or with
-    the input) whatever number of samples it collected."""
+    the input) whatever number of samples it collected. Frames count by their sequence numbers
+    from the first one, so a live camera's skipped frames count too: the take ends where the
+    video's does."""
     if calibrate_frames:
-        pipeline.start_calibration(10**9)  # ended by the frame count, not the sample count
-    for i, frame in enumerate(frames):
+        # ended by the frame count, not the sample count
+        pipeline.start_calibration(10**9, until=f"frame {calibrate_frames}")
+    first: int | None = None
+    for frame in frames:
+        first = frame.seq if first is None else first
+        if calibrate_frames and pipeline.take is not None and frame.seq - first >= calibrate_frames:
+            pipeline.finish_calibration()  # the camera skipped past the take's last frame
         result = pipeline.process(frame)
         # before the yield: a consumer that stops after frame N-1 still gets its calibration
-        if calibrate_frames and i + 1 == calibrate_frames:
+        last = calibrate_frames and frame.seq - first + 1 >= calibrate_frames
+        if last and pipeline.take is not None:
             pipeline.finish_calibration()
         yield result
     if calibrate_frames and pipeline.take is not None:

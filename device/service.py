@@ -406,7 +406,9 @@ class RunLoop:
                 self.error = e
                 self.request_stop("pipeline error")
                 return
-            sample = Sample.from_result(result, calibrating=pipeline.take is not None)
+            sample = Sample.from_result(
+                result, calibrating=pipeline.take is not None, captured=frame.timestamp
+            )
             self.stats.processed += 1
             self.stats.faces += result.face
             if result.face:
@@ -455,11 +457,13 @@ class RunLoop:
 
     def report(self) -> dict[str, Any]:
         camera = self._camera_stats()
+        outputs = {o.name: o.stats() for o in self.outputs}
         return {
             "reason": self.reason,
             "run": asdict(self.stats),
             **({"camera": camera} if camera else {}),
-            "outputs": {o.name: o.stats() for o in self.outputs},
+            "outputs": outputs,
+            "latency_ms": end_to_end(outputs),
         }
 
     def _camera_stats(self) -> dict[str, Any]:
@@ -468,9 +472,14 @@ class RunLoop:
 
     def summary(self) -> str:
         s = self.stats
+        camera = self._camera_stats()
+        # frames the camera itself skipped (late: file camera) or lost (V4L2 sequence gaps,
+        # stale buffers drained) never reach `captured`; they are dropped frames all the same
+        by_camera = sum(int(camera.get(k, 0)) for k in ("skipped", "dropped", "drained"))
         parts = [
-            f"{s.captured} frames captured, {s.processed} processed, {s.dropped} dropped, "
-            f"{s.faces} with a face"
+            f"{s.captured} frames captured, {s.processed} processed, "
+            f"{s.dropped + by_camera} dropped ({by_camera} by the camera, {s.dropped} waiting "
+            f"for the pipeline), {s.faces} with a face"
         ]
         if s.camera_lost:
             parts.append(f"camera lost {s.camera_lost}x, re-opened {s.camera_reopens}x")
@@ -633,6 +642,18 @@ class CalibrationStore:
         return True
 
 
+def end_to_end(outputs: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Per output, the camera-to-written latency percentiles (outputs that delivered any)."""
+    return {name: st["latency_ms"] for name, st in outputs.items() if st.get("latency_ms")}
+
+
+def latency_text(latency: Mapping[str, Mapping[str, Any]]) -> str:
+    """'latency serial:/dev/ttyUSB0 12/30/41 ms' (p50/p95/p99 per output), or ''."""
+    parts = [f"{name} {lat['p50_ms']:.0f}/{lat['p95_ms']:.0f}/{lat['p99_ms']:.0f}"
+             for name, lat in latency.items()]  # fmt: skip
+    return "latency p50/p95/p99 ms " + ", ".join(parts) if parts else ""
+
+
 def status_line(snap: Mapping[str, Any]) -> str:
     """The one line systemd shows (STATUS=): fps, face, camera, calibration, problems."""
     cam = snap["camera"]
@@ -653,6 +674,8 @@ def status_line(snap: Mapping[str, Any]) -> str:
     if cal.get("error"):
         bad_file = cal.get("rejected") or cal["state"] == "defaults"
         parts.append("bad saved file set aside" if bad_file else "calibration not saved")
+    if text := latency_text(snap.get("latency_ms", {})):
+        parts.append(text)
     return ", ".join(parts)
 
 
@@ -1152,12 +1175,25 @@ class Service:
             log.info("web console at %s (loopback only: no token needed)", web.url())
         else:
             where = f"saved in {web.token_path}" if web.token_path else "not saved: no state_dir"
+            if web.token_path is not None:
+                self._record_console_address(web.token_path.parent)
             log.info("web console at %s (token %s; `facear web-token --qr` shows it)",
                      web.url(), where)  # fmt: skip
         if self.render is not None and cfg["web"]["qr_on_display"]:
             from .web.qr import image  # noqa: PLC0415
 
             self.render.show_overlay(image(web.url(), web.url(with_token=False)))
+
+    def _record_console_address(self, folder: Path) -> None:
+        """Where this service listens, for `facear web-token` (it may differ from the config:
+        --web HOST:PORT)."""
+        from .web.security import write_address  # noqa: PLC0415
+
+        assert self.http is not None
+        try:
+            write_address(folder, self.http.host, self.http.port)
+        except OSError as e:
+            log.warning("web console address not recorded in %s: %s", folder, e)
 
     def _start_render(self, cfg: Config, server: HttpServer | None, names: list[str]) -> None:
         if not names:
@@ -1360,6 +1396,7 @@ class Service:
             "health": health or "ok",
             "run": run,
             "outputs": outputs,
+            "latency_ms": end_to_end(outputs),
             "triggers": [t.describe() for t in self.triggers],
             "render": self.render.stats() if self.render else {"error": self.render_error},
             "web": {"enabled": self.cfg["web"]["enabled"], "error": self.http_error,

@@ -15,10 +15,11 @@ report halves. The iris has no landmark, so each eye carries interior control po
 centre and a ring around the iris, placed between the lids) that the eyeLook* shapes slide while
 the lids stay. Shapes a 2-D warp cannot honestly show are named in NOT_SCRIPTED.
 
-Output: a video (FFV1, lossless, unless the name ends in .avi: MJPG; see CODECS) and a JSON
-ground truth with, per frame, the true landmarks and iris centres, the true amount of each
-expression, the scripted pose and the head's angles. Everything is deterministic from `seed`
-and the person. docs/synthetic.md describes it all.
+Output: a VP8 video in Matroska (lossy, ~12 MB a minute at 640x480; `lossless=True`: FFV1,
+which OpenCV reads back exactly, ~600 MB a minute; a name ending in .avi: MJPG, see CODECS)
+and a JSON ground truth with, per frame, the true landmarks and iris centres, the true amount
+of each expression, the scripted pose and the head's angles. Everything is deterministic from
+`seed` and the person. docs/synthetic.md describes it all.
 """
 
 from __future__ import annotations
@@ -858,17 +859,17 @@ def driven_runs(script: Script) -> dict[str, list[list[int]]]:
     return {k: runs[k] for k in ALL_SHAPES if k in runs}
 
 
-# The file's suffix picks the codec: FFV1 (lossless, about 340 KB a frame for the astronaut,
-# 150 KB for a person) unless it is .avi: MJPG by OpenCV's own encoder at quality MJPG_QUALITY
-# (about 40-70 KB a person's frame, PSNR 46 dB against the lossless frames; each frame coded
-# alike, so a still region stays bit-identical from frame to frame, which FFmpeg's MJPG, whose
-# quantiser varies per frame, does not do). The people's cached videos are .avi.
-CODECS = {".mkv": "FFV1", ".avi": "MJPG"}
+# The codecs by their FourCC: VP8 by default (small; coding error ~2.5 grey levels on
+# average), FFV1 where exact pixels matter (`lossless`), and MJPG for a name ending in .avi, by
+# OpenCV's own encoder at quality MJPG_QUALITY (each frame coded alike, so a still region stays
+# bit-identical from frame to frame, which FFmpeg's MJPG, whose quantiser varies, does not do).
+LOSSY_CODEC, LOSSLESS_CODEC = "VP80", "FFV1"
+CODECS = {".avi": "MJPG"}
 MJPG_QUALITY = 90
 
 
-def _writer(path: Path) -> tuple[cv2.VideoWriter, str]:
-    codec = CODECS.get(path.suffix.lower(), "FFV1")
+def _writer(path: Path, lossless: bool) -> tuple[cv2.VideoWriter, str]:
+    codec = LOSSLESS_CODEC if lossless else CODECS.get(path.suffix.lower(), LOSSY_CODEC)
     if codec == "MJPG":
         writer = cv2.VideoWriter(str(path), cv2.CAP_OPENCV_MJPEG, cv2.VideoWriter_fourcc(*codec),
                                  FPS, SIZE)  # fmt: skip
@@ -876,7 +877,7 @@ def _writer(path: Path) -> tuple[cv2.VideoWriter, str]:
     else:
         writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), FPS, SIZE)
     if not writer.isOpened():
-        raise OSError(f"{path}: OpenCV cannot write an {codec} video here")
+        raise OSError(f"{path}: OpenCV cannot write a {codec} video here")
     return writer, codec
 
 
@@ -887,22 +888,25 @@ def write_video(
     noise: float = 0.0,
     person: str = ASTRONAUT,
     faces: str | Path | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    lossless: bool = False,
+    label: str | None = None,
 ) -> dict[str, Any]:
-    """Write the scenario's video of `person` to `path` (.avi: MJPG, see CODECS; otherwise
-    FFV1, lossless, in Matroska) and its ground truth beside it as <path without suffix>.truth.json.
-    Returns the ground truth. `progress(frame, frames)` is called every 50 frames and at the
-    end."""
+    """Write the scenario's video of `person` to `path` (VP8 in Matroska; FFV1 with
+    `lossless`; MJPG for .avi) and its ground truth beside it as <path without
+    suffix>.truth.json, with progress on stderr (as `label`). Returns the ground truth."""
+    from device.progress import Progress
+
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {', '.join(SCENARIOS)}")
     path = Path(path)
     face = load_person(person, faces)
     script = SCENARIOS[scenario](seed)
-    writer, codec = _writer(path)
+    writer, codec = _writer(path, lossless)
     frames = []
-    n = len(script.amounts)
+    progress = Progress(label or f"synth {scenario}", len(script.amounts))
     try:
         for i, (image, dst) in enumerate(_render(script, noise, seed, face)):
+            progress.update(i + 1)
             writer.write(image)
             pitch, yaw, roll = head_angles(script.poses[i], face.photo_pose)
             frames.append({
@@ -916,10 +920,9 @@ def write_video(
                 "iris": {"left": np.round(dst[IRIS_INDEX[1]], 3).tolist(),
                          "right": np.round(dst[IRIS_INDEX[0]], 3).tolist()},
             })  # fmt: skip
-            if progress and ((i + 1) % 50 == 0 or i + 1 == n):
-                progress(i + 1, n)
     finally:
         writer.release()
+        progress.done()
     pitch, yaw, roll = face.photo_pose
     truth = {
         "kind": "facear-synth-truth",
@@ -961,7 +964,13 @@ GENERATOR_VERSION = 6  # bump when the generator's output changes, to refresh ca
 # 6: iris points in the mesh (the astronaut's eyes warp a little differently), truth schema 2
 
 
+CACHE_LIMIT_BYTES = 200_000_000  # the astronaut's videos: the most recently used under this
+
+
 def cache_dir() -> Path:
+    """$XDG_CACHE_HOME/facear (default ~/.cache/facear); `facear cache --clean` empties it.
+    The people's videos live in its people/ folder, which the size limit leaves alone (`make
+    synth-people` fills it with a few GB on purpose); stale versions go from both."""
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "facear"
 
 
@@ -972,17 +981,53 @@ def cached_video(
     folder: Path | None = None,
     person: str = ASTRONAUT,
     faces: str | Path | None = None,
-    progress: Callable[[int, int], None] | None = None,
+    lossless: bool = False,
+    label: str | None = None,
 ) -> Path:
-    """The scenario's video of `person`, generated once into `folder` (default:
-    $XDG_CACHE_HOME/facear): FFV1 for the astronaut, MJPG for the people (CODECS)."""
-    folder = cache_dir() if folder is None else folder
+    """The scenario's video of `person`, generated once into `folder` (default: cache_dir(),
+    the people's in its people/ folder). Videos of older generator versions are removed, and
+    the astronaut's least recently used ones while they hold more than CACHE_LIMIT_BYTES."""
+    if folder is None:
+        folder = cache_dir() if person == ASTRONAUT else cache_dir() / "people"
     folder.mkdir(parents=True, exist_ok=True)
-    who, ext = ("", "mkv") if person == ASTRONAUT else (f"{person}-", "avi")
-    path = folder / f"synth-v{GENERATOR_VERSION}-{who}{scenario}-s{seed}-n{noise:g}.{ext}"
-    if not truth_path(path).is_file():  # the truth is written last: its presence means done
-        write_video(path, scenario, seed, noise, person, faces, progress)
+    who = "" if person == ASTRONAUT else f"{person}-"
+    codec = "ffv1" if lossless else "vp8"
+    path = folder / f"synth-v{GENERATOR_VERSION}-{who}{scenario}-s{seed}-n{noise:g}-{codec}.mkv"
+    if truth_path(path).is_file():  # the truth is written last: its presence means done
+        path.touch()  # recently used
+        return path
+    write_video(path, scenario, seed, noise, person, faces, lossless, label)
+    prune_cache(folder, keep=path, limit=CACHE_LIMIT_BYTES if person == ASTRONAUT else None)
     return path
+
+
+def prune_cache(folder: Path, keep: Path, limit: int | None = CACHE_LIMIT_BYTES) -> list[Path]:
+    """Remove stale videos (another generator version or naming) and then, with a `limit`, the
+    least recently used ones until the folder's videos fit it; never `keep`. Returns what was
+    removed."""
+    current = f"synth-v{GENERATOR_VERSION}-"
+    videos = sorted(folder.glob("synth-*.*"), key=lambda p: p.stat().st_mtime)
+    videos = [v for v in videos if not v.name.endswith(".truth.json")]
+    removed = []
+
+    def remove(video: Path) -> None:
+        for p in (video, truth_path(video)):
+            p.unlink(missing_ok=True)
+        removed.append(video)
+
+    for video in videos:
+        named = video.name.startswith(current) and video.stem.endswith(("-vp8", "-ffv1"))
+        if video != keep and not named:
+            remove(video)
+    videos = [v for v in videos if v not in removed]
+    total = sum(v.stat().st_size for v in videos)
+    for video in videos:
+        if limit is None or total <= limit:
+            break
+        if video != keep:
+            total -= video.stat().st_size
+            remove(video)
+    return removed
 
 
 PEOPLE_SCENARIOS = ("calib-test", "more-shapes", "head")  # what `facear accuracy --people` reads
@@ -996,21 +1041,11 @@ def cache_people(
 ) -> list[Path]:
     """Generate (once) every video of `which` people in `scenarios` into the cache that
     cached_video reads (what `make synth-people` runs), with progress on stderr."""
-    import sys
-    import time
-
     names = people(which, faces)
     out = []
     for i, name in enumerate(names, 1):
         for scenario in scenarios:
             label = f"synth: person {i} of {len(names)} ({name}, {scenario})"
-
-            def show(k: int, n: int, label: str = label) -> None:
-                print(f"{label}: frame {k}/{n}", end="\n" if k == n else "\r", file=sys.stderr,
-                      flush=True)  # fmt: skip
-
-            t0 = time.monotonic()
             out.append(cached_video(scenario, folder=folder, person=name, faces=faces,
-                                    progress=show))  # fmt: skip
-            print(f"{label}: {out[-1]} ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
+                                    label=label))  # fmt: skip
     return out
