@@ -13,7 +13,7 @@ def test_default_config_text_is_valid_toml_equal_to_defaults():
     text = config.default_toml()
     doc = tomllib.loads(text)
     assert config.validate(doc, "default") == config.load(None)
-    assert "# accepted: one of 'lbp', 'haar', 'hog'" in text
+    assert "# accepted: one of 'auto', 'lbp', 'haar', 'hog', 'blazeface'" in text
     # the article follows the kind: "an integer", "a number"
     assert "# accepted: an integer in [1, 65535]" in text and "a integer" not in text
 
