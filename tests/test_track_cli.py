@@ -77,11 +77,12 @@ def test_image_folder_and_single_image(tmp_path):
     folder.mkdir()
     cv2.imwrite(str(folder / "b.png"), face)
     cv2.imwrite(str(folder / "a.jpg"), np.zeros((100, 100, 3), np.uint8))
-    r = facear("track", str(folder), "--detector", "hog")
-    assert r.returncode == 0, r.stderr
-    recs = [json.loads(line) for line in r.stdout.splitlines()]
-    assert [rec["face"] for rec in recs] == [False, True]  # a.jpg (black) then b.png
-    r = facear("track", str(folder / "b.png"), "--detector", "haar")
+    for backend in (("--landmarks", "dlib", "--detector", "hog"), ()):  # and the defaults (mesh)
+        r = facear("track", str(folder), *backend)
+        assert r.returncode == 0, r.stderr
+        recs = [json.loads(line) for line in r.stdout.splitlines()]
+        assert [rec["face"] for rec in recs] == [False, True], backend  # a.jpg (black), b.png
+    r = facear("track", str(folder / "b.png"), "--landmarks", "dlib", "--detector", "haar")
     rec = json.loads(r.stdout)
     assert rec["face"] and len(rec["landmarks"]) == 68
 
@@ -138,12 +139,13 @@ def test_bad_calibration_file_exit_4(short_clip, tmp_path):
 
 
 def test_missing_model_exit_3(short_clip, tmp_path):
-    r = facear("track", str(short_clip), "--dlib-model", str(tmp_path / "none.dat"))
+    dlib = ("--landmarks", "dlib")
+    r = facear("track", str(short_clip), *dlib, "--dlib-model", str(tmp_path / "none.dat"))
     assert r.returncode == 3
     assert "none.dat does not exist" in r.stderr and "face-recognition-models" in r.stderr
     bad = tmp_path / "bad.dat"
     bad.write_bytes(b"\x00" * 100)
-    r = facear("track", str(short_clip), "--dlib-model", str(bad))
+    r = facear("track", str(short_clip), *dlib, "--dlib-model", str(bad))
     assert r.returncode == 3 and "bad.dat is unreadable" in r.stderr
     r = facear("track", str(short_clip), "--landmarks", "lbf")
     assert r.returncode == 3 and "tracking.lbf_model" in r.stderr
