@@ -209,7 +209,7 @@ def test_calibrate_from_a_script_then_reset(service):
     code, _, body = request(service, "GET", "/api/calibration")
     doc = json.loads(body)
     assert code == 200 and doc["state"] == "calibrated" and doc["calibration"]["samples"] == 60
-    assert "jaw_drop" in doc["calibration"]["shapes"] or "jawOpen" in doc["calibration"]["shapes"]
+    assert "lip_gap" in doc["calibration"]["shapes"]  # the default profile on the mesh
 
     code, _, body = request(service, "POST", "/api/calibration/reset")
     assert code == 200 and json.loads(body)["reset"] is True
