@@ -11,7 +11,7 @@ from hw_sim import synth
 try:  # the fuzz tests' profiles: a few hundred examples per parser in `make test`, many more
     # in `make fuzz` (HYPOTHESIS_PROFILE=fuzz); 2 s per example either way
     from hypothesis import HealthCheck, settings
-except ImportError:  # not installed: the fuzz tests skip
+except ImportError:  # a dev dependency: the fuzz tests' import fails with the reason
     pass
 else:
     _common = {"deadline": 2000, "suppress_health_check": [HealthCheck.too_slow]}
@@ -29,6 +29,13 @@ def synth_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def calib_test_video(synth_dir: Path) -> Path:
     """The calibration-then-test synthetic video (seed 0); its truth is beside it."""
     return synth.cached_video("calib-test", seed=0, folder=synth_dir)
+
+
+@pytest.fixture(scope="session")
+def calib_test_video_lossless(synth_dir: Path) -> Path:
+    """The same, FFV1: for checks of the 68-point profile's appearance heuristics at rest,
+    which were tuned on exact pixels (VP8's blocks move its cheek edges by a pixel)."""
+    return synth.cached_video("calib-test", seed=0, folder=synth_dir, lossless=True)
 
 
 @pytest.fixture(scope="session")

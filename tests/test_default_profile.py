@@ -53,9 +53,9 @@ def test_default_profile_beats_the_seed_where_the_seed_is_weak(results):
     assert le["face_share"] == 1.0 and le["mean_pct_iod"] < 2.0
 
 
-def test_weights_before_calibration_and_tracking_mode(calib_test_video):
+def test_weights_before_calibration_and_tracking_mode(calib_test_video_lossless):
     pipeline = build_pipeline(config.load(None, DLIB))
-    camera = VideoFile(calib_test_video)
+    camera = VideoFile(calib_test_video_lossless)
     results = [pipeline.process(f) for _, f in zip(range(60), camera.frames(), strict=False)]
     camera.close()
     assert all(r.face and not r.calibrated for r in results)

@@ -7,15 +7,16 @@ decode alike; uncorrupted frames all come back; the C decoder takes the same dec
 Python one, frame for frame and counter for counter, without a sanitizer report."""
 
 import math
-import resource
+import os
 import subprocess
+import tempfile
 
 import pytest
 from fuzz_budget import MEMORY_LIMIT, Budget  # noqa: E402
 from helpers import missing, need_tool  # noqa: E402
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
-from test_serial_firmware import CFLAGS, FW, c_decode, py_decode  # noqa: E402
+from test_serial_firmware import CFLAGS, FW, parse_decoded, py_decode  # noqa: E402
 
 from device.outputs import wire  # noqa: E402
 from hw_sim.serial_sim import Decoded, make_decoder  # noqa: E402
@@ -26,7 +27,7 @@ budget = Budget()
 @pytest.fixture(scope="module", autouse=True)
 def report():
     yield
-    rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    rss = HARNESS_RSS[0] / 2**20
     print("\n" + budget.table() + f"\n(the C harness, a child process: at most {rss:.0f} MB RSS)")
 
 
@@ -145,15 +146,29 @@ def c_decoder(tmp_path_factory):
     return exe
 
 
+HARNESS_RSS = [0]  # the largest peak RSS of one harness run, bytes
+
+
+def run_harness(exe, data: bytes) -> tuple[list[tuple[int, ...]], tuple[int, ...]]:
+    """The C decoder on `data`; its own peak RSS (os.wait4: this child's, not the session's
+    other children's) is checked against the budget."""
+    with tempfile.TemporaryFile() as inp, tempfile.TemporaryFile() as out:
+        inp.write(data)
+        inp.seek(0)
+        proc = subprocess.Popen([str(exe)], stdin=inp, stdout=out, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)
+        proc.returncode = rc = os.waitstatus_to_exitcode(status)
+        out.seek(0)
+        text = out.read().decode(errors="replace")
+    assert rc == 0, f"the C decoder failed (rc {rc}): {text[-2000:]!r}"  # a sanitizer report
+    HARNESS_RSS[0] = max(HARNESS_RSS[0], usage.ru_maxrss * 1024)
+    assert usage.ru_maxrss * 1024 < MEMORY_LIMIT
+    return parse_decoded(text)
+
+
 def compare_c(exe, data: bytes) -> str:
-    try:
-        frames, stats = c_decode(exe, data)  # check=True: a sanitizer report is rc != 0
-    except subprocess.CalledProcessError as e:
-        why = f"the C decoder failed (rc {e.returncode}): {e.stderr[-2000:]!r}"
-        raise AssertionError(why) from None
+    frames, stats = run_harness(exe, data)
     assert (frames, stats) == py_decode(data)
-    child_rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss * 1024
-    assert child_rss < MEMORY_LIMIT  # the largest child so far (the harness, under ASan)
     return "same as Python" + (", frames" if frames else "")
 
 

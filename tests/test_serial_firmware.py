@@ -30,6 +30,11 @@ def decoder_exe(tmp_path_factory) -> Path:
 
 def c_decode(exe: Path, data: bytes) -> tuple[list[tuple[int, ...]], tuple[int, ...]]:
     out = subprocess.run([str(exe)], input=data, capture_output=True, check=True).stdout.decode()
+    return parse_decoded(out)
+
+
+def parse_decoded(out: str) -> tuple[list[tuple[int, ...]], tuple[int, ...]]:
+    """The host decoder's output: a `frame ...` line per frame, then its counters."""
     frames, stats = [], ()
     for line in out.splitlines():
         kind, *nums = line.split()
