@@ -34,6 +34,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -285,33 +286,32 @@ def _with_slow_clients(svc: _Service, port: int, count: int, seconds: float) -> 
 
 
 def run_slow_bench(seconds: float, speed: float, count: int, video: Path | None = None) -> dict:
-    from hw_sim.synth import cached_video  # noqa: PLC0415
+    def slow(svc: _Service, port: int) -> dict[str, Any]:
+        name = f"{count} slow clients"
+        _progress(name)
+        return {name: _with_slow_clients(svc, port, count, seconds)}
 
-    video = video or cached_video("calib-test")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    windows: dict[str, Any] = {}
-    with tempfile.TemporaryDirectory(prefix="facear-bench-web-") as tmp:
-        svc = _Service(Path(tmp), video, port, speed, token=True)
-        try:
-            svc.wait_ready()
-            time.sleep(2.0)
-            _progress("no client")
-            windows["no client"] = _window(svc, seconds)
-            name = f"{count} slow clients"
-            _progress(name)
-            windows[name] = _with_slow_clients(svc, port, count, seconds)
-            time.sleep(2.0)
-            _progress("no client (again)")
-            windows["no client (again)"] = _window(svc, seconds)
-        finally:
-            svc.stop()
-    return {"video": str(video), "video_speed": speed, "window_s": seconds,
-            "cpus": os.cpu_count(), "windows": windows}  # fmt: skip
+    return _bench(seconds, speed, video, slow, token=True)
 
 
 def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[str, Any]:
+    def streams(svc: _Service, port: int) -> dict[str, Any]:
+        windows = {}
+        for name, paths in STREAM_WINDOWS:
+            _progress(name)
+            windows[name] = _with_readers(svc, port, paths, seconds)
+        _progress("chromium")
+        windows["chromium"] = _with_chromium(svc, port, seconds)
+        return windows
+
+    return _bench(seconds, speed, video, streams)
+
+
+def _bench(
+    seconds: float, speed: float, video: Path | None,
+    middle: Callable[[_Service, int], dict[str, Any]], token: bool = False,
+) -> dict[str, Any]:  # fmt: skip
+    """The service on `video` with no client, then `middle`'s windows, then no client again."""
     from hw_sim.synth import cached_video  # noqa: PLC0415
 
     video = video or cached_video("calib-test")
@@ -320,17 +320,13 @@ def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[s
         port = s.getsockname()[1]
     windows: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="facear-bench-web-") as tmp:
-        svc = _Service(Path(tmp), video, port, speed)
+        svc = _Service(Path(tmp), video, port, speed, token=token)
         try:
             svc.wait_ready()
             time.sleep(2.0)  # past start-up
             _progress("no client")
             windows["no client"] = _window(svc, seconds)
-            for name, paths in STREAM_WINDOWS:
-                _progress(name)
-                windows[name] = _with_readers(svc, port, paths, seconds)
-            _progress("chromium")
-            windows["chromium"] = _with_chromium(svc, port, seconds)
+            windows.update(middle(svc, port))
             time.sleep(2.0)
             _progress("no client (again)")
             windows["no client (again)"] = _window(svc, seconds)
