@@ -986,7 +986,11 @@ def cached_video(
 ) -> Path:
     """The scenario's video of `person`, generated once into `folder` (default: cache_dir(),
     the people's in its people/ folder). Videos of older generator versions are removed, and
-    the astronaut's least recently used ones while they hold more than CACHE_LIMIT_BYTES."""
+    in the shared cache the astronaut's least recently used ones while they hold more than
+    CACHE_LIMIT_BYTES."""
+    # the size limit is the shared cache's: a folder of the caller's (a test session's) is
+    # the caller's to keep (its fixtures hold paths into it)
+    limit = CACHE_LIMIT_BYTES if folder is None and person == ASTRONAUT else None
     if folder is None:
         folder = cache_dir() if person == ASTRONAUT else cache_dir() / "people"
     folder.mkdir(parents=True, exist_ok=True)
@@ -997,7 +1001,7 @@ def cached_video(
         path.touch()  # recently used
         return path
     write_video(path, scenario, seed, noise, person, faces, lossless, label)
-    prune_cache(folder, keep=path, limit=CACHE_LIMIT_BYTES if person == ASTRONAUT else None)
+    prune_cache(folder, keep=path, limit=limit)
     return path
 
 
