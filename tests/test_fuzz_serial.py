@@ -7,9 +7,8 @@ decode alike; uncorrupted frames all come back; the C decoder takes the same dec
 Python one, frame for frame and counter for counter, without a sanitizer report."""
 
 import math
-import os
 import subprocess
-import tempfile
+import sys
 
 import pytest
 from fuzz_budget import MEMORY_LIMIT, Budget  # noqa: E402
@@ -149,21 +148,25 @@ def c_decoder(tmp_path_factory):
 HARNESS_RSS = [0]  # the largest peak RSS of one harness run, bytes
 
 
+# Runs the harness from a small interpreter and reports its peak RSS on the last line of
+# stderr: a child forked from this (large) test process would count this process's pages.
+MEASURED = (
+    "import resource, subprocess, sys\n"
+    "rc = subprocess.call(sys.argv[1:])\n"
+    "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss, file=sys.stderr)\n"
+    "sys.exit(rc)\n"
+)
+
+
 def run_harness(exe, data: bytes) -> tuple[list[tuple[int, ...]], tuple[int, ...]]:
-    """The C decoder on `data`; its own peak RSS (os.wait4: this child's, not the session's
-    other children's) is checked against the budget."""
-    with tempfile.TemporaryFile() as inp, tempfile.TemporaryFile() as out:
-        inp.write(data)
-        inp.seek(0)
-        proc = subprocess.Popen([str(exe)], stdin=inp, stdout=out, stderr=subprocess.STDOUT)
-        _, status, usage = os.wait4(proc.pid, 0)
-        proc.returncode = rc = os.waitstatus_to_exitcode(status)
-        out.seek(0)
-        text = out.read().decode(errors="replace")
-    assert rc == 0, f"the C decoder failed (rc {rc}): {text[-2000:]!r}"  # a sanitizer report
-    HARNESS_RSS[0] = max(HARNESS_RSS[0], usage.ru_maxrss * 1024)
-    assert usage.ru_maxrss * 1024 < MEMORY_LIMIT
-    return parse_decoded(text)
+    """The C decoder on `data`, its own peak RSS checked against the budget."""
+    r = subprocess.run([sys.executable, "-c", MEASURED, str(exe)], input=data,
+                       capture_output=True)  # fmt: skip
+    *report, rss_kb = r.stderr.decode(errors="replace").rstrip().splitlines() or ["0"]
+    assert r.returncode == 0, f"the C decoder failed (rc {r.returncode}): {report[-40:]!r}"
+    HARNESS_RSS[0] = max(HARNESS_RSS[0], int(rss_kb) * 1024)
+    assert int(rss_kb) * 1024 < MEMORY_LIMIT
+    return parse_decoded(r.stdout.decode())
 
 
 def compare_c(exe, data: bytes) -> str:
