@@ -18,7 +18,7 @@ from typing import Any
 
 from . import agreement
 from .cmd_bench import Bench, print_report, register_bench
-from .cmd_compare import REF_SUFFIX, read_records
+from .cmd_compare import REF_SUFFIX, add_max_lag, read_records
 from .errors import FaceARError, InputError
 
 DEFAULT_PROFILES = ("seed", "default")
@@ -208,13 +208,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"face detector for every run: one of {', '.join(DETECTORS)} "
         "(default: the config's default)",
     )
-    p.add_argument(
-        "--max-lag",
-        type=int,
-        default=agreement.MAX_LAG,
-        metavar="L",
-        help=f"lag search in frames, -L..L (default {agreement.MAX_LAG})",
-    )
+    add_max_lag(p)
     p.add_argument("--max-clips", type=int, metavar="N", help="only the first N clips (by name)")
     p.add_argument("--only", metavar="NAME,...", help="only these clips (names without .mp4)")
 

@@ -54,6 +54,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="A,B,...",
         help="only these ARKit shapes (default: every shape present in both files)",
     )
+    add_max_lag(p)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def add_max_lag(p: argparse.ArgumentParser) -> None:
+    """--max-lag, shared with `facear bench real`."""
     p.add_argument(
         "--max-lag",
         type=int,
@@ -61,8 +68,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="L",
         help=f"lag search in frames, -L..L (default {agreement.MAX_LAG})",
     )
-    p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.set_defaults(func=run)
 
 
 # -- reading ----------------------------------------------------------------------------------
