@@ -53,12 +53,7 @@ def _mib(n: int) -> str:
 
 def read_regular(path: Path, limit: int = MAX_FILE, what: str = "") -> bytes:
     """The bytes of `path`, a regular file of at most `limit` bytes (RigError otherwise)."""
-    label = f"{what} {path}" if what else str(path)
-    try:
-        st = os.stat(path)
-    except OSError as e:
-        raise RigError(f"{label}: cannot read ({e.strerror})") from None
-    _check_regular(label, st, limit)
+    label, _ = _stat_regular(path, what, limit)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
     except OSError as e:
@@ -84,13 +79,19 @@ def _check_regular(label: str, st: os.stat_result, limit: int) -> None:
 
 def file_size(path: Path, what: str = "") -> int:
     """The size of a regular file (RigError for anything else): checked before reading."""
+    return _stat_regular(path, what, MAX_FILE)[1].st_size
+
+
+def _stat_regular(path: Path, what: str, limit: int) -> tuple[str, os.stat_result]:
+    """The label errors name `path` by, and its stat (RigError unless a regular file of at
+    most `limit` bytes)."""
     label = f"{what} {path}" if what else str(path)
     try:
         st = os.stat(path)
     except OSError as e:
         raise RigError(f"{label}: cannot read ({e.strerror})") from None
-    _check_regular(label, st, MAX_FILE)
-    return st.st_size
+    _check_regular(label, st, limit)
+    return label, st
 
 
 def resolve_relative(folder: Path, uri: str, what: str) -> Path:
