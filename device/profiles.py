@@ -333,16 +333,20 @@ DRIVEN_FRACTION = 0.5
 PROFILES = ("seed", "default")
 
 
+def profile_class(name: str, landmarks: str) -> type[SeedProfile] | type[DefaultProfile]:
+    """The profile `name` on the `landmarks` backend: the default profile measures the
+    mesh's own features on the mesh, the 68 points' otherwise."""
+    if name == "seed":
+        return SeedProfile
+    if name == "default":
+        return MeshDefaultProfile if landmarks == "mesh" else DefaultProfile
+    raise ValueError(f"unknown profile {name!r}; expected one of {', '.join(PROFILES)}")
+
+
 def requirements(profile: str, landmarks: str) -> Requirements:
     """What a calibration file must hold for `profile` tracking with the `landmarks`
     backend (checked at load time: calibration.load_calibration)."""
-    classes: dict[str, type[SeedProfile] | type[DefaultProfile]] = {
-        "seed": SeedProfile,
-        "default": MeshDefaultProfile if landmarks == "mesh" else DefaultProfile,
-    }
-    if profile not in classes:
-        raise ValueError(f"unknown profile {profile!r}; expected one of {', '.join(PROFILES)}")
-    cls = classes[profile]
+    cls = profile_class(profile, landmarks)
     return Requirements(profile, cls.shapes, cls.needs_neutral, landmarks)
 
 
@@ -350,11 +354,7 @@ def make_profile(
     name: str, mirror: bool = False, settings: dict[str, Any] | None = None,
     landmarks: str = "dlib",
 ) -> Profile:  # fmt: skip
-    """`landmarks` picks the default profile's features: the mesh's own, or the 68 points'."""
-    if name == "seed":
-        return SeedProfile(mirror)
-    if name == "default":
-        if landmarks == "mesh":
-            return MeshDefaultProfile(mirror, settings)
-        return DefaultProfile(mirror, settings)
-    raise ValueError(f"unknown profile {name!r}; expected one of {', '.join(PROFILES)}")
+    cls = profile_class(name, landmarks)
+    if issubclass(cls, DefaultProfile):
+        return cls(mirror, settings)
+    return SeedProfile(mirror)
