@@ -10,11 +10,22 @@ import numpy as np
 @dataclass(frozen=True)
 class Frame:
     """A grey image, its timestamp in seconds (the camera's monotonic clock or the video
-    position: never the wall clock) and the source's sequence number."""
+    position: never the wall clock), the source's sequence number and, where the source has
+    colour, the same image in colour (BGR uint8, OpenCV's order, the size of `gray`; None
+    for a grey source such as a GREY camera). The `mesh` backend's models were trained on
+    colour and read it when it is there; everything else reads `gray`."""
 
     gray: np.ndarray
     timestamp: float
     seq: int
+    color: np.ndarray | None = None
+
+
+def image_for(reader: object, gray: np.ndarray, color: np.ndarray | None) -> np.ndarray:
+    """The image a detector or landmark model reads of a frame: the colour one (BGR) for a
+    model trained on colour (`takes_color`: BlazeFace, the mesh backend) where the frame has
+    colour, the grey one otherwise."""
+    return color if color is not None and getattr(reader, "takes_color", False) else gray
 
 
 class CameraLost(Exception):

@@ -23,6 +23,13 @@ def to_gray(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
 
 
+def as_frame(image: np.ndarray, timestamp: float, seq: int) -> Frame:
+    """A Frame of a decoded image: grey as it is, colour (BGR) kept beside its grey image."""
+    if image.ndim == 2:
+        return Frame(image, timestamp, seq)
+    return Frame(to_gray(image), timestamp, seq, image)
+
+
 class VideoFile:
     """A video file read with OpenCV. Timestamps are the video position from the first frame
     (from the container, or frame / fps where the container gives none)."""
@@ -57,7 +64,7 @@ class VideoFile:
                 if not ok:
                     self._check_length(seq)
                     return
-            yield Frame(to_gray(image), seq / self.fps, seq)
+            yield as_frame(image, seq / self.fps, seq)
             seq += 1
 
     def _check_length(self, frames: int) -> None:
@@ -110,7 +117,7 @@ class ImageFiles:
                 log.warning("skipping %s", e)
                 continue
             read += 1
-            yield Frame(image, seq / self.fps, seq)
+            yield as_frame(image, seq / self.fps, seq)
         if read == 0:
             raise InputError(f"{self.name}: none of its {len(self.paths)} images can be read")
 
@@ -119,8 +126,9 @@ class ImageFiles:
 
 
 def read_image(path: Path) -> np.ndarray:
-    """An image file as grey levels; InputError naming it when it cannot be read or its
-    header declares more than MAX_IMAGE_PIXELS (checked before anything is decoded)."""
+    """An image file as OpenCV decodes it (BGR, or grey for a grey file: a greyscale PNG or
+    a PGM stays one channel); InputError naming it when it cannot be read or its header
+    declares more than MAX_IMAGE_PIXELS (checked before anything is decoded)."""
     try:
         with open(path, "rb") as f:
 
@@ -137,18 +145,21 @@ def read_image(path: Path) -> np.ndarray:
         limit = MAX_IMAGE_PIXELS // 1_000_000
         raise InputError(f"{path}: declares {w}x{h} pixels, more than the {limit} megapixel "
                          "limit; not decoded")  # fmt: skip
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    # IMREAD_COLOR would copy a grey file's level into three channels; ANYCOLOR keeps it one
+    image = cv2.imread(str(path), cv2.IMREAD_ANYCOLOR)
     if image is None:
         raise InputError(f"{path}: not a readable image")
     return image
 
 
-def open_input(source: str) -> Camera:
-    """A V4L2 node (/dev/videoN), a video file, an image file or a folder of images."""
+def open_input(source: str, color: bool = False) -> Camera:
+    """A V4L2 node (/dev/videoN), a video file, an image file or a folder of images. Files
+    give colour frames where they hold colour; a V4L2 node converts to colour only with
+    `color` (settings.wants_color), as that costs a conversion per frame."""
     if source.startswith("/dev/video"):
         from .v4l2 import open_v4l2_camera  # noqa: PLC0415 - only when a node is named
 
-        return open_v4l2_camera(source)
+        return open_v4l2_camera(source, color=color)
     path = Path(source)
     if path.is_dir():
         images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)

@@ -113,7 +113,7 @@ class FileCamera:
                 last, count = f.timestamp, f.seq + 1
                 self._check(pos)
                 if not self.realtime:
-                    yield Frame(f.gray, pos, index)
+                    yield Frame(f.gray, pos, index, f.color)
                     self.delivered += 1
                     continue
                 if self.t0 is None:
@@ -132,7 +132,7 @@ class FileCamera:
                 while (wait := due - self.clock()) > 0:
                     self._wake.wait(wait)
                     self._check(pos)
-                yield Frame(f.gray, due, index)
+                yield Frame(f.gray, due, index, f.color)
                 self.delivered += 1
             if self._closed.is_set() or not self.loop:
                 return

@@ -69,7 +69,7 @@ def load(path) -> str:
     except InputError as e:
         assert str(e).startswith(f"{path}: ")
         return "InputError"
-    assert image.ndim == 2 and image.size <= 50_000_000
+    assert image.dtype == np.uint8 and image.ndim in (2, 3) and image.size <= 3 * 50_000_000
     return "an image"
 
 
@@ -85,4 +85,5 @@ def test_fuzz_image_files_load_or_input_error(tmp_path_factory, case):
 def test_unmutated_images_load_at_their_size(tmp_path, ext):
     path = tmp_path / f"x{ext}"
     path.write_bytes(ORIGINALS[ext])
-    assert read_image(path).shape == (21, 34)
+    # colour files stay colour (the mesh backend reads it), a grey PGM stays one channel
+    assert read_image(path).shape == ((21, 34) if ext == ".pgm" else (21, 34, 3))
