@@ -35,7 +35,8 @@ def default_faces_dir() -> Path | None:
 
 
 def load_faces(folder: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, grey image, (68, 2) truth) per annotated face, sorted by name."""
+    """(name, image (BGR, or grey for a grey file), (68, 2) truth) per annotated face,
+    sorted by name."""
     import cv2
 
     from .errors import InputError
@@ -47,11 +48,11 @@ def load_faces(folder: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:
         raise InputError(f"{index}: not a readable landmarks.json ({e})") from None
     out = []
     for name in sorted(faces):
-        gray = cv2.imread(str(folder / name), cv2.IMREAD_GRAYSCALE)
+        image = cv2.imread(str(folder / name), cv2.IMREAD_ANYCOLOR)
         truth = np.asarray(faces[name], dtype=np.float64)
-        if gray is None or truth.shape != (68, 2):
+        if image is None or truth.shape != (68, 2):
             raise InputError(f"{folder / name}: unreadable image or not 68 points in {index}")
-        out.append((name, gray, truth))
+        out.append((name, image, truth))
     return out
 
 
@@ -67,16 +68,20 @@ def point_errors(points: np.ndarray, truth: np.ndarray, shift: bool = False) -> 
 
 
 def fit_all(faces: list, backend: str, detector: str, blazeface_range: str = "short") -> list:
-    """Per face: the fitted (68, 2) points, or None where the detector found no face."""
+    """Per face: the fitted (68, 2) points, or None where the detector found no face. Each
+    model reads the photo as the pipeline gives it a frame (frame.image_for)."""
     from .detect import largest, make_detector
+    from .frame import image_for
     from .landmarks import make_landmarker
+    from .sources import as_frame
 
     det = make_detector(detector, blazeface_range=blazeface_range)
     lmk = make_landmarker(backend)
     fits = []
-    for _, gray, _ in faces:
-        box = largest(det.detect(gray))
-        fits.append(None if box is None else lmk.fit(gray, box))
+    for _, image, _ in faces:
+        f = as_frame(image, 0.0, 0)
+        box = largest(det.detect(image_for(det, f.gray, f.color)))
+        fits.append(None if box is None else lmk.fit(image_for(lmk, f.gray, f.color), box))
     return fits
 
 

@@ -26,12 +26,16 @@ BLAZEFACE_RANGES = ("short", "full")
 
 class FaceDetector(Protocol):
     name: str
+    # True: detect() wants the frame in colour (BGR) where the frame has it, not its grey
+    takes_color: bool
 
     def detect(self, gray: np.ndarray) -> list[Box]: ...
 
 
 class CascadeDetector:
     """OpenCV cascade with the seed's parameters by default (scale factor 1.2)."""
+
+    takes_color = False
 
     def __init__(
         self,
@@ -66,6 +70,7 @@ class HogDetector:
     """dlib's frontal-face HOG detector (upsample 0: faces of 80 px and up)."""
 
     name = "hog"
+    takes_color = False
 
     def __init__(self, upsample: int = 0) -> None:
         import dlib
@@ -162,9 +167,12 @@ def weighted_nms(rows: np.ndarray, scores: np.ndarray, iou: float = NMS_IOU) -> 
 class BlazeFaceDetector:
     """MediaPipe's BlazeFace (short range: faces within about 2 m, filling a fifth of the frame
     or more; full range: smaller faces too, at twice the cost). The whole frame is letterboxed
-    to the model's square input; boxes come back in image pixels with six keypoints."""
+    to the model's square input; boxes come back in image pixels with six keypoints. The
+    model was trained on colour: give it the BGR frame where there is one (grey works, as
+    three equal channels, a little less well)."""
 
     name = "blazeface"
+    takes_color = True
 
     def __init__(self, model_range: str = "short", folder: str | None = None,
                  num_threads: int = 1) -> None:  # fmt: skip
@@ -180,13 +188,14 @@ class BlazeFaceDetector:
         self._logits = next(n for n in names if n != self._raw)
         self.anchors = blazeface_anchors(self.model.size, self.spec.grids)
 
-    def detections(self, gray: np.ndarray) -> list[Detection]:
+    def detections(self, image: np.ndarray) -> list[Detection]:
+        """The faces in `image` (BGR or grey: mesh.crop_tensor)."""
         from .mesh import Roi, crop_tensor  # noqa: PLC0415
 
-        h, w = gray.shape[:2]
+        h, w = image.shape[:2]
         n = self.model.size
         roi = Roi((w - 1) / 2, (h - 1) / 2, float(max(w, h)))  # letterbox: black bars
-        out = self.model.run(crop_tensor(gray, roi, n, -1.0, 1.0, border=cv2.BORDER_CONSTANT))
+        out = self.model.run(crop_tensor(image, roi, n, -1.0, 1.0, border=cv2.BORDER_CONSTANT))
         rows, scores = decode_blazeface(out[self._raw], out[self._logits], self.anchors, n,
                                         self.spec.min_score)  # fmt: skip
         found = []
@@ -199,8 +208,8 @@ class BlazeFaceDetector:
             found.append(Detection(box, score, keypoints))
         return found
 
-    def detect(self, gray: np.ndarray) -> list[Box]:
-        return [d.box for d in self.detections(gray)]
+    def detect(self, image: np.ndarray) -> list[Box]:
+        return [d.box for d in self.detections(image)]
 
 
 def find_lbp_cascade(path: str | None = None) -> Path:

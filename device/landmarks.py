@@ -30,6 +30,7 @@ HOW_TO_GET_DLIB = (
 
 class Landmarker(Protocol):
     name: str
+    takes_color: bool  # True: fit() wants the frame in colour (BGR) where it has colour
 
     def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
         """(68, 2) float32 points in image pixels for the face in `box`."""
@@ -55,6 +56,7 @@ def find_dlib_model(path: str | None = None) -> Path:
 
 class DlibLandmarker:
     name = "dlib"
+    takes_color = False
 
     def __init__(self, model_path: str | None = None) -> None:
         import dlib
@@ -85,6 +87,7 @@ class LbfLandmarker:
     """OpenCV contrib's FacemarkLBF. No registry ships an lbfmodel.yaml: users bring one."""
 
     name = "lbf"
+    takes_color = False
 
     def __init__(self, model_path: str | None) -> None:
         how = "set tracking.lbf_model to a 68-point lbfmodel.yaml trained for OpenCV's FacemarkLBF"
@@ -122,27 +125,29 @@ class MeshLandmarker:
     """Face Mesh + Iris fitted in a detector's box, mapped to the 68 points. The box only
     places the first crop (any detector's box will do: the crop is 1.5x its longer side, as
     MediaPipe crops around a BlazeFace box); a second fit on the crop the first fit's points
-    give, turned to the face's roll, is the one returned."""
+    give, turned to the face's roll, is the one returned. The image may be the frame in
+    colour (BGR, what the models were trained on) or grey."""
 
     name = "mesh"
+    takes_color = True
 
     def __init__(self, folder: str | None = None, num_threads: int = 1) -> None:
         from .mesh import MeshModels  # noqa: PLC0415
 
         self.models = MeshModels(folder, num_threads)
 
-    def fit_mesh(self, gray: np.ndarray, box: Box, angle: float = 0.0) -> MeshFit:
+    def fit_mesh(self, image: np.ndarray, box: Box, angle: float = 0.0) -> MeshFit:
         from .mesh import FACE_ROI_SCALE, Roi, roi_from_points  # noqa: PLC0415
 
         x, y, w, h = box
         first = Roi(x + w / 2, y + h / 2, FACE_ROI_SCALE * max(w, h, 1), angle)
-        points, _ = self.models.mesh.fit(gray, first)
-        return self.models.fit(gray, roi_from_points(points))
+        points, _ = self.models.mesh.fit(image, first)
+        return self.models.fit(image, roi_from_points(points))
 
-    def fit(self, gray: np.ndarray, box: Box) -> np.ndarray:
+    def fit(self, image: np.ndarray, box: Box) -> np.ndarray:
         from .mesh68 import ibug68  # noqa: PLC0415
 
-        return ibug68(self.fit_mesh(gray, box))
+        return ibug68(self.fit_mesh(image, box))
 
 
 def make_landmarker(

@@ -145,15 +145,18 @@ class Roi:
 
 
 def crop_tensor(
-    gray: np.ndarray, roi: Roi, n: int, lo: float, hi: float, flip: bool = False,
+    image: np.ndarray, roi: Roi, n: int, lo: float, hi: float, flip: bool = False,
     border: int = cv2.BORDER_REPLICATE,
 ) -> np.ndarray:  # fmt: skip
-    """The (n, n, 3) float32 model input: the grey crop replicated to three channels (the
-    frames carry no colour) and scaled from 0..255 to lo..hi."""
-    crop = cv2.warpAffine(gray, roi.to_crop(n, flip), (n, n), flags=cv2.INTER_LINEAR,
+    """The (n, n, 3) float32 RGB model input, scaled from 0..255 to lo..hi: the crop of a
+    colour frame (`image` BGR, OpenCV's order) with its channels turned to RGB, as the
+    models were trained; of a grey frame (`image` 2-D), the grey level in all three."""
+    crop = cv2.warpAffine(image, roi.to_crop(n, flip), (n, n), flags=cv2.INTER_LINEAR,
                           borderMode=border, borderValue=0)  # fmt: skip
     x = crop.astype(np.float32) * np.float32((hi - lo) / 255.0) + np.float32(lo)
-    return np.repeat(x[:, :, None], 3, axis=2)
+    if x.ndim == 2:
+        return np.repeat(x[:, :, None], 3, axis=2)
+    return np.ascontiguousarray(x[:, :, ::-1])
 
 
 def _sigmoid(x: float) -> float:
@@ -193,9 +196,10 @@ class FaceMesh:
         self._points = next((n for n in names if n == "conv2d_20"), names[0])
         self._flag = next((n for n in names if n != self._points), names[-1])
 
-    def fit(self, gray: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
+    def fit(self, image: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
+        """`image`: the frame, BGR or grey (crop_tensor)."""
         n = self.model.size
-        out = self.model.run(crop_tensor(gray, roi, n, 0.0, 1.0))
+        out = self.model.run(crop_tensor(image, roi, n, 0.0, 1.0))
         raw = out[self._points].reshape(-1, 3)
         if raw.shape[0] != N_MESH_POINTS:
             raise ModelError(f"{self.model.path} gives {raw.shape[0]} points, not {N_MESH_POINTS}")
@@ -215,10 +219,10 @@ class Iris:
         self._contour = next((n for n in names if "contour" in n), names[0])
         self._iris = next((n for n in names if n != self._contour), names[-1])
 
-    def fit(self, gray: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def fit(self, image: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.model.size
         rois = [eye_roi(points, eye) for eye in (0, 1)]
-        crops = [crop_tensor(gray, roi, n, 0.0, 1.0, flip)
+        crops = [crop_tensor(image, roi, n, 0.0, 1.0, flip)
                  for roi, flip in zip(rois, EYE_FLIPPED, strict=True)]  # fmt: skip
         out = self.model.run(np.stack(crops))
         contours = out[self._contour].reshape(2, N_EYE_CONTOUR, 3)
@@ -231,15 +235,15 @@ class Iris:
 
 
 class MeshModels:
-    """Face Mesh plus Iris: one frame's MeshFit from a crop."""
+    """Face Mesh plus Iris: one frame's MeshFit from a crop of the frame (BGR or grey)."""
 
     def __init__(self, folder: str | None = None, num_threads: int = 1, iris: bool = True) -> None:
         self.mesh = FaceMesh(folder, num_threads)
         self.iris = Iris(folder, num_threads) if iris else None
 
-    def fit(self, gray: np.ndarray, roi: Roi) -> MeshFit:
-        points, score = self.mesh.fit(gray, roi)
+    def fit(self, image: np.ndarray, roi: Roi) -> MeshFit:
+        points, score = self.mesh.fit(image, roi)
         eyes = irises = None
         if self.iris is not None and score >= MIN_PRESENCE:
-            eyes, irises = self.iris.fit(gray, points)
+            eyes, irises = self.iris.fit(image, points)
         return MeshFit(points, eyes, irises, score)

@@ -112,7 +112,7 @@ class Pipeline:
         if self._t0 is None:
             self._t0 = frame.timestamp
         t = frame.timestamp - self._t0
-        obs = self.tracker.track(frame.gray)
+        obs = self.tracker.track(frame.gray, frame.color)
         m = None
         if obs is not None:
             try:

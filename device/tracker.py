@@ -8,6 +8,7 @@ import numpy as np
 
 from .detect import Box, FaceDetector, largest, mapped_box
 from .face3d import MEAN_FACE, RIGID_POINTS
+from .frame import image_for
 from .landmarks import Landmarker, MeshLandmarker, Supersampled
 from .mesh import MIN_PRESENCE, roi_from_points
 from .mesh68 import ibug68
@@ -23,7 +24,10 @@ class Observation:
 
 
 class FaceTracker(Protocol):
-    def track(self, gray: np.ndarray) -> Observation | None: ...
+    def track(self, gray: np.ndarray, color: np.ndarray | None = None) -> Observation | None:
+        """One frame: its grey image and, where the source has colour, the same image in
+        colour (BGR), which the `mesh` backend and BlazeFace read instead of the grey."""
+        ...
 
     def reset(self) -> None: ...
 
@@ -43,12 +47,12 @@ class DetectEveryFrame:
         self.landmarker = landmarker
         self.box_map = box_map
 
-    def track(self, gray: np.ndarray) -> Observation | None:
-        box = largest(self.detector.detect(gray))
+    def track(self, gray: np.ndarray, color: np.ndarray | None = None) -> Observation | None:
+        box = largest(self.detector.detect(image_for(self.detector, gray, color)))
         if box is None:
             return None
         if isinstance(self.landmarker, MeshLandmarker):
-            fit = self.landmarker.fit_mesh(gray, box)
+            fit = self.landmarker.fit_mesh(image_for(self.landmarker, gray, color), box)
             return Observation(box, ibug68(fit), detected=True, mesh=fit)
         fit_box = box if self.box_map is None else mapped_box(box, self.box_map)
         return Observation(box, self.landmarker.fit(gray, fit_box), detected=True)
@@ -139,12 +143,13 @@ class LandmarkTracker:
     def reset(self) -> None:
         self._previous = None
 
-    def _detect(self, gray: np.ndarray, roll_about: np.ndarray | None = None) -> Box | None:
-        """The largest face on the downscaled frame; with `roll_about` (landmarks), on the
-        frame turned upright about that face first, as the detector only finds upright faces
-        (the box comes back axis-aligned, around the same centre)."""
-        scale = min(1.0, self.detect_width / gray.shape[1])
-        small = gray if scale == 1.0 else cv2.resize(gray, None, fx=scale, fy=scale,
+    def _detect(self, image: np.ndarray, roll_about: np.ndarray | None = None) -> Box | None:
+        """The largest face on the downscaled frame (`image`: image_for's); with
+        `roll_about` (landmarks), on the frame turned upright about that face first, as the
+        detector only finds upright faces (the box comes back axis-aligned, around the same
+        centre)."""
+        scale = min(1.0, self.detect_width / image.shape[1])
+        small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale,
                                                       interpolation=cv2.INTER_AREA)  # fmt: skip
         turn = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         if roll_about is not None:
@@ -178,14 +183,15 @@ class LandmarkTracker:
         fits = self.landmarker.fit_upright(gray, centre, width, angle, boxes)
         return self._checked(np.mean(fits, axis=0, dtype=np.float32))
 
-    def track(self, gray: np.ndarray) -> Observation | None:
+    def track(self, gray: np.ndarray, color: np.ndarray | None = None) -> Observation | None:
         self._since_detect += 1
         detected: Box | None = None
+        seen = image_for(self.detector, gray, color)
         if self._previous is not None and self._since_detect >= self.redetect_every:
             # The background check: is the face still there, and still the one we follow? A
             # frontal detector misses turned or tilted faces that the fit still follows, so
             # only MAX_MISSED_CHECKS misses in a row end the track.
-            detected = self._detect(gray, roll_about=self._previous)
+            detected = self._detect(seen, roll_about=self._previous)
             self._missed = 0 if detected is not None else self._missed + 1
             if self._missed:  # look again soon: the face may really have gone
                 self._since_detect = self.redetect_every - RECHECK_AFTER_MISS
@@ -201,7 +207,7 @@ class LandmarkTracker:
                 self._previous = lm
                 return Observation(box_from_landmarks(lm), lm, detected=detected is not None)
         if detected is None:
-            detected = self._detect(gray)
+            detected = self._detect(seen)
         first = self._fit(gray, detected) if detected else None
         # settle into the tracking-mode fit at once, so re-acquiring does not jump
         lm = self._fit_ensemble(gray, first) if first is not None else None
@@ -216,7 +222,8 @@ class MeshTracker(LandmarkTracker):
     crop the previous frame's points give (turned to their roll, 1.5x their extent, as
     MediaPipe tracks). The face is lost when the mesh's presence score drops below
     MIN_PRESENCE; the detector finds it again, and re-checks it in the background every
-    `redetect_every` frames as LandmarkTracker does (the same rules, on the mapped 68)."""
+    `redetect_every` frames as LandmarkTracker does (the same rules, on the mapped 68). The
+    models read the frame in colour where it has colour (they were trained on RGB)."""
 
     def __init__(
         self,
@@ -233,13 +240,14 @@ class MeshTracker(LandmarkTracker):
         self._previous = None
         self._fit = None
 
-    def _acquire(self, gray: np.ndarray) -> tuple[Box, MeshFit] | None:
-        """A face from the detector, fitted. BlazeFace's eye keypoints turn the first crop to
-        the face's roll; other detectors' boxes are upright (the second fit turns it)."""
+    def _acquire(self, image: np.ndarray, seen: np.ndarray) -> tuple[Box, MeshFit] | None:
+        """A face from the detector (on `seen`, image_for's), fitted on `image` (colour
+        or grey). BlazeFace's eye keypoints turn the first crop to the face's roll; other
+        detectors' boxes are upright (the second fit turns it)."""
         angle = 0.0
         detections = getattr(self.detector, "detections", None)
         if detections is not None:
-            found = detections(gray)
+            found = detections(seen)
             best = max(found, key=lambda d: d.box[2] * d.box[3], default=None)
             self._since_detect = 0
             if best is None:
@@ -248,20 +256,22 @@ class MeshTracker(LandmarkTracker):
             eyes = best.keypoints[1] - best.keypoints[0]  # subject's right eye -> left eye
             angle = float(np.arctan2(eyes[1], eyes[0]))
         else:
-            detected = self._detect(gray)
+            detected = self._detect(seen)
             if detected is None:
                 return None
             box = detected
-        fit = self.mesh.fit_mesh(gray, box, angle)
+        fit = self.mesh.fit_mesh(image, box, angle)
         return (box, fit) if fit.score >= MIN_PRESENCE else None
 
-    def track(self, gray: np.ndarray) -> Observation | None:
+    def track(self, gray: np.ndarray, color: np.ndarray | None = None) -> Observation | None:
         self._since_detect += 1
         checked = False
+        image = image_for(self.mesh, gray, color)
+        seen = image_for(self.detector, gray, color)
         if self._fit is not None and self._previous is not None:
             if self._since_detect >= self.redetect_every:
                 checked = True
-                detected = self._detect(gray, roll_about=self._previous)
+                detected = self._detect(seen, roll_about=self._previous)
                 self._missed = 0 if detected is not None else self._missed + 1
                 if self._missed:
                     self._since_detect = self.redetect_every - RECHECK_AFTER_MISS
@@ -272,10 +282,10 @@ class MeshTracker(LandmarkTracker):
                 ):
                     self.reset()
             if self._fit is not None:
-                fit = self.mesh.models.fit(gray, roi_from_points(self._fit.points))
+                fit = self.mesh.models.fit(image, roi_from_points(self._fit.points))
                 if fit.score >= MIN_PRESENCE:
                     return self._keep(fit, detected=checked)
-        acquired = self._acquire(gray)
+        acquired = self._acquire(image, seen)
         if acquired is None:
             self.reset()
             return None

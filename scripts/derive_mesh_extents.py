@@ -42,7 +42,7 @@ def take_features(video: Path, truth: dict) -> np.ndarray:
         for frame in camera.frames():
             if frame.seq >= end:
                 break
-            obs = pipeline.tracker.track(frame.gray)
+            obs = pipeline.tracker.track(frame.gray, frame.color)
             if obs is None:
                 continue
             m = pipeline.profile.measure(frame.timestamp, obs.landmarks, frame.gray, obs.mesh)

@@ -24,6 +24,7 @@ from device import mesh_features as mf  # noqa: E402
 from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
 from device.config import load  # noqa: E402
 from device.factory import build_pipeline  # noqa: E402
+from device.sources import as_frame  # noqa: E402
 
 # Symmetric pairs (subject's right, left) that give the face's left-right axis
 AXIS_PAIRS = ((33, 263), (133, 362), (61, 291), (234, 454), (70, 300))
@@ -36,9 +37,10 @@ def fit_meshes(folder: Path) -> list[np.ndarray]:
     tracker = build_pipeline(cfg).tracker
     faces = load_faces(folder)[0::2]
     meshes = []
-    for i, (name, gray, _) in enumerate(faces):
+    for i, (name, image, _) in enumerate(faces):
         tracker.reset()
-        obs = tracker.track(gray)
+        frame = as_frame(image, 0.0, 0)
+        obs = tracker.track(frame.gray, frame.color)
         if obs is None or obs.mesh is None:
             print(f"derive: {name}: no face found, left out", file=sys.stderr)
             continue

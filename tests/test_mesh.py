@@ -176,3 +176,34 @@ def test_the_mesh_tracker_loses_the_face_and_finds_it_again(tracker_parts):
     seen = [tracker.track(g) for g in (gray, gray, np.full_like(gray, 128), gray, gray)]
     assert [o is not None for o in seen] == [True, True, False, True, True]
     assert [o.detected for o in (seen[0], seen[1], seen[3], seen[4])] == [True, False, True, False]
+
+
+def test_the_models_get_a_colour_frame_as_rgb():
+    bgr = np.zeros((40, 40, 3), np.uint8)
+    bgr[...] = (20, 120, 240)  # B, G, R
+    roi = mesh.Roi(19.5, 19.5, 40.0)
+    rgb = mesh.crop_tensor(bgr, roi, 16, -1.0, 1.0)
+    assert rgb.shape == (16, 16, 3) and rgb.dtype == np.float32
+    np.testing.assert_allclose(rgb[8, 8], np.array([240, 120, 20]) / 127.5 - 1.0, atol=1e-6)
+    grey = mesh.crop_tensor(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), roi, 16, -1.0, 1.0)
+    assert np.ptp(grey, axis=2).max() == 0  # a grey frame: the same level in all three
+
+
+def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
+    from device.config import load
+    from device.factory import build_pipeline
+    from device.frame import Frame
+
+    script = synth.Script(amounts=[{}], poses=[synth.Pose()])
+    bgr, truth = next(synth.render_frames(script))
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    tracker = MeshTracker(*tracker_parts)
+    obs = [tracker.track(gray, bgr) for _ in range(2)][-1]
+    assert pct_iod(obs.landmarks, truth) < 6.0
+    # what the models read is the colour: a frame whose colour shows no face has none, though
+    # its grey image does; the pipeline hands the frame's colour to the tracker
+    assert MeshTracker(*tracker_parts).track(gray, np.full_like(bgr, 128)) is None
+    pipeline = build_pipeline(load(None))  # the default profile: mesh and blazeface
+    assert pipeline.process(Frame(gray, 0.0, 0)).face
+    pipeline = build_pipeline(load(None))
+    assert not pipeline.process(Frame(gray, 0.0, 0, np.full_like(bgr, 128))).face
