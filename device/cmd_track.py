@@ -14,6 +14,7 @@ from .factory import build_pipeline
 from .pipeline import Pipeline, track_frames
 from .profiles import requirements
 from .progress import Progress
+from .settings import wants_color
 from .sources import open_input
 
 log = logging.getLogger("facear.track")
@@ -69,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
     fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
-    camera = open_input(args.input)
+    camera = open_input(args.input, color=wants_color(cfg["tracking"]))
     pipeline = build_pipeline(cfg, calibration)
     if calibration is None and not args.calibrate_frames:
         pipeline.start_calibration(cfg["calibration"]["samples"])

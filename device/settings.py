@@ -21,6 +21,13 @@ PROFILE_LANDMARKS = {"seed": "dlib", "default": "mesh"}
 BACKEND_DETECTOR = {"mesh": "blazeface"}
 
 
+def wants_color(tracking: dict) -> bool:
+    """Whether a resolved [tracking] section reads colour: the mesh backend and BlazeFace
+    were trained on colour images (their `takes_color`); the others read grey. A V4L2
+    camera converts its frames to colour only for these (a conversion per frame)."""
+    return tracking["landmarks"] == "mesh" or tracking["detector"] == "blazeface"
+
+
 def resolve_backends(tracking: dict) -> None:
     """Replaces "auto" landmarks with the profile's backend, "auto" detector with the seed's
     LBP for the seed and the backend's for the default profile."""

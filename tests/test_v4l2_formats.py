@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from device.v4l2 import CaptureSettings, V4L2Error, choose_mode
-from device.v4l2.formats import BY_FOURCC, FrameDecodeError, lookup, to_gray
+from device.v4l2.formats import BY_FOURCC, FrameDecodeError, decode, lookup, to_gray
 from device.v4l2.node import FormatDesc, IntervalRange, SizeRange
 
 W, H = 64, 48
@@ -188,3 +188,85 @@ def test_capture_settings_are_checked_early():
         CaptureSettings(buffers=0)
     with pytest.raises(ValueError, match="fps"):
         CaptureSettings(fps=0)
+
+
+# Colour: a picture of solid 8x8 blocks (so chroma subsampling loses nothing), its BT.601
+# Y / Cb / Cr from OpenCV, laid out per format; each layout must give the picture back.
+BLOCKS = np.kron(
+    rng.integers(30, 226, (H // 8, W // 8, 3), dtype=np.uint8), np.ones((8, 8, 1), np.uint8)
+)
+_I420 = cv2.cvtColor(BLOCKS, cv2.COLOR_BGR2YUV_I420)
+CY, CU, CV = (
+    _I420[:H],
+    _I420[H : H + H // 4].reshape(H // 2, W // 2),
+    _I420[H + H // 4 :].reshape(H // 2, W // 2),
+)
+
+
+def colour_layout(fourcc: str, pad: int) -> tuple[bytes, int]:
+    """BLOCKS in `fourcc`, Y rows padded by `pad` bytes (chroma planes by half as much)."""
+    u422, v422 = np.repeat(CU, 2, axis=0), np.repeat(CV, 2, axis=0)  # full-height chroma
+
+    def rows(a: np.ndarray, p: int) -> bytes:
+        return np.pad(a, ((0, 0), (0, p)), constant_values=0xEE).tobytes()
+
+    def pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        out = np.empty((a.shape[0], 2 * a.shape[1]), np.uint8)
+        out[:, 0::2], out[:, 1::2] = a, b
+        return out
+
+    if fourcc in ("YUYV", "YVYU", "UYVY", "VYUY"):
+        c1, c2 = (u422, v422) if fourcc in ("YUYV", "UYVY") else (v422, u422)
+        packed = np.empty((H, 2 * W), np.uint8)
+        if fourcc in ("YUYV", "YVYU"):
+            packed[:, 0::2], packed[:, 1::4], packed[:, 3::4] = CY, c1, c2
+        else:
+            packed[:, 1::2], packed[:, 0::4], packed[:, 2::4] = CY, c1, c2
+        return rows(packed, pad), 2 * W + pad
+    y = rows(CY, pad)
+    chroma = {
+        "NV12": rows(pairs(CU, CV), pad), "NV21": rows(pairs(CV, CU), pad),
+        "YU12": rows(CU, pad // 2) + rows(CV, pad // 2),
+        "YV12": rows(CV, pad // 2) + rows(CU, pad // 2),
+        "NV16": rows(pairs(u422, v422), pad), "NV61": rows(pairs(v422, u422), pad),
+        "422P": rows(u422, pad // 2) + rows(v422, pad // 2),
+    }[fourcc]  # fmt: skip
+    return y + chroma, W + pad
+
+
+COLOUR_FORMATS = ["YUYV", "YVYU", "UYVY", "VYUY", "NV12", "NV21", "YU12", "YV12", "NV16",
+                  "NV61", "422P"]  # fmt: skip
+
+
+@pytest.mark.parametrize("fourcc", COLOUR_FORMATS)
+@pytest.mark.parametrize("pad", [0, 16])
+def test_colour_is_decoded_from_each_layout(fourcc, pad):
+    data, bpl = colour_layout(fourcc, pad)
+    m = in_mmap(data)
+    gray, bgr = decode(BY_FOURCC[fourcc], m, len(data), W, H, bpl, color=True)
+    np.testing.assert_array_equal(gray, CY)  # the grey image is the same with or without
+    assert bgr.shape == (H, W, 3) and bgr.dtype == np.uint8 and bgr.flags["OWNDATA"]
+    assert np.abs(bgr.astype(int) - BLOCKS).max() <= 3  # the BT.601 round trip's rounding
+    m.close()  # raises BufferError if the converter left a view on the mapping
+    assert decode(BY_FOURCC[fourcc], in_mmap(data), len(data), W, H, bpl)[1] is None  # not asked
+
+
+def test_colour_of_rgb_mjpeg_and_grey_formats():
+    for fourcc, pixels in (("RGB3", BLOCKS[..., ::-1]), ("BGR3", BLOCKS)):
+        m = in_mmap(np.ascontiguousarray(pixels).tobytes())
+        _, bgr = decode(BY_FOURCC[fourcc], m, H * W * 3, W, H, 3 * W, color=True)
+        np.testing.assert_array_equal(bgr, BLOCKS)
+        m.close()
+    ok, jpeg = cv2.imencode(".jpg", BLOCKS, [cv2.IMWRITE_JPEG_QUALITY, 95])
+    gray, bgr = decode(BY_FOURCC["MJPG"], in_mmap(jpeg.tobytes()), len(jpeg), W, H, 0, True)
+    # JPEG's own chroma subsampling blurs the blocks' edges; grey would be ~40 levels off
+    assert np.abs(bgr.astype(int) - BLOCKS).mean() < 10
+    assert np.abs(gray.astype(int) - cv2.cvtColor(BLOCKS, cv2.COLOR_BGR2GRAY)).mean() < 4
+    data, bpl = layout("GREY", 0)
+    assert decode(BY_FOURCC["GREY"], in_mmap(data), len(data), W, H, bpl, color=True)[1] is None
+
+
+def test_a_frame_too_short_for_its_colour_is_reported():
+    data, bpl = colour_layout("NV12", 0)
+    with pytest.raises(FrameDecodeError, match="short frame"):
+        decode(BY_FOURCC["NV12"], in_mmap(data), W * H + 10, W, H, bpl, color=True)

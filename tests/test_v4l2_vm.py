@@ -64,6 +64,28 @@ def test_every_format_gives_the_same_grey_image(vm):
         assert all(b <= a for a, b in pairwise(grey)) and grey[0] - grey[-1] > 150
 
 
+def test_colour_capture_gives_the_colour_bars(vm):
+    """Asked for colour (the mesh backend's config does), each colour format gives vivid's
+    bars in colour, the same from each layout; GREY gives none."""
+    per = ok(vm, "v4l2_colour")["per_format"]
+    colour = [n for n in ("YUYV", "NV12", "YU12", "RGB3") if n in per]
+    assert len(colour) >= 2
+    for name in colour:
+        assert per[name]["color_shape"] == [480, 640, 3] and per[name]["color_dtype"] == "uint8"
+        bars = per[name]["bars"]
+        assert max(max(b) - min(b) for b in bars) > 150, (name, bars)  # saturated colours
+        # vivid's 75% bars: white, yellow, cyan, green, magenta, red, blue, black (BGR here)
+        yellow, blue = bars[1], bars[6]
+        assert yellow[2] - yellow[0] > 100 and blue[0] - blue[2] > 100, (name, bars)
+    ref = per[colour[0]]["bars"]
+    for name in colour[1:]:
+        diff = max(abs(a - b) for x, y in zip(ref, per[name]["bars"], strict=True)
+                   for a, b in zip(x, y, strict=True))  # fmt: skip
+        assert diff <= 12, (name, ref, per[name]["bars"])
+    if "GREY" in per:
+        assert per["GREY"]["color_shape"] is None and per["GREY"]["gray_shape"] == [480, 640]
+
+
 def test_cameras_listing_shows_formats_sizes_and_rates(vm):
     listing = ok(vm, "v4l2_formats")["listing"]
     assert "/dev/video0: vivid" in listing and "video capture" in listing

@@ -3,7 +3,7 @@ dependencies, no OpenCV in the capture path (only an MJPEG camera imports it, to
 
     from device.v4l2 import open_v4l2_camera
     with open_v4l2_camera("/dev/video0", width=640, height=480, fps=30) as cam:
-        for frame in cam.frames():      # Frame(gray, timestamp, seq), newest first
+        for frame in cam.frames():      # Frame(gray, timestamp, seq, color), newest first
             ...
 
 See docs/v4l2.md.

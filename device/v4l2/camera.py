@@ -23,7 +23,7 @@ from fractions import Fraction
 
 from ..frame import CameraLost, Frame
 from . import abi
-from .formats import PIXEL_FORMATS, READABLE, FrameDecodeError, PixelFormat, lookup, to_gray
+from .formats import PIXEL_FORMATS, READABLE, FrameDecodeError, PixelFormat, decode, lookup
 from .node import (
     LOST_ERRNOS,
     ControlInfo,
@@ -67,6 +67,10 @@ class CaptureSettings:
     timeout_s: float = 5.0  # no frame for this long = CameraLost
     input: int | None = None  # VIDIOC_S_INPUT index (None: leave as is)
     controls: dict[str, int] = field(default_factory=dict)  # {"exposure": 200, "gain": 4}
+    # Frame.color too, where the format has colour (a conversion per frame: 0.35 ms for 640x480
+    # YUYV here; MJPEG decoded in colour, 3.3 ms instead of 1.1; and OpenCV in the capture
+    # path): for the mesh backend and BlazeFace, trained on colour (settings.wants_color)
+    color: bool = False
 
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
@@ -391,8 +395,8 @@ class V4L2Camera:
                 return None
             f = self.format
             try:
-                gray = to_gray(self.pixel_format, buffers[buf.index], buf.bytesused, f.width,
-                               f.height, f.bytesperline)  # fmt: skip
+                gray, color = decode(self.pixel_format, buffers[buf.index], buf.bytesused, f.width,
+                                     f.height, f.bytesperline, self.settings.color)  # fmt: skip
             except FrameDecodeError as e:
                 self.counters.errors += 1
                 log.debug("%s: frame %d skipped: %s", self.path, buf.sequence, e)
@@ -406,7 +410,7 @@ class V4L2Camera:
             self.counters.dropped += seq - self._last_seq - 1
         self._last_seq = seq
         self.counters.delivered += 1
-        return Frame(gray, timestamp, seq)
+        return Frame(gray, timestamp, seq, color)
 
     def _stale(self, buf) -> bool:
         """Older than 1.5 frame intervals (judged only on a monotonic driver clock)."""

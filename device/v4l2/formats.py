@@ -8,6 +8,12 @@ to the driver as soon as the frame is taken, so the pipeline must own its pixels
 previous image for tracking, outputs read it from other threads), and OpenCV wants contiguous
 rows anyway. MJPEG is decoded straight to grey by OpenCV, imported only when a camera actually
 delivers MJPEG (the capture path itself needs only numpy).
+
+Colour (`decode(..., color=True)`, for the `mesh` backend, whose models were trained on
+colour): every format but GREY and Y16 also gives the frame as BGR, converted by OpenCV from
+the buffer's own layout (BT.601 for the YUV formats). It costs a conversion per frame, so the
+camera does it only when asked. MJPEG is then decoded once, in colour, and its grey image
+taken from that.
 """
 
 from dataclasses import dataclass
@@ -110,14 +116,102 @@ def to_gray(
         del rows
 
 
-def _decode_jpeg(buf, bytesused: int) -> np.ndarray:
+def _decode_jpeg(buf, bytesused: int, color: bool = False) -> np.ndarray:
     import cv2  # noqa: PLC0415 - only MJPEG cameras need OpenCV in the capture path
 
     data = np.frombuffer(buf, np.uint8, count=bytesused or len(buf))
     try:
-        image = cv2.imdecode(data, cv2.IMREAD_GRAYSCALE)
+        image = cv2.imdecode(data, cv2.IMREAD_COLOR if color else cv2.IMREAD_GRAYSCALE)
     finally:
         del data
     if image is None:
         raise FrameDecodeError(f"corrupt JPEG frame ({bytesused} bytes)")
     return image
+
+
+def decode(
+    fmt: PixelFormat, buf, bytesused: int, width: int, height: int, bytesperline: int,
+    color: bool = False,
+) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+    """The grey image of one frame and, with `color`, the frame in colour (BGR; None for a
+    format without colour: GREY, Y16), both new arrays."""
+    if not color or fmt.fourcc in GREY_ONLY:
+        return to_gray(fmt, buf, bytesused, width, height, bytesperline), None
+    import cv2  # noqa: PLC0415 - colour is asked for by a consumer that has OpenCV anyway
+
+    if fmt.kind == "jpeg":
+        bgr = _decode_jpeg(buf, bytesused, color=True)
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY), bgr
+    gray = to_gray(fmt, buf, bytesused, width, height, bytesperline)
+    return gray, to_color(fmt, buf, bytesused, width, height, bytesperline)
+
+
+GREY_ONLY = ("GREY", "Y16 ")
+# (how the chroma is laid out after the Y plane, OpenCV's conversion of the whole frame)
+_PACKED = {"YUYV": "YUYV", "UYVY": "UYVY", "YVYU": "YVYU"}  # OpenCV's YUV2BGR_<name>
+_SEMI_420 = {"NV12": "NV12", "NV21": "NV21"}
+_PLANAR_420 = {"YU12": "I420", "YV12": "YV12"}
+
+
+def to_color(
+    fmt: PixelFormat, buf, bytesused: int, width: int, height: int, bytesperline: int
+) -> np.ndarray | None:
+    """The frame in colour as a new (height, width, 3) BGR array; None for GREY and Y16.
+    The 4:2:0 and 4:2:2 formats need an even width (and height, 4:2:0), as V4L2's do."""
+    import cv2  # noqa: PLC0415
+
+    if fmt.fourcc in GREY_ONLY:
+        return None
+    if fmt.kind == "jpeg":
+        return _decode_jpeg(buf, bytesused, color=True)
+    bpl = bytesperline or int(width * fmt.bytes_per_pixel)
+    code = fmt.fourcc.strip()
+    h, w, cw = height, width, width // 2
+    # the whole frame in V4L2's single-planar layouts: the Y (or only) plane, then for the
+    # 4:2:0 / 4:2:2 formats their chroma, whose planes have half the Y plane's bytesperline
+    total = h * bpl
+    if fmt.kind == "plane":
+        total = 2 * total if code in ("NV16", "NV61", "422P") else 3 * total // 2
+    need = total - (bpl - int(width * fmt.bytes_per_pixel))  # the last row's padding may lack
+    if bytesused and bytesused < need:
+        raise FrameDecodeError(f"short frame: {bytesused} bytes, {need} needed for colour")
+    data = np.frombuffer(buf, np.uint8, count=min(len(buf), total))
+    try:
+        if data.size < total:
+            data = np.concatenate([data, np.zeros(total - data.size, np.uint8)])
+        y = data[: h * bpl].reshape(h, bpl)
+        chroma = data[h * bpl :]
+        if code in _PACKED or code == "VYUY":
+            packed = y[:, : 2 * w].reshape(h, w, 2)
+            if code == "VYUY":  # V Y0 U Y1 -> U Y0 V Y1, which OpenCV reads
+                packed = y[:, : 2 * w].reshape(h, cw, 4)[:, :, (2, 1, 0, 3)].reshape(h, w, 2)
+                code = "UYVY"
+            return cv2.cvtColor(packed, getattr(cv2, f"COLOR_YUV2BGR_{_PACKED[code]}"))
+        if fmt.kind in ("rgb", "bgr"):
+            px = y[:, : 3 * w].reshape(h, w, 3)
+            return cv2.cvtColor(px, cv2.COLOR_RGB2BGR) if fmt.kind == "rgb" else px.copy()
+        if code in _SEMI_420 or code in _PLANAR_420:
+            # OpenCV reads the frame as 3h/2 rows of w: Y rows, then the chroma packed tight
+            # (already so when the rows have no padding)
+            if bpl == w:
+                frame = data.reshape(3 * h // 2, w)
+            elif code in _SEMI_420:  # h/2 rows of interleaved chroma pairs
+                frame = np.concatenate([y[:, :w], chroma.reshape(h // 2, bpl)[:, :w]])
+            else:  # two planes of h/2 rows of w/2, one after the other
+                c = chroma.reshape(h, bpl // 2)[:, :cw]
+                frame = np.concatenate([y[:, :w].ravel(), c.ravel()]).reshape(3 * h // 2, w)
+            name = _SEMI_420.get(code) or _PLANAR_420[code]
+            return cv2.cvtColor(frame, getattr(cv2, f"COLOR_YUV2BGR_{name}"))
+        # 4:2:2 planar and semi-planar: interleaved into YUYV (or YVYU), which OpenCV reads
+        packed = np.empty((h, w, 2), np.uint8)
+        packed[:, :, 0] = y[:, :w]
+        if code in ("NV16", "NV61"):  # h rows of interleaved chroma pairs
+            packed[:, :, 1] = chroma.reshape(h, bpl)[:, :w]
+        else:  # 422P: a U plane, then a V plane, each of h rows of w/2
+            c = chroma.reshape(2, h, bpl // 2)[:, :, :cw]
+            packed[:, 0::2, 1], packed[:, 1::2, 1] = c[0], c[1]
+        return cv2.cvtColor(packed, cv2.COLOR_YUV2BGR_YVYU if code == "NV61" else
+                            cv2.COLOR_YUV2BGR_YUYV)  # fmt: skip
+    finally:
+        # views into an mmap pin it (as in to_gray): drop every one before leaving
+        y = chroma = packed = px = c = frame = data = None  # noqa: F841

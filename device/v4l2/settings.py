@@ -55,6 +55,7 @@ section(
 
 def capture_settings(cfg) -> "CaptureSettings":  # noqa: F821 - imported below, kept lazy
     """CaptureSettings from a validated config's [camera] section."""
+    from ..settings import wants_color  # noqa: PLC0415 - that module imports this one
     from .camera import CaptureSettings  # noqa: PLC0415
 
     c = cfg["camera"]
@@ -66,4 +67,5 @@ def capture_settings(cfg) -> "CaptureSettings":  # noqa: F821 - imported below, 
         buffers=c["buffers"],
         timeout_s=c["timeout_s"],
         controls=parse_controls(c["controls"]),
+        color=wants_color(cfg["tracking"]),
     )

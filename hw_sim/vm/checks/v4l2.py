@@ -86,6 +86,40 @@ def formats(ctx) -> dict:
     }
 
 
+def _colour_profile(bgr, bands: int = 8) -> list[list[float]]:
+    """Mean B, G, R of `bands` vertical strips across the middle rows (vivid's 8 bars)."""
+    h, w = bgr.shape[:2]
+    rows = bgr[h // 2 - h // 8 : h // 2 + h // 8].astype(float)
+    strips = (rows[:, i * w // bands + 8 : (i + 1) * w // bands - 8] for i in range(bands))
+    return [[round(float(v), 1) for v in s.mean(axis=(0, 1))] for s in strips]
+
+
+@guest_check("v4l2_colour", modules=("vivid",), timeout_s=180)
+def colour(ctx) -> dict:
+    """Capture in colour (CaptureSettings.color, as the mesh backend's config asks) from
+    formats of different layouts; a grey format gives no colour."""
+    from device.v4l2 import CaptureSettings, V4L2Camera
+
+    per_format = {}
+    for name in ("YUYV", "NV12", "YU12", "RGB3", "GREY"):
+        try:
+            cam = V4L2Camera(CAPTURE, CaptureSettings(640, 480, 30, pixel_format=name, color=True))
+        except Exception as e:  # noqa: BLE001 - a format this vivid lacks: reported, not fatal
+            ctx.log(f"{name}: {e}")
+            continue
+        with cam:
+            frame = _frames(cam, 3)[-1]
+        c = frame.color
+        per_format[name] = {
+            "gray_shape": list(frame.gray.shape),
+            "color_shape": None if c is None else list(c.shape),
+            "color_dtype": None if c is None else str(c.dtype),
+            "bars": None if c is None else _colour_profile(c),
+        }
+        ctx.log(f"{name}: {per_format[name]}")
+    return {"per_format": per_format}
+
+
 @guest_check("v4l2_stream", modules=("vivid",), timeout_s=180)
 def stream(ctx) -> dict:
     """Capture rate with a fast consumer; freshness and drop counting with a slow one."""
