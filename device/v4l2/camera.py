@@ -67,9 +67,9 @@ class CaptureSettings:
     timeout_s: float = 5.0  # no frame for this long = CameraLost
     input: int | None = None  # VIDIOC_S_INPUT index (None: leave as is)
     controls: dict[str, int] = field(default_factory=dict)  # {"exposure": 200, "gain": 4}
-    # Frame.color too, where the format has colour (a conversion per frame: 0.35 ms for 640x480
-    # YUYV here; MJPEG decoded in colour, 3.3 ms instead of 1.1; and OpenCV in the capture
-    # path): for the mesh backend and BlazeFace, trained on colour (settings.wants_color)
+    # Frame.color too, where the format has colour: for the mesh backend and BlazeFace, trained
+    # on colour (settings.wants_color). It costs a conversion per frame and OpenCV in the
+    # capture path: 640x480, one x86 thread, YUYV 0.10 -> 0.22 ms, MJPEG 0.50 -> 1.71 ms
     color: bool = False
 
     def __post_init__(self) -> None:
