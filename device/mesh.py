@@ -153,10 +153,10 @@ def crop_tensor(
     models were trained; of a grey frame (`image` 2-D), the grey level in all three."""
     crop = cv2.warpAffine(image, roi.to_crop(n, flip), (n, n), flags=cv2.INTER_LINEAR,
                           borderMode=border, borderValue=0)  # fmt: skip
+    if crop.ndim == 3:
+        crop = cv2.cvtColor(crop, cv2.COLOR_BGR2RGB)
     x = crop.astype(np.float32) * np.float32((hi - lo) / 255.0) + np.float32(lo)
-    if x.ndim == 2:
-        return np.repeat(x[:, :, None], 3, axis=2)
-    return np.ascontiguousarray(x[:, :, ::-1])
+    return x if x.ndim == 3 else np.repeat(x[:, :, None], 3, axis=2)
 
 
 def _sigmoid(x: float) -> float:
