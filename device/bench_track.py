@@ -4,12 +4,13 @@ is its own and background detection shares that core).
 
 Speed: frames per second and per-frame latency (frame in memory -> weights out; decoding is
 done beforehand), share of frames that ran the detector, peak RSS (with every decoded frame
-held in memory); then `facear track` on the same input as a user runs it, on one CPU: the
-whole process's wall time and peak RSS, frames streamed. On the synthetic videos
-(ground truth): landmark error, per-shape Spearman / Pearson / cross-talk on the
-calibration-then-test video, jitter (std of each seed shape's unclamped weight on a still face
-with camera noise), lag (frames from a step in jawOpen to half its height), and the weights'
-movement under pure head roll, yaw and pitch (the "rotation leakage").
+held in memory, in colour for a profile that reads colour); then `facear track` on the same
+input as a user runs it, on one CPU: the whole process's wall time and peak RSS, frames
+streamed. On the synthetic videos (ground truth): landmark error, per-shape Spearman /
+Pearson / cross-talk on the calibration-then-test video, jitter (std of each seed shape's
+unclamped weight on a still face with camera noise), lag (frames from a step in jawOpen to
+half its height), and the weights' movement under pure head roll, yaw and pitch (the
+"rotation leakage").
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import subprocess
 import sys
 import time
 from dataclasses import asdict
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -43,12 +45,19 @@ def _pin_to_one_cpu() -> int:
     return cpu
 
 
-def _frames(path: Path) -> list[Any]:
+def _frames(path: Path, profile: str) -> list[Any]:
+    """Every frame of the video, in colour only for a profile that reads it (as its camera
+    would deliver them: settings.wants_color), so the held frames' memory is its own."""
+    from dataclasses import replace
+
+    from . import config
+    from .settings import wants_color
     from .sources import VideoFile
 
+    color = wants_color(config.load(None, {"tracking.profile": profile})["tracking"])
     camera = VideoFile(path)
     try:
-        return list(camera.frames())
+        return [f if color else replace(f, color=None) for f in camera.frames()]
     finally:
         camera.close()
 
@@ -134,13 +143,14 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
 
     cpu = _pin_to_one_cpu()
     out: dict[str, Any] = {"profile": profile, "cpu": cpu}
+    frames_of = partial(_frames, profile=profile)
     if video is not None:
-        results, latency, _ = _run(profile, _frames(video), what=video.name)
+        results, latency, _ = _run(profile, frames_of(video), what=video.name)
         out.update(_speed(results, latency), frames=len(results))
     else:
         main = synth.cached_video("calib-test", folder=synth_dir)
         truth = synth.load_truth(synth.truth_path(main))
-        results, latency, calibration = _run(profile, _frames(main),
+        results, latency, calibration = _run(profile, frames_of(main),
                                              truth["takes"]["calibration"][1],
                                              what="calib-test")  # fmt: skip
         out.update(_speed(results, latency), frames=len(results))
@@ -151,15 +161,15 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
         out["shapes"] = [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)]
         still = synth.cached_video("still", noise=STILL_NOISE, folder=synth_dir)
         out["jitter"] = _jitter(
-            _run(profile, _frames(still), calibration=calibration, what="still")[0]
+            _run(profile, frames_of(still), calibration=calibration, what="still")[0]
         )
         step = synth.cached_video("step", folder=synth_dir)
         step_truth = synth.load_truth(synth.truth_path(step))
-        step_results = _run(profile, _frames(step), calibration=calibration, what="step")[0]
+        step_results = _run(profile, frames_of(step), calibration=calibration, what="step")[0]
         out["step_lag_frames"] = _lag(step_results, step_truth)
         motion = synth.cached_video("motion", folder=synth_dir)
         motion_truth = synth.load_truth(synth.truth_path(motion))
-        motion_results = _run(profile, _frames(motion), calibration=calibration, what="motion")[0]
+        motion_results = _run(profile, frames_of(motion), calibration=calibration, what="motion")[0]
         out["rotation_leakage"] = _leakage(motion_results, motion_truth)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
