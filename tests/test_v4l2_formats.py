@@ -270,3 +270,20 @@ def test_a_frame_too_short_for_its_colour_is_reported():
     data, bpl = colour_layout("NV12", 0)
     with pytest.raises(FrameDecodeError, match="short frame"):
         decode(BY_FOURCC["NV12"], in_mmap(data), W * H + 10, W, H, bpl, color=True)
+
+
+@pytest.mark.parametrize(
+    ("overrides", "color"),
+    [
+        ({"tracking.profile": "default"}, True),  # mesh + blazeface
+        ({"tracking.profile": "seed"}, False),  # dlib + LBP: grey only, no conversion
+        ({"tracking.profile": "seed", "tracking.landmarks": "mesh"}, True),
+        ({"tracking.profile": "default", "tracking.landmarks": "dlib"}, False),
+        ({"tracking.landmarks": "dlib", "tracking.detector": "blazeface"}, True),
+    ],
+)
+def test_the_camera_converts_to_colour_only_for_the_parts_that_read_it(overrides, color):
+    from device import config
+    from device.v4l2.settings import capture_settings
+
+    assert capture_settings(config.load(None, overrides)).color is color
