@@ -147,10 +147,9 @@ def decode(
 
 
 GREY_ONLY = ("GREY", "Y16 ")
-# (how the chroma is laid out after the Y plane, OpenCV's conversion of the whole frame)
-_PACKED = {"YUYV": "YUYV", "UYVY": "UYVY", "YVYU": "YVYU"}  # OpenCV's YUV2BGR_<name>
-_SEMI_420 = {"NV12": "NV12", "NV21": "NV21"}
-_PLANAR_420 = {"YU12": "I420", "YV12": "YV12"}
+# fourcc -> <name> of OpenCV's COLOR_YUV2BGR_<name>, by how the chroma is laid out
+_PACKED = {"YUYV": "YUYV", "UYVY": "UYVY", "YVYU": "YVYU"}  # 4:2:2 interleaved with Y
+_YUV420 = {"NV12": "NV12", "NV21": "NV21", "YU12": "I420", "YV12": "YV12"}  # after the Y plane
 
 
 def to_color(
@@ -190,18 +189,17 @@ def to_color(
         if fmt.kind in ("rgb", "bgr"):
             px = y[:, : 3 * w].reshape(h, w, 3)
             return cv2.cvtColor(px, cv2.COLOR_RGB2BGR) if fmt.kind == "rgb" else px.copy()
-        if code in _SEMI_420 or code in _PLANAR_420:
+        if code in _YUV420:
             # OpenCV reads the frame as 3h/2 rows of w: Y rows, then the chroma packed tight
             # (already so when the rows have no padding)
             if bpl == w:
                 frame = data.reshape(3 * h // 2, w)
-            elif code in _SEMI_420:  # h/2 rows of interleaved chroma pairs
+            elif code in ("NV12", "NV21"):  # h/2 rows of interleaved chroma pairs
                 frame = np.concatenate([y[:, :w], chroma.reshape(h // 2, bpl)[:, :w]])
             else:  # two planes of h/2 rows of w/2, one after the other
                 c = chroma.reshape(h, bpl // 2)[:, :cw]
                 frame = np.concatenate([y[:, :w].ravel(), c.ravel()]).reshape(3 * h // 2, w)
-            name = _SEMI_420.get(code) or _PLANAR_420[code]
-            return cv2.cvtColor(frame, getattr(cv2, f"COLOR_YUV2BGR_{name}"))
+            return cv2.cvtColor(frame, getattr(cv2, f"COLOR_YUV2BGR_{_YUV420[code]}"))
         # 4:2:2 planar and semi-planar: interleaved into YUYV (or YVYU), which OpenCV reads
         packed = np.empty((h, w, 2), np.uint8)
         packed[:, :, 0] = y[:, :w]
