@@ -36,7 +36,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="track a video file, image or image folder offline to JSON Lines",
         description="Run the pipeline over INPUT and write one JSON object per frame: "
         '{"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"} '
-        '(the seed profile adds "seed_weights").',
+        '(the seed profile adds "seed_weights"). A video is tracked as one stream (each '
+        "frame from the one before, smoothed over time). An image or an image folder is a set "
+        "of unrelated photos: each is detected, fitted and measured on its own, unsmoothed, so "
+        "a photo gives the same record in a folder as alone; without a calibration the default "
+        "profile solves it against the mean face's neutral and no calibration take runs. "
+        "--sequence tracks a folder of numbered frames (sorted by name) as one video instead.",
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -52,10 +57,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--calibrate-frames",
         metavar="N",
         type=int,
-        help="the first N frames are the calibration take",
+        help="the first N frames are the calibration take (of photos: the first N images, "
+        "of one person, one sample each; the default profile's neutral is the first "
+        "calibration.neutral_samples of them)",
     )
     p.add_argument("--save-calibration", metavar="FILE", help="write the calibration made here")
     p.add_argument("--max-frames", metavar="N", type=int, help="stop after N frames")
+    p.add_argument(
+        "--sequence",
+        action="store_true",
+        help="INPUT, an image folder, holds the frames of one video: track them as a video "
+        "(each from the one before, smoothed) instead of as unrelated photos",
+    )
     add_tracking_args(p)
     p.set_defaults(func=run)
     # fmt: skip
@@ -69,9 +82,11 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
     fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
-    camera = open_input(args.input)
-    pipeline = build_pipeline(cfg, calibration)
-    if calibration is None and not args.calibrate_frames:
+    camera = open_input(args.input, sequence=args.sequence)
+    stills = getattr(camera, "stills", False)
+    pipeline = build_pipeline(cfg, calibration, stills=stills)
+    if calibration is None and not args.calibrate_frames and not stills:
+        # a stream calibrates itself over its first samples; unrelated photos do not
         pipeline.start_calibration(cfg["calibration"]["samples"])
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115

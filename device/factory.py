@@ -9,7 +9,10 @@ from .profiles import make_profile
 from .tracker import DetectEveryFrame, FaceTracker, LandmarkTracker, MeshTracker
 
 
-def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipeline:
+def build_pipeline(
+    cfg: Config, calibration: Calibration | None = None, stills: bool = False
+) -> Pipeline:
+    """The pipeline `cfg` describes; `stills`: its frames are unrelated photos (Pipeline)."""
     t = cfg["tracking"]
     detector = make_detector(t["detector"], t["lbp_cascade"], t["scale_factor"],
                              t["blazeface_range"], t["mesh_models"])  # fmt: skip
@@ -37,4 +40,4 @@ def build_pipeline(cfg: Config, calibration: Calibration | None = None) -> Pipel
     else:
         tracker = LandmarkTracker(detector, Supersampled(landmarker, t["landmark_face_px"]),
                                   t["redetect_every"], t["detect_width"])  # fmt: skip
-    return Pipeline(tracker, profile, t["landmarks"], calibration)
+    return Pipeline(tracker, profile, t["landmarks"], calibration, stills)

@@ -68,6 +68,7 @@ class Pipeline:
         profile: Profile,
         landmarks_name: str,
         calibration: Calibration | None = None,
+        stills: bool = False,
     ) -> None:
         self.tracker = tracker
         self.profile = profile
@@ -78,6 +79,9 @@ class Pipeline:
         self.take: CalibrationTake | None = None
         self._default_calibration = profile.default_calibration()
         self._t0: float | None = None
+        # Each frame an unrelated photo (an image folder): found, fitted and measured on its
+        # own, nothing carried from the frame before (see Profile.measure's `still`).
+        self.stills = stills
 
     @property
     def requirements(self) -> Requirements:
@@ -112,11 +116,13 @@ class Pipeline:
         if self._t0 is None:
             self._t0 = frame.timestamp
         t = frame.timestamp - self._t0
+        if self.stills:  # no previous points to fit from, no detector schedule
+            self.tracker.reset()
         obs = self.tracker.track(frame.gray)
         m = None
         if obs is not None:
             try:
-                m = self.profile.measure(t, obs.landmarks, frame.gray, obs.mesh)
+                m = self.profile.measure(t, obs.landmarks, frame.gray, obs.mesh, self.stills)
             except ValueError as e:  # e.g. no head pose for a degenerate fit
                 log.debug("frame %d: landmarks not measurable (%s)", frame.seq, e)
         if obs is None or m is None:

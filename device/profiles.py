@@ -26,6 +26,7 @@ class Measurement:
     features: np.ndarray  # one value per profile shape
     rotation: np.ndarray  # the profile's rotation features
     ready: bool  # the smoother has filled: fit for a calibration sample
+    still: bool = False  # measured as a still photo on its own (Profile.measure)
 
 
 @dataclass(frozen=True)
@@ -42,10 +43,14 @@ class Profile(Protocol):
     needs_neutral: bool  # its calibrations must hold a neutral per shape
 
     def measure(
-        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
-    ) -> Measurement:
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
+        still: bool = False,
+    ) -> Measurement:  # fmt: skip
         """Smooth and measure one frame's landmarks (`gray` is the frame they were fitted
-        on, `mesh` the mesh backend's whole fit); ValueError if they cannot be measured."""
+        on, `mesh` the mesh backend's whole fit); ValueError if they cannot be measured.
+        `still`: the frame is a photo unrelated to the one before: the profile forgets the
+        stream (reset) and measures it alone, its raw measurement, ready (a filter fed one
+        still image forever settles on it), and solve() learns no auto neutral from it."""
         ...
 
     def reset(self) -> None: ...
@@ -73,12 +78,14 @@ class SeedProfile:
         self._arkit = tuple(arkit_name(s, mirror) for s in self.shapes)
 
     def measure(
-        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
-    ) -> Measurement:
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
+        still: bool = False,
+    ) -> Measurement:  # fmt: skip
+        if still:
+            self.reset()
         sm = self.smoother.update(t, landmarks)
-        return Measurement(
-            sm, seed.pair_features(sm), seed.rotation_features(sm), self.smoother.ready
-        )
+        ready = still or self.smoother.ready
+        return Measurement(sm, seed.pair_features(sm), seed.rotation_features(sm), ready, still)
 
     def reset(self) -> None:
         self.smoother.reset()
@@ -179,8 +186,11 @@ class DefaultProfile:
         self._neg_names = tuple(_side(f.negative, mirror) for f in self.features.FEATURES)
 
     def measure(
-        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
-    ) -> Measurement:
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
+        still: bool = False,
+    ) -> Measurement:  # fmt: skip
+        if still:
+            self.reset()
         size = gray.shape[1::-1]
         pose = self.pose.estimate(landmarks, size)
         eye_line = self.eye_line_pose.estimate(landmarks, size)  # see face3d.EYE_LINE_POINTS
@@ -193,7 +203,7 @@ class DefaultProfile:
         features = self.filter.update(t, expressions.measure(frontal, eyes))
         angles = self.pose_filter.update(t, np.array(pose.angles))
         self.translation_mm = pose.translation * HEAD_WIDTH_MM
-        return Measurement(frontal, features, angles, self.filter.ready)
+        return Measurement(frontal, features, angles, still or self.filter.ready, still)
 
     def reset(self) -> None:
         self.filter.reset()
@@ -251,8 +261,9 @@ class DefaultProfile:
     def solve(self, m: Measurement, calibration: Calibration) -> Solution:
         lo, hi = calibration.arrays(self.shapes)
         n = np.array([calibration.neutral[k] for k in self.shapes])
-        if calibration.samples == 0:  # the built-in defaults: the face's own rest, not the
-            # mean face's, is the neutral (the extents stay the defaults)
+        if calibration.samples == 0 and not m.still:  # the built-in defaults: the face's own
+            # rest, not the mean face's, is the neutral (the extents stay the defaults); a
+            # still photo keeps the mean face's: its own rest is not known from one photo
             auto = self.auto_neutral.update(m.features) if m.ready else self.auto_neutral.value
             if auto is not None:
                 lo, hi, n = auto - (n - lo), auto + (hi - n), auto
@@ -289,15 +300,18 @@ class MeshDefaultProfile(DefaultProfile):
                         np.where(down_only, np.maximum(first, middle), middle))  # fmt: skip
 
     def measure(
-        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None
-    ) -> Measurement:
+        self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
+        still: bool = False,
+    ) -> Measurement:  # fmt: skip
         if mesh is None:
             raise ValueError("the default profile on the mesh backend needs the mesh's fit")
+        if still:
+            self.reset()
         pose = mesh_features.solve_pose(mesh.points)
         face = mesh_features.frontal_face(mesh, pose)
         features = self.filter.update(t, mesh_features.measure(face))
         angles = self.pose_filter.update(t, np.array(pose.angles))
-        return Measurement(landmarks, features, angles, self.filter.ready)
+        return Measurement(landmarks, features, angles, still or self.filter.ready, still)
 
 
 def _side(name: str | None, mirror: bool) -> str | None:

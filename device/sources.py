@@ -82,11 +82,13 @@ class ImageFiles:
     frame's seq is the file's place in the folder. In a folder, an image that cannot be read
     (or declares more than MAX_IMAGE_PIXELS) is skipped with a warning and counted in
     `skipped`; a folder with no readable image, or one image that cannot be read, is an
-    InputError."""
+    InputError. `stills`: the images are unrelated photos, each to be tracked on its own
+    (Pipeline's stills); with `sequence` they are the numbered frames of one video."""
 
     def __init__(
-        self, paths: list[Path], name: str, fps: float = DEFAULT_FPS, folder: bool = True
-    ) -> None:
+        self, paths: list[Path], name: str, fps: float = DEFAULT_FPS, folder: bool = True,
+        sequence: bool = False,
+    ) -> None:  # fmt: skip
         if not paths:
             raise InputError(
                 f"{name}: folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})"
@@ -97,6 +99,7 @@ class ImageFiles:
         self.folder = folder
         self.frame_count: int | None = len(paths)
         self.skipped = 0
+        self.stills = not sequence
 
     def frames(self) -> Iterator[Frame]:
         read = 0
@@ -143,8 +146,9 @@ def read_image(path: Path) -> np.ndarray:
     return image
 
 
-def open_input(source: str) -> Camera:
-    """A V4L2 node (/dev/videoN), a video file, an image file or a folder of images."""
+def open_input(source: str, sequence: bool = False) -> Camera:
+    """A V4L2 node (/dev/videoN), a video file, an image file or a folder of images. Images
+    are unrelated stills (`stills`) unless `sequence` says they are frames of one video."""
     if source.startswith("/dev/video"):
         from .v4l2 import open_v4l2_camera  # noqa: PLC0415 - only when a node is named
 
@@ -152,7 +156,7 @@ def open_input(source: str) -> Camera:
     path = Path(source)
     if path.is_dir():
         images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        return ImageFiles(images, str(path))
+        return ImageFiles(images, str(path), sequence=sequence)
     if path.suffix.lower() in IMAGE_SUFFIXES and path.is_file():
-        return ImageFiles([path], str(path), folder=False)
+        return ImageFiles([path], str(path), folder=False, sequence=sequence)
     return VideoFile(path)
