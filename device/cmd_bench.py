@@ -23,6 +23,7 @@ BENCH_MODULES: tuple[str, ...] = (
     "device.bench_web",
     "device.bench_landmarks",
     "device.bench_real",
+    "device.bench_stills",
 )
 
 

@@ -7,10 +7,11 @@ import sys
 from typing import IO
 
 from . import config
-from .calibration import load_calibration
+from .calibration import Calibration, load_calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
+from .frame import Camera
 from .pipeline import Pipeline, track_frames
 from .profiles import requirements
 from .progress import Progress
@@ -83,11 +84,7 @@ def run(args: argparse.Namespace) -> int:
     fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
     camera = open_input(args.input, sequence=args.sequence)
-    stills = getattr(camera, "stills", False)
-    pipeline = build_pipeline(cfg, calibration, stills=stills)
-    if calibration is None and not args.calibrate_frames and not stills:
-        # a stream calibrates itself over its first samples; unrelated photos do not
-        pipeline.start_calibration(cfg["calibration"]["samples"])
+    pipeline = track_pipeline(cfg, camera, calibration, args.calibrate_frames)
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115
     except OSError as e:
@@ -110,6 +107,20 @@ def run(args: argparse.Namespace) -> int:
         pipeline.calibration.save(args.save_calibration)
         log.info("calibration saved to %s", args.save_calibration)
     return 0
+
+
+def track_pipeline(
+    cfg: config.Config, camera: Camera, calibration: Calibration | None = None,
+    calibrate_frames: int | None = None,
+) -> Pipeline:  # fmt: skip
+    """The pipeline `facear track` runs over `camera`: over unrelated photos (the camera's
+    `stills`) each frame on its own; over a stream, without a calibration or a take of the
+    first frames, a take of the first calibration.samples samples (the live procedure)."""
+    stills = getattr(camera, "stills", False)
+    pipeline = build_pipeline(cfg, calibration, stills=stills)
+    if calibration is None and not calibrate_frames and not stills:
+        pipeline.start_calibration(cfg["calibration"]["samples"])
+    return pipeline
 
 
 class _Stats:
