@@ -59,8 +59,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         type=int,
         help="the first N frames are the calibration take (of photos: the first N images, "
-        "of one person, one sample each; the default profile's neutral is the first "
-        "calibration.neutral_samples of them)",
+        "of one person, one sample each with a face; the default profile's neutral comes "
+        "from the first calibration.neutral_samples samples: resting photos first)",
     )
     p.add_argument("--save-calibration", metavar="FILE", help="write the calibration made here")
     p.add_argument("--max-frames", metavar="N", type=int, help="stop after N frames")
