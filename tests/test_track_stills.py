@@ -126,3 +126,17 @@ def test_sequence_tracks_a_folder_of_frames_as_the_video(calib_test_video, tmp_p
     sequence = track(str(folder), "--sequence")
     assert len(sequence) == frames and all(r["face"] for r in sequence)
     assert sequence == video  # the same tracking, smoothing and auto neutral frame by frame
+
+
+def test_bench_stills_tells_photos_tracked_alone_from_photos_tracked_as_a_video(photos):
+    r = facear("bench", "stills", "--faces", str(photos[0].parent), "--json")
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["photos"] == 2
+    for res in report["results"]:  # default, then the seed (calibrated on the photos)
+        assert res["alone"]["faces"] == 2, res["profile"]
+        assert res["folder"] == {"faces": 2, "face_differs": 0, "max_pose_diff_deg": 0.0,
+                                 "max_weight_diff": 0.0, "same_record": 2}  # fmt: skip
+        # as a video, the turned head's pose is smoothed from the first photo's
+        assert res["sequence"]["max_pose_diff_deg"] > 5.0, res
+        assert res["sequence"]["same_record"] < 2
