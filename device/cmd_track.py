@@ -7,10 +7,11 @@ import sys
 from typing import IO
 
 from . import config
-from .calibration import load_calibration
+from .calibration import Calibration, load_calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
 from .factory import build_pipeline
+from .frame import Camera
 from .pipeline import Pipeline, track_frames
 from .profiles import requirements
 from .progress import Progress
@@ -37,7 +38,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="track a video file, image or image folder offline to JSON Lines",
         description="Run the pipeline over INPUT and write one JSON object per frame: "
         '{"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"} '
-        '(the seed profile adds "seed_weights").',
+        '(the seed profile adds "seed_weights"). A video is tracked as one stream (each '
+        "frame from the one before, smoothed over time). An image or an image folder is a set "
+        "of unrelated photos: each is detected, fitted and measured on its own, unsmoothed, so "
+        "a photo gives the same record in a folder as alone; without a calibration the default "
+        "profile solves it against the mean face's neutral and no calibration take runs. "
+        "--sequence tracks a folder of numbered frames (sorted by name) as one video instead.",
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -53,10 +59,18 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--calibrate-frames",
         metavar="N",
         type=int,
-        help="the first N frames are the calibration take",
+        help="the first N frames are the calibration take (of photos: the first N images, "
+        "of one person, one sample each with a face; the default profile's neutral comes "
+        "from the first calibration.neutral_samples samples: resting photos first)",
     )
     p.add_argument("--save-calibration", metavar="FILE", help="write the calibration made here")
     p.add_argument("--max-frames", metavar="N", type=int, help="stop after N frames")
+    p.add_argument(
+        "--sequence",
+        action="store_true",
+        help="INPUT, an image folder, holds the frames of one video: track them as a video "
+        "(each from the one before, smoothed) instead of as unrelated photos",
+    )
     add_tracking_args(p)
     p.set_defaults(func=run)
     # fmt: skip
@@ -70,10 +84,8 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
     fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
-    camera = open_input(args.input, color=wants_color(cfg["tracking"]))
-    pipeline = build_pipeline(cfg, calibration)
-    if calibration is None and not args.calibrate_frames:
-        pipeline.start_calibration(cfg["calibration"]["samples"])
+    camera = open_input(args.input, color=wants_color(cfg["tracking"]), sequence=args.sequence)
+    pipeline = track_pipeline(cfg, camera, calibration, args.calibrate_frames)
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115
     except OSError as e:
@@ -96,6 +108,20 @@ def run(args: argparse.Namespace) -> int:
         pipeline.calibration.save(args.save_calibration)
         log.info("calibration saved to %s", args.save_calibration)
     return 0
+
+
+def track_pipeline(
+    cfg: config.Config, camera: Camera, calibration: Calibration | None = None,
+    calibrate_frames: int | None = None,
+) -> Pipeline:  # fmt: skip
+    """The pipeline `facear track` runs over `camera`: over unrelated photos (the camera's
+    `stills`) each frame on its own; over a stream, without a calibration or a take of the
+    first frames, a take of the first calibration.samples samples (the live procedure)."""
+    stills = getattr(camera, "stills", False)
+    pipeline = build_pipeline(cfg, calibration, stills=stills)
+    if calibration is None and not calibrate_frames and not stills:
+        pipeline.start_calibration(cfg["calibration"]["samples"])
+    return pipeline
 
 
 class _Stats:
