@@ -34,13 +34,13 @@ def without_place(record: dict) -> dict:
 
 
 def write_photos(folder: Path, shots: list[tuple[dict, synth.Pose]]) -> list[Path]:
-    """Synthetic photos of the astronaut (grey PNG), one per (expression amounts, pose)."""
+    """Synthetic photos of the astronaut (colour PNG), one per (expression amounts, pose)."""
     folder.mkdir()
     script = synth.Script(amounts=[a for a, _ in shots], poses=[p for _, p in shots])
     paths = []
     for i, (image, _) in enumerate(synth.render_frames(script)):
         paths.append(folder / f"photo{i}.png")
-        cv2.imwrite(str(paths[-1]), cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+        cv2.imwrite(str(paths[-1]), image)
     return paths
 
 
@@ -120,7 +120,7 @@ def test_sequence_tracks_a_folder_of_frames_as_the_video(calib_test_video, tmp_p
     for i in range(frames):
         ok, image = cap.read()
         assert ok
-        cv2.imwrite(str(folder / f"{i:04d}.png"), cv2.cvtColor(image, cv2.COLOR_BGR2GRAY))
+        cv2.imwrite(str(folder / f"{i:04d}.png"), image)  # lossless: the same colour frames
     cap.release()
     video = track(str(calib_test_video), "--max-frames", str(frames))
     sequence = track(str(folder), "--sequence")
