@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from .face3d import euler_degrees
-from .mesh_model import CANONICAL_MESH
+from .mesh_model import CANONICAL_MESH, NEUTRAL_FEATURES
 from .meshfit import N_MESH_POINTS, MeshFit
 
 # Forehead, nose bridge and tip, cheekbones, temples and the eye corners: the points that
@@ -339,7 +339,7 @@ def default_extents() -> tuple[np.ndarray, np.ndarray]:
 
 
 def default_neutral() -> np.ndarray:
-    """The features of the canonical mesh with typical eyes: the neutral before any
-    calibration, until the face's own rest is known (profiles.AutoNeutral)."""
-    mesh = CANONICAL_MESH
-    return measure(FrontalFace(mesh, _mesh_lids(mesh), None))
+    """The typical face's features (the median over the derive faces, device/mesh_model.py):
+    the neutral before any calibration, until the face's own rest is known
+    (profiles.AutoNeutral), and for a still photo."""
+    return np.array([NEUTRAL_FEATURES[name] for name in FEATURE_NAMES])

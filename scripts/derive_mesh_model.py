@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Derives device/mesh_model.py, the canonical face mesh, from the `derive` half of the
-development faces (../shared/devdata/faces, sorted by name, every other one from the first;
-the other half is left for reporting): the mesh backend fitted to each photo (BlazeFace, then
-Face Mesh), a generalised Procrustes mean by 3-D similarity on mesh_features.RIGID_POINTS,
-turned upright, made left-right symmetric and scaled to a face width of 1. The photos stay in
-../shared; only the mean's numbers are written.
+"""Derives device/mesh_model.py, the canonical face mesh and the typical face's features, from
+the `derive` half of the development faces (../shared/devdata/faces, sorted by name, every
+other one from the first; the other half is left for reporting): the mesh backend fitted to
+each photo as a camera gives it (colour; BlazeFace, then Face Mesh and Iris), a generalised
+Procrustes mean by 3-D similarity on mesh_features.RIGID_POINTS, turned upright, made
+left-right symmetric and scaled to a face width of 1; then each feature's median over the
+photos measured against that mesh. The photos stay in ../shared; only numbers are written.
 
     .venv/bin/python scripts/derive_mesh_model.py [--faces DIR] [--out device/mesh_model.py]
 """
@@ -24,15 +25,18 @@ from device import mesh_features as mf  # noqa: E402
 from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
 from device.config import load  # noqa: E402
 from device.factory import build_pipeline  # noqa: E402
+from device.meshfit import MeshFit  # noqa: E402
 from device.sources import as_frame  # noqa: E402
 
 # Symmetric pairs (subject's right, left) that give the face's left-right axis
 AXIS_PAIRS = ((33, 263), (133, 362), (61, 291), (234, 454), (70, 300))
 FOREHEAD, CHIN, FACE_SIDES = 10, 152, (234, 454)
+# where the generated part of device/mesh_model.py starts (its docstring stays)
+NEUTRAL_START, MESH_START = "NEUTRAL_FEATURES: dict[str, float] = {", "CANONICAL_MESH = np.array(["
 
 
-def fit_meshes(folder: Path) -> list[np.ndarray]:
-    """The mesh of each `derive` face (every other one by name, from the first)."""
+def fit_meshes(folder: Path) -> list[MeshFit]:
+    """The mesh fit of each `derive` face (every other one by name, from the first)."""
     cfg = load(None, {"tracking.landmarks": "mesh", "tracking.detector": "blazeface"})
     tracker = build_pipeline(cfg).tracker
     faces = load_faces(folder)[0::2]
@@ -44,7 +48,7 @@ def fit_meshes(folder: Path) -> list[np.ndarray]:
         if obs is None or obs.mesh is None:
             print(f"derive: {name}: no face found, left out", file=sys.stderr)
             continue
-        meshes.append(obs.mesh.points.astype(np.float64))
+        meshes.append(obs.mesh)
         if (i + 1) % 10 == 0:
             print(f"derive: {i + 1}/{len(faces)} faces fitted", file=sys.stderr)
     return meshes
@@ -89,10 +93,18 @@ def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
     return symmetric(reference)
 
 
-def write_module(mesh: np.ndarray, out: Path, n_faces: int) -> None:
-    head = Path(out).read_text().split("CANONICAL_MESH = np.array([")[0]
+def typical_features(fits: list[MeshFit], mesh: np.ndarray) -> dict[str, float]:
+    """Each feature's median over the faces, measured against the canonical `mesh`: the
+    neutral a face is read against before its own rest is known (a still photo)."""
+    values = [mf.measure(mf.frontal_face(f, mf.solve_pose(f.points, mesh))) for f in fits]
+    return dict(zip(mf.FEATURE_NAMES, np.median(values, axis=0).tolist(), strict=True))
+
+
+def write_module(mesh: np.ndarray, neutral: dict[str, float], out: Path, n_faces: int) -> None:
+    head = Path(out).read_text().split(NEUTRAL_START)[0].split(MESH_START)[0]
+    names = "\n".join(f'    "{k}": {v:.5f},' for k, v in neutral.items())
     rows = "\n".join("    (" + ", ".join(f"{v:.4f}" for v in r) + ")," for r in mesh)
-    out.write_text(f"{head}CANONICAL_MESH = np.array([\n{rows}\n])  # fmt: skip\n")
+    out.write_text(f"{head}{NEUTRAL_START}\n{names}\n}}\n\n{MESH_START}\n{rows}\n])  # fmt: skip\n")
     print(f"derive: wrote {out} from {n_faces} faces", file=sys.stderr)
 
 
@@ -103,8 +115,9 @@ def main() -> int:
     args = ap.parse_args()
     if args.faces is None:
         ap.error("no ../shared/devdata/faces beside the repository: give --faces DIR")
-    meshes = fit_meshes(args.faces)
-    write_module(canonical(meshes), args.out, len(meshes))
+    fits = fit_meshes(args.faces)
+    mesh = canonical([f.points.astype(np.float64) for f in fits])
+    write_module(mesh, typical_features(fits, mesh), args.out, len(fits))
     return 0
 
 

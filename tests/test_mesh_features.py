@@ -151,6 +151,19 @@ def test_every_arkit_shape_is_computed_or_said_why_not():
     assert len(set(mf.SHAPES)) == len(mf.SHAPES)
 
 
+def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
+    """The neutral a still photo is read against (derived from many faces) names every
+    feature, no stale one, and is a face at rest: eyes open about a quarter of their width,
+    lips nearly closed, mouth corners level with the mouth's centre."""
+    from device.mesh_model import NEUTRAL_FEATURES
+
+    assert list(NEUTRAL_FEATURES) == list(mf.FEATURE_NAMES)
+    n = dict(zip(mf.FEATURE_NAMES, mf.default_neutral(), strict=True))
+    assert 0.18 < n["eye_open_left"] < 0.35 and 0.18 < n["eye_open_right"] < 0.35
+    assert 0.0 <= n["lip_gap"] < 0.3 * mf.FEATURES[0].extent_pos
+    assert abs(n["corner_lift_left"]) < 0.01 and abs(n["corner_lift_right"]) < 0.01
+
+
 def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
     profile = make_profile("default", landmarks="mesh")
     assert isinstance(profile, MeshDefaultProfile)
