@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib.util
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import cv2
@@ -152,8 +153,15 @@ def crop_tensor(
     frames carry no colour) and scaled from 0..255 to lo..hi."""
     crop = cv2.warpAffine(gray, roi.to_crop(n, flip), (n, n), flags=cv2.INTER_LINEAR,
                           borderMode=border, borderValue=0)  # fmt: skip
-    x = crop.astype(np.float32) * np.float32((hi - lo) / 255.0) + np.float32(lo)
-    return np.repeat(x[:, :, None], 3, axis=2)
+    return cv2.LUT(cv2.cvtColor(crop, cv2.COLOR_GRAY2RGB), _levels(lo, hi))
+
+
+@cache
+def _levels(lo: float, hi: float) -> np.ndarray:
+    """The 256 grey levels scaled to lo..hi in float32, as cv2.LUT reads them: the same
+    arithmetic as scaling each pixel, in one pass over the uint8 crop (a third of the time
+    of converting, scaling and replicating it in numpy)."""
+    return np.arange(256, dtype=np.float32) * np.float32((hi - lo) / 255.0) + np.float32(lo)
 
 
 def _sigmoid(x: float) -> float:
@@ -221,13 +229,12 @@ class Iris:
         crops = [crop_tensor(gray, roi, n, 0.0, 1.0, flip)
                  for roi, flip in zip(rois, EYE_FLIPPED, strict=True)]  # fmt: skip
         out = self.model.run(np.stack(crops))
-        contours = out[self._contour].reshape(2, N_EYE_CONTOUR, 3)
-        irises = out[self._iris].reshape(2, N_IRIS, 3)
-        eyes = np.stack([roi.to_image(contours[e, :, :2], n, EYE_FLIPPED[e])
-                         for e, roi in enumerate(rois)])  # fmt: skip
-        iris = np.stack([roi.to_image(irises[e, :, :2], n, EYE_FLIPPED[e])
-                         for e, roi in enumerate(rois)])  # fmt: skip
-        return eyes.astype(np.float32), iris.astype(np.float32)
+        # each eye's contour and iris points, back to the image in one go
+        both = np.concatenate([out[self._contour].reshape(2, N_EYE_CONTOUR, 3),
+                               out[self._iris].reshape(2, N_IRIS, 3)], axis=1)  # fmt: skip
+        image = np.stack([roi.to_image(both[e, :, :2], n, EYE_FLIPPED[e])
+                          for e, roi in enumerate(rois)]).astype(np.float32)  # fmt: skip
+        return image[:, :N_EYE_CONTOUR], image[:, N_EYE_CONTOUR:]
 
 
 class MeshModels:
