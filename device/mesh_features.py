@@ -58,16 +58,27 @@ class MeshPose:
         return ((points - self.translation) @ self.rotation) / self.scale
 
 
+def _centred(model: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """The model's RIGID_POINTS about their mean, the mean, and their sum of squares."""
+    a = np.asarray(model, np.float64)[_RIGID]
+    ma = a.mean(axis=0)
+    a0 = a - ma
+    return a0, ma, float((a0**2).sum())
+
+
+_RIGID = np.array(RIGID_POINTS)
+_CANONICAL_CENTRED = _centred(CANONICAL_MESH)  # solved against on every frame
+
+
 def solve_pose(points: np.ndarray, model: np.ndarray = CANONICAL_MESH) -> MeshPose:
     """The similarity s R model + t closest to `points` on RIGID_POINTS (Umeyama's method)."""
-    a = model[list(RIGID_POINTS)]
-    b = np.asarray(points, np.float64)[list(RIGID_POINTS)]
-    ma, mb = a.mean(axis=0), b.mean(axis=0)
-    a0, b0 = a - ma, b - mb
-    u, sv, vt = np.linalg.svd(b0.T @ a0)
-    d = np.diag([1.0, 1.0, float(np.sign(np.linalg.det(u @ vt)))])
-    rot = u @ d @ vt
-    scale = float(np.trace(np.diag(sv) @ d) / (a0**2).sum())
+    a0, ma, a0_sq = _CANONICAL_CENTRED if model is CANONICAL_MESH else _centred(model)
+    b = np.asarray(points)[_RIGID].astype(np.float64)
+    mb = b.mean(axis=0)
+    u, sv, vt = np.linalg.svd((b - mb).T @ a0)
+    d = np.array([1.0, 1.0, float(np.sign(np.linalg.det(u @ vt)))])
+    rot = (u * d) @ vt  # u diag(d) vt
+    scale = float(sv @ d / a0_sq)  # trace(diag(sv) diag(d)) / |a0|^2
     if not scale > 0:
         raise ValueError("degenerate mesh: no head pose")
     return MeshPose(scale, rot, mb - scale * rot @ ma)
@@ -86,22 +97,24 @@ def frontal_face(fit: MeshFit, pose: MeshPose) -> FrontalFace:
     mesh = pose.frontalise(fit.points)
     if fit.eyes is None or fit.irises is None:
         return FrontalFace(mesh, _mesh_lids(mesh), None)
-    lids, iris = [], []
-    for eye in range(2):
-        # the iris model's points are 2-D: they are taken to lie at the depth of the mesh's
-        # eye around them, in the head's frame
-        depth = float(mesh[list(MESH_EYES[eye]), 2].mean())
-        lids.append(_lift(fit.eyes[eye, :16], depth, pose))
-        iris.append(_lift(fit.irises[eye, :1], depth, pose)[0])
-    return FrontalFace(mesh, np.array(lids), np.array(iris))
+    # the iris model's points are 2-D: they are taken to lie at the depth of the mesh's eye
+    # around them, in the head's frame; per eye its 16 lid points, then the iris centre
+    depth = mesh[_MESH_EYES, 2].mean(axis=1)
+    eyes = np.concatenate([fit.eyes[:, :16], fit.irises[:, :1]], axis=1)
+    lifted = _lift(eyes, depth[:, None, None], pose)
+    return FrontalFace(mesh, lifted[:, :16], lifted[:, 16])
 
 
-def _lift(points: np.ndarray, depth: float, pose: MeshPose) -> np.ndarray:
-    """Image points back into the head's frame, on the plane z = `depth` there: the x, y
-    that the pose projects onto them (weak perspective, as MediaPipe's mesh is)."""
+_MESH_EYES = np.array(MESH_EYES)
+
+
+def _lift(points: np.ndarray, depth: np.ndarray | float, pose: MeshPose) -> np.ndarray:
+    """Image points (..., 2) back into the head's frame, on the plane z = `depth` there
+    (broadcast against them): the x, y that the pose projects onto them (weak perspective,
+    as MediaPipe's mesh is)."""
     s, rot, t = pose.scale, pose.rotation, pose.translation
     rhs = np.asarray(points, np.float64) - t[:2] - s * rot[:2, 2] * depth
-    return np.linalg.solve(s * rot[:2, :2], rhs.T).T
+    return np.linalg.solve(s * rot[:2, :2], rhs.reshape(-1, 2).T).T.reshape(rhs.shape)
 
 
 def _mesh_lids(mesh: np.ndarray) -> np.ndarray:
