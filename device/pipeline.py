@@ -45,7 +45,8 @@ class TrackResult:
             "t": round(self.t, 6),
             "face": obs is not None,
             "box": list(obs.box) if obs else None,
-            "landmarks": [[round(float(x), 2), round(float(y), 2)] for x, y in obs.landmarks]
+            # tolist(): the same floats as float() of each element, converted in one call
+            "landmarks": [[round(x, 2), round(y, 2)] for x, y in obs.landmarks.tolist()]
             if obs
             else None,
             "weights": {k: round(v, 5) for k, v in self.weights.items()},
