@@ -13,38 +13,43 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-
-def _y(f: np.ndarray, *idx: int) -> float:
-    return float(f[list(idx), 1].mean())
-
-
-def _x(f: np.ndarray, *idx: int) -> float:
-    return float(f[list(idx), 0].mean())
+# The lengths below also measure many faces at once, stacked along a last axis (how
+# `_linear_form` reads their weights): hence means along the first axis, and `Length`.
+Length = Any  # a float, or an array of floats for stacked faces
 
 
-def _midline(f: np.ndarray) -> float:
+def _y(f: np.ndarray, *idx: int) -> Length:
+    return f[list(idx), 1].mean(axis=0)
+
+
+def _x(f: np.ndarray, *idx: int) -> Length:
+    return f[list(idx), 0].mean(axis=0)
+
+
+def _midline(f: np.ndarray) -> Length:
     return _x(f, 27, 28, 29, 30)
 
 
-def _mouth_centre_x(f: np.ndarray) -> float:
+def _mouth_centre_x(f: np.ndarray) -> Length:
     return _x(f, 51, 57, 62, 66)
 
 
-def _mouth_centre_y(f: np.ndarray) -> float:
+def _mouth_centre_y(f: np.ndarray) -> Length:
     return _y(f, 51, 57, 62, 66)
 
 
-def _eye_line_y(f: np.ndarray) -> float:
+def _eye_line_y(f: np.ndarray) -> Length:
     return _y(f, 36, 39, 42, 45)
 
 
 @dataclass(frozen=True)
 class Feature:
     name: str
-    measure: Callable[[np.ndarray, np.ndarray], float]  # (frontal landmarks, eye contrasts)
+    measure: Callable[[np.ndarray, np.ndarray], Length]  # (frontal landmarks, eye contrasts)
     positive: str | None  # ARKit shape driven by an increase
     negative: str | None  # ARKit shape driven by a decrease
     # default distance from neutral to a full expression as the landmark fit shows it (jaw
@@ -137,9 +142,11 @@ SHAPES: tuple[str, ...] = tuple(
 def _linear_form() -> np.ndarray:
     """Every feature is a sum of point coordinates and eye contrasts with fixed signs and
     weights, i.e. linear in them: its coefficients, read once by measuring unit inputs, make
-    `measure` one matrix product instead of dozens of small numpy calls a frame."""
-    inputs = np.eye(N_INPUTS)
-    return np.array([[f.measure(u[:136].reshape(68, 2), u[136:]) for u in inputs]
+    `measure` one matrix product instead of dozens of small numpy calls a frame. The unit
+    inputs are measured all at once, stacked (a tenth of a second at every start, one by
+    one)."""
+    units = np.eye(N_INPUTS)
+    return np.array([f.measure(units[:136].reshape(68, 2, N_INPUTS), units[136:])
                      for f in FEATURES])  # fmt: skip
 
 
