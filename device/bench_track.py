@@ -4,7 +4,8 @@ is its own and background detection shares that core).
 
 Speed: frames per second and per-frame latency (frame in memory -> weights out; decoding is
 done beforehand), share of frames that ran the detector, peak RSS (with every decoded frame
-held in memory, in colour for a profile that reads colour); then `facear track` on the same
+held in memory, in colour for a profile that reads colour: the frames' own size is printed
+beneath it); then `facear track` on the same
 input as a user runs it, on one CPU: the whole process's wall time and peak RSS, frames
 streamed. On the synthetic videos (ground truth): landmark error, per-shape Spearman /
 Pearson / cross-talk on the calibration-then-test video, jitter (std of each seed shape's
@@ -23,7 +24,6 @@ import subprocess
 import sys
 import time
 from dataclasses import asdict
-from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -142,8 +142,14 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
     from hw_sim import evaluate, synth
 
     cpu = _pin_to_one_cpu()
-    out: dict[str, Any] = {"profile": profile, "cpu": cpu}
-    frames_of = partial(_frames, profile=profile)
+    out: dict[str, Any] = {"profile": profile, "cpu": cpu, "held_frames_mb": 0.0}
+
+    def frames_of(path: Path) -> list[Any]:
+        frames = _frames(path, profile)
+        held = sum(f.gray.nbytes + (0 if f.color is None else f.color.nbytes) for f in frames)
+        out["held_frames_mb"] = max(out["held_frames_mb"], held / 2**20)
+        return frames
+
     if video is not None:
         results, latency, _ = _run(profile, frames_of(video), what=video.name)
         out.update(_speed(results, latency), frames=len(results))
@@ -247,6 +253,8 @@ def format_table(report: dict[str, Any]) -> str:
     row("frames that ran detection", seed["detection_share"], default["detection_share"],
         "{:.1%}", ratio=False)  # fmt: skip
     row("peak RSS (MB)", seed["peak_rss_mb"], default["peak_rss_mb"], "{:.0f}")
+    row("  of it, the decoded frames held (MB)", seed["held_frames_mb"],
+        default["held_frames_mb"], "{:.0f}")  # fmt: skip
     row("  facear track, whole process (s)", seed["track_process_s"],
         default["track_process_s"], "{:.1f}")  # fmt: skip
     row("  facear track, peak RSS (MB)", seed["track_peak_rss_mb"],
