@@ -42,7 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "frame from the one before, smoothed over time). An image or an image folder is a set "
         "of unrelated photos: each is detected, fitted and measured on its own, unsmoothed, so "
         "a photo gives the same record in a folder as alone; without a calibration the default "
-        "profile solves it against the mean face's neutral and no calibration take runs. "
+        "profile solves it against the typical face's neutral and no calibration take runs. "
         "--sequence tracks a folder of numbered frames (sorted by name) as one video instead.",
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
