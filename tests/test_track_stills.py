@@ -86,7 +86,7 @@ def test_a_folder_of_photos_gives_each_photo_what_it_gives_alone(photos, profile
     yaw = [r["rotation"]["yaw"] for r in recs]
     assert yaw[1] - yaw[0] > 15  # the second head is turned 25 degrees: no pose carried over
     assert recs[1]["weights"]["jawOpen"] > recs[0]["weights"]["jawOpen"] + 0.25
-    if profile == "default":  # uncalibrated: weights against the mean face, not the photo's
+    if profile == "default":  # uncalibrated: weights against the typical face, not the photo's
         # own rest learnt from itself (which would read every photo as neutral)
         assert max(recs[1]["weights"].values()) > 0.5 and not recs[1]["calibrated"]
 
