@@ -49,6 +49,7 @@ mounted=()
 cleanup() {
     for ((i = ${#mounted[@]} - 1; i >= 0; i--)); do umount -l "${mounted[$i]}" 2>/dev/null || true; done
     [ "$registered_here" -eq 0 ] || echo -1 > "$BINFMT/qemu-aarch64" || true
+    [ -z "${CPUINFO:-}" ] || rm -f "$CPUINFO"
 }
 trap cleanup EXIT
 
@@ -75,6 +76,17 @@ for fs in proc sys dev dev/pts; do
     mount --bind "/$fs" "$ROOT/$fs"
     mounted+=("$ROOT/$fs")
 done
+# qemu-user shows the guest the host's /proc/cpuinfo; LiteRT's cpuinfo library, parsing an
+# x86 one as an arm64 one, crashes the first invoke (SIGSEGV, with or without XNNPACK). A real
+# board has its own: the root sees a Raspberry Pi 4's (four Cortex-A72, ARMv8.0 with NEON).
+CPUINFO=$(mktemp)
+for cpu in 0 1 2 3; do
+    printf 'processor\t: %s\nBogoMIPS\t: 108.00\nFeatures\t: fp asimd evtstrm crc32 cpuid\n' "$cpu"
+    printf 'CPU implementer\t: 0x41\nCPU architecture: 8\nCPU variant\t: 0x0\nCPU part\t: 0xd08\n'
+    printf 'CPU revision\t: 3\n\n'
+done > "$CPUINFO"
+mount --bind "$CPUINFO" "$ROOT/proc/cpuinfo"
+mounted+=("$ROOT/proc/cpuinfo")
 cp /etc/resolv.conf "$ROOT/etc/resolv.conf"
 if [ -d /etc/apt/sources.list.d ] && ls /etc/apt/sources.list.d/*.sources > /dev/null 2>&1; then
     rm -f "$ROOT/etc/apt/sources.list"
