@@ -117,8 +117,9 @@ class Pipeline:
         if self._t0 is None:
             self._t0 = frame.timestamp
         t = frame.timestamp - self._t0
-        if self.stills:  # no previous points to fit from, no detector schedule
+        if self.stills:  # no previous points, detector schedule or smoothing carried over
             self.tracker.reset()
+            self.profile.reset()
         obs = self.tracker.track(frame.gray, frame.color)
         m = None
         if obs is not None:

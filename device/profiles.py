@@ -48,8 +48,8 @@ class Profile(Protocol):
     ) -> Measurement:  # fmt: skip
         """Smooth and measure one frame's landmarks (`gray` is the frame they were fitted
         on, `mesh` the mesh backend's whole fit); ValueError if they cannot be measured.
-        `still`: the frame is a photo unrelated to the one before: the profile forgets the
-        stream (reset) and measures it alone, its raw measurement, ready (a filter fed one
+        `still`: the frame is a photo unrelated to the one before, measured just after a
+        reset() (Pipeline's stills): its raw measurement counts as ready (a filter fed one
         still image forever settles on it), and solve() learns no auto neutral from it."""
         ...
 
@@ -81,8 +81,6 @@ class SeedProfile:
         self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
         still: bool = False,
     ) -> Measurement:  # fmt: skip
-        if still:
-            self.reset()
         sm = self.smoother.update(t, landmarks)
         ready = still or self.smoother.ready
         return Measurement(sm, seed.pair_features(sm), seed.rotation_features(sm), ready, still)
@@ -189,8 +187,6 @@ class DefaultProfile:
         self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,
         still: bool = False,
     ) -> Measurement:  # fmt: skip
-        if still:
-            self.reset()
         size = gray.shape[1::-1]
         pose = self.pose.estimate(landmarks, size)
         eye_line = self.eye_line_pose.estimate(landmarks, size)  # see face3d.EYE_LINE_POINTS
@@ -305,8 +301,6 @@ class MeshDefaultProfile(DefaultProfile):
     ) -> Measurement:  # fmt: skip
         if mesh is None:
             raise ValueError("the default profile on the mesh backend needs the mesh's fit")
-        if still:
-            self.reset()
         pose = mesh_features.solve_pose(mesh.points)
         face = mesh_features.frontal_face(mesh, pose)
         features = self.filter.update(t, mesh_features.measure(face))
