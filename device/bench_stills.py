@@ -94,7 +94,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from .bench_landmarks import default_faces_dir
     from .errors import ConfigError, InputError
-    from .sources import IMAGE_SUFFIXES
+    from .sources import IMAGE_SUFFIXES, folder_images
 
     folder = args.faces or default_faces_dir()
     if folder is None:
@@ -103,8 +103,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("--count", args.count, "an integer >= 1")
     if not Path(folder).is_dir():
         raise InputError(f"--faces {folder}: not a folder")
-    photos = sorted(p for p in Path(folder).iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-    photos = photos[: args.count]
+    photos = folder_images(Path(folder))[: args.count]
     if not photos:
         raise InputError(f"--faces {folder}: no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
     report = {"bench": "stills", "faces_dir": str(folder), "photos": len(photos),

@@ -155,6 +155,11 @@ def read_image(path: Path) -> np.ndarray:
     return image
 
 
+def folder_images(folder: Path) -> list[Path]:
+    """The images of a folder (IMAGE_SUFFIXES, any case), sorted by name."""
+    return sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+
+
 def open_input(source: str, color: bool = False, sequence: bool = False) -> Camera:
     """A V4L2 node (/dev/videoN), a video file, an image file or a folder of images. Files
     give colour frames where they hold colour; a V4L2 node converts to colour only with
@@ -166,8 +171,7 @@ def open_input(source: str, color: bool = False, sequence: bool = False) -> Came
         return open_v4l2_camera(source, color=color)
     path = Path(source)
     if path.is_dir():
-        images = sorted(p for p in path.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
-        return ImageFiles(images, str(path), sequence=sequence)
+        return ImageFiles(folder_images(path), str(path), sequence=sequence)
     if path.suffix.lower() in IMAGE_SUFFIXES and path.is_file():
         return ImageFiles([path], str(path), folder=False, sequence=sequence)
     return VideoFile(path)
