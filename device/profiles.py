@@ -285,15 +285,26 @@ class MeshDefaultProfile(DefaultProfile):
     features = mesh_features
 
     def _take_neutral(self, take: np.ndarray, still: np.ndarray) -> np.ndarray:
-        """A take that does not start at rest (a smile held from the first frame, talking)
-        must not make that its neutral: a feature with shapes on both sides rests at the
-        take's median (each expression is pulled for a small part of a take), a one-sided
-        one at the first samples' median or the take's, whichever lies nearer its rest."""
+        """A take that does not start at rest (a smile held from the first frame) must not
+        make that its neutral, nor one that smiles for most of its length the smile. A
+        feature with shapes on both sides rests at the first samples' median or the take's,
+        the one whose region (each eye, the rest of the face: an expression moves a region's
+        features together) lies nearer the typical face; a one-sided one at whichever of the
+        two lies nearer its rest."""
         first, middle = np.median(still, axis=0), np.median(take, axis=0)
         neg, pos = self.features.default_extents()
         up_only, down_only = (neg == 0) & (pos > 0), (pos == 0) & (neg > 0)
+        two_sided = ~(up_only | down_only)
+        rest = middle.copy()
+        typical, scale = mesh_features.default_neutral(), np.maximum(neg, pos)
+        eyes = mesh_features.EYE_OF_FEATURE
+        for eye in np.unique(eyes):
+            region = two_sided & (eyes == eye)
+            off_first, off_middle = (((c - typical) / scale)[region] for c in (first, middle))
+            if (off_first**2).sum() < (off_middle**2).sum():
+                rest[region] = first[region]
         return np.where(up_only, np.minimum(first, middle),
-                        np.where(down_only, np.maximum(first, middle), middle))  # fmt: skip
+                        np.where(down_only, np.maximum(first, middle), rest))  # fmt: skip
 
     def measure(
         self, t: float, landmarks: np.ndarray, gray: np.ndarray, mesh: MeshFit | None = None,

@@ -154,14 +154,17 @@ def test_every_arkit_shape_is_computed_or_said_why_not():
 def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
     """The neutral a still photo is read against (derived from many faces) names every
     feature, no stale one, and is a face at rest: eyes open about a quarter of their width,
-    lips nearly closed, mouth corners level with the mouth's centre."""
+    lips nearly closed, mouth corners level with the mouth's centre (the smile's feature
+    at rest is only its share of the corners' pull out)."""
     from device.mesh_model import NEUTRAL_FEATURES
 
     assert list(NEUTRAL_FEATURES) == list(mf.FEATURE_NAMES)
     n = dict(zip(mf.FEATURE_NAMES, mf.default_neutral(), strict=True))
     assert 0.18 < n["eye_open_left"] < 0.35 and 0.18 < n["eye_open_right"] < 0.35
     assert 0.0 <= n["lip_gap"] < 0.3 * mf.FEATURES[0].extent_pos
-    assert abs(n["corner_lift_left"]) < 0.01 and abs(n["corner_lift_right"]) < 0.01
+    for side in ("left", "right"):
+        lift = n[f"corner_lift_{side}"] - mf.SMILE_OUTWARD * n[f"corner_out_{side}"]
+        assert abs(lift) < 0.01
 
 
 def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
@@ -183,9 +186,14 @@ def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
     assert all(v == pytest.approx(0.0, abs=1e-6) for v in s.weights.values())  # at rest
 
 
-def test_a_take_that_starts_on_a_smile_does_not_make_the_smile_neutral():
-    """Talking takes and real clips rarely start at rest: a smile held over the first samples
-    and then let go must still read as a smile, and the resting face as rest."""
+@pytest.mark.parametrize("smiling_at", [
+    lambda k: k < 40 or 150 <= k < 160,  # from the first frame, then let go (lp_d14)
+    lambda k: k >= 80,  # at rest, then smiling for most of the take (lp_d0)
+], ids=["starts-on-a-smile", "smiles-most-of-the-take"])  # fmt: skip
+def test_a_take_that_is_not_mostly_at_rest_does_not_make_a_smile_neutral(smiling_at):
+    """Real takes rarely follow the protocol: neither a smile held over the first samples nor
+    one held for most of the take may become the neutral. The smile must still read as a
+    smile, and the resting face as rest."""
     profile = make_profile("default", landmarks="mesh")
     eyes, irises = canonical_eyes(CANONICAL_MESH)
     smiling = CANONICAL_MESH.copy()
@@ -193,7 +201,7 @@ def test_a_take_that_starts_on_a_smile_does_not_make_the_smile_neutral():
     rest, smile = posed(CANONICAL_MESH, eyes, irises), posed(smiling, eyes, irises)
     take = CalibrationTake(200)
     for k in range(200):
-        fit = smile if k < 40 or 150 <= k < 160 else rest
+        fit = smile if smiling_at(k) else rest
         m = profile.measure(k / 30, np.zeros((68, 2)), np.zeros((4, 4), np.uint8), fit)
         if m.ready:
             take.add(m.features, m.rotation)
