@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,15 @@ TUNE_FACES = 60  # the first 60 faces by name: where the mapping was tuned
 ROUNDS = 10  # timing rounds; the best counts
 
 
+NO_FACES = "no folder given (--faces DIR or $FACEAR_FACES) and ../shared/devdata/faces is absent"
+
+
 def default_faces_dir() -> Path | None:
-    """../shared/devdata/faces relative to the repository root, where present."""
+    """$FACEAR_FACES where set, else ../shared/devdata/faces beside the repository where
+    present."""
+    env = os.environ.get("FACEAR_FACES")
+    if env:
+        return Path(env)
     path = Path(__file__).resolve().parent.parent.parent / "shared" / "devdata" / "faces"
     return path if (path / "landmarks.json").is_file() else None
 
@@ -153,7 +161,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--faces",
         metavar="DIR",
         type=Path,
-        help="folder of photos with landmarks.json (default ../shared/devdata/faces)",
+        help="folder of photos with landmarks.json (default: $FACEAR_FACES, else "
+        "../shared/devdata/faces)",
     )
     p.add_argument(
         "--blazeface-range",
@@ -172,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
 
     folder = args.faces or default_faces_dir()
     if folder is None:
-        raise InputError("--faces: no folder given and ../shared/devdata/faces is absent")
+        raise InputError(f"--faces: {NO_FACES}")
     cv2.setNumThreads(1)
     faces = load_faces(Path(folder))
     report: dict[str, Any] = {"bench": "landmarks", "faces_dir": str(folder), "results": []}

@@ -85,20 +85,21 @@ def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--faces", metavar="DIR", type=Path,
-                   help="folder of photos (default ../shared/devdata/faces)")  # fmt: skip
+                   help="folder of photos (default: $FACEAR_FACES, else "
+                        "../shared/devdata/faces)")  # fmt: skip
     p.add_argument("--count", metavar="N", type=int, help="the first N photos by name")
     p.add_argument("--profile", choices=PROFILES, action="append",
                    help="a profile to bench (repeatable; default both)")  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
-    from .bench_landmarks import default_faces_dir
+    from .bench_landmarks import NO_FACES, default_faces_dir
     from .errors import ConfigError, InputError
     from .sources import IMAGE_SUFFIXES, folder_images
 
     folder = args.faces or default_faces_dir()
     if folder is None:
-        raise InputError("--faces: no folder given and ../shared/devdata/faces is absent")
+        raise InputError(f"--faces: {NO_FACES}")
     if args.count is not None and args.count < 1:
         raise ConfigError("--count", args.count, "an integer >= 1")
     if not Path(folder).is_dir():

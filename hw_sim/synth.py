@@ -37,6 +37,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from device.bench_landmarks import default_faces_dir
+
 SIZE = (640, 480)
 PERSON_SEED = 7  # the synthetic person's face depths
 FPS = 30.0
@@ -459,11 +461,11 @@ PERSON_CENTRE = (320.0, 250.0)  # where the mean of a placed person's 68 points 
 
 
 def faces_dir(folder: str | Path | None = None) -> Path:
-    """`folder`, else $FACEAR_FACES, else ../shared/devdata/faces beside the repository."""
+    """`folder`, else $FACEAR_FACES, else ../shared/devdata/faces beside the repository
+    (the path, present or not: the error that finds it absent names it)."""
     if folder:
         return Path(folder)
-    env = os.environ.get("FACEAR_FACES")
-    return Path(env) if env else Path(__file__).resolve().parents[2] / "shared/devdata/faces"
+    return default_faces_dir() or Path(__file__).resolve().parents[2] / "shared/devdata/faces"
 
 
 @cache

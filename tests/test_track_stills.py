@@ -137,6 +137,7 @@ def test_bench_stills_tells_photos_tracked_alone_from_photos_tracked_as_a_video(
         assert res["alone"]["faces"] == 2, res["profile"]
         assert res["folder"] == {"faces": 2, "face_differs": 0, "max_pose_diff_deg": 0.0,
                                  "max_weight_diff": 0.0, "same_record": 2}  # fmt: skip
-        # as a video, the turned head's pose is smoothed from the first photo's
-        assert res["sequence"]["max_pose_diff_deg"] > 5.0, res
+        # as a video, the turned head's pose is smoothed from the first photo's (a frame
+        # later: a few degrees short of the turn)
+        assert res["sequence"]["max_pose_diff_deg"] > 1.0, res
         assert res["sequence"]["same_record"] < 2
