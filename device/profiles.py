@@ -328,10 +328,11 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     "min_cutoff": 0.9,
     "beta": 6.0,
     "d_cutoff": 1.0,
-    # the head follows the peer on the real clips 0-2 frames behind (0.3 / 0.05: 1-5), at the
-    # same correlation; a still face's angles still scatter by 0.05 degrees (docs/accuracy.md)
+    # the head follows the peer on the real clips 0-3 frames behind (0.3 / 0.05: 1-5) at the
+    # same correlation, a still face's angles scatter by 0.05 degrees; a larger beta lags less
+    # but follows the mesh's noise on the synthetic sweeps (docs/accuracy.md)
     "pose_min_cutoff": 1.0,
-    "pose_beta": 0.3,
+    "pose_beta": 0.1,
     "neutral_samples": 15,
     # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
     # 98th percentile lands half-way up each shape's bump and saturates it at half an

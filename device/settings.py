@@ -78,7 +78,7 @@ section(
             minimum=0.01, maximum=30.0),
         Key("pose_min_cutoff", 1.0, "One Euro cut-off (Hz) of the head pose when still",
             minimum=0.01, maximum=30.0),
-        Key("pose_beta", 0.3, "One Euro speed coefficient of the head pose (per degree/s)",
+        Key("pose_beta", 0.1, "One Euro speed coefficient of the head pose (per degree/s)",
             minimum=0.0, maximum=100.0),
     ),
     resolve=resolve_backends,
