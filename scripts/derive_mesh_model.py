@@ -24,6 +24,7 @@ sys.path.insert(0, str(ROOT))
 from device import mesh_features as mf  # noqa: E402
 from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
 from device.config import load  # noqa: E402
+from device.face3d import rotation_matrix  # noqa: E402
 from device.factory import build_pipeline  # noqa: E402
 from device.meshfit import MeshFit  # noqa: E402
 from device.sources import as_frame  # noqa: E402
@@ -93,6 +94,16 @@ def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
     return symmetric(reference)
 
 
+def level(mesh: np.ndarray, fits: list[MeshFit]) -> np.ndarray:
+    """The mesh tilted about its x axis so that the photos' mean pitch against it is 0:
+    "level" is how these people face a camera on average, not a line drawn on one face
+    (forehead -> chin alone read them 5 degrees nose-down; docs/mesh-features.md)."""
+    for _ in range(3):  # one step is exact but for the angles' coupling; converges at once
+        pitch = np.mean([mf.solve_pose(f.points, mesh).angles[0] for f in fits])
+        mesh = mesh @ rotation_matrix(float(pitch), 0.0, 0.0).T
+    return mesh
+
+
 def typical_features(fits: list[MeshFit], mesh: np.ndarray) -> dict[str, float]:
     """Each feature's median over the faces, measured against the canonical `mesh`: the
     neutral a face is read against before its own rest is known (a still photo)."""
@@ -116,7 +127,7 @@ def main() -> int:
     if args.faces is None:
         ap.error("no ../shared/devdata/faces beside the repository: give --faces DIR")
     fits = fit_meshes(args.faces)
-    mesh = canonical([f.points.astype(np.float64) for f in fits])
+    mesh = level(canonical([f.points.astype(np.float64) for f in fits]), fits)
     write_module(mesh, typical_features(fits, mesh), args.out, len(fits))
     return 0
 

@@ -164,7 +164,7 @@ def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
     assert 0.0 <= n["lip_gap"] < 0.3 * mf.FEATURES[0].extent_pos
     for side in ("left", "right"):
         lift = n[f"corner_lift_{side}"] - mf.SMILE_OUTWARD * n[f"corner_out_{side}"]
-        assert abs(lift) < 0.01
+        assert abs(lift) < 0.02  # the corners lie deeper: the mesh's level tilt lifts them 0.01
 
 
 def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():

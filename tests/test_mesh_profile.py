@@ -46,3 +46,29 @@ def test_the_default_pipeline_tracks_with_the_mesh_and_weights_every_shape(calib
     assert sum(r.observation.detected for r in results) <= 2  # detect once, then track
     at_rest = [max(r.weights.values()) for r in results[8:20]]  # the video's first frames
     assert max(at_rest) < 0.25, at_rest
+
+
+def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
+    """The canonical mesh's level is the derive photos' mean pitch; the other half of the
+    photos (other people) must read level on average too, not a few degrees nose-down as
+    forehead -> chin upright read them (-4.8)."""
+    import numpy as np
+    from helpers import require
+
+    from device import mesh_features
+    from device.bench_landmarks import default_faces_dir, load_faces
+    from device.sources import as_frame
+
+    folder = default_faces_dir()
+    require(folder is not None and (folder / "landmarks.json").is_file(),
+            "no faces folder (../shared/devdata/faces; or set FACEAR_FACES)")  # fmt: skip
+    tracker = build_pipeline(config.load(None)).tracker
+    pitches = []
+    for _, image, _ in load_faces(folder)[1::2]:  # the report half
+        tracker.reset()
+        frame = as_frame(image, 0.0, 0)
+        obs = tracker.track(frame.gray, frame.color)
+        if obs is not None and obs.mesh is not None:
+            pitches.append(mesh_features.solve_pose(obs.mesh.points).angles[0])
+    assert len(pitches) >= 50
+    assert abs(np.mean(pitches)) < 2.0, np.mean(pitches)
