@@ -158,24 +158,6 @@ def _mouth_x(f: FrontalFace) -> Length:
     return _x(f, 0, 17, 13, 14)
 
 
-def _corner_out(f: FrontalFace, corner: int) -> Length:
-    """A mouth corner (291 the subject's left, 61 the right) out from the mouth's centre."""
-    out = _x(f, corner) - _mouth_x(f)
-    return out if corner == 291 else -out
-
-
-# A smile's muscle pulls the corner up towards the cheekbone, so out as well as up: counting
-# half the outward pull with the lift raised every real clip's smile against the peer
-# (docs/accuracy.md); a stretch alone (out, not up) reads as a smile of at most half its size.
-SMILE_OUTWARD = 0.5
-
-
-def _corner_lift(f: FrontalFace, corner: int, *around: int) -> Length:
-    """A mouth corner (with points `around` it) above the mouth's centre, plus SMILE_OUTWARD
-    of its pull out."""
-    return _mouth_y(f) - _y(f, corner, *around) + SMILE_OUTWARD * _corner_out(f, corner)
-
-
 def _eye_line(f: FrontalFace) -> Length:
     return _y(f, 33, 133, 362, 263)
 
@@ -236,18 +218,15 @@ FEATURES: tuple[MeshFeature, ...] = (
                 0.0, "mouth corners (61, 291) drawing together, negated width"),
     MeshFeature("mouth_shift", lambda f: _x(f, 0, 13) - _midline(f), "mouthLeft", "mouthRight",
                 0.03, 0.03, "upper lip centre (0, 13) beside the nose's midline"),
-    MeshFeature("corner_lift_left",
-                lambda f: _corner_lift(f, 291, 308, 409, 375),
+    MeshFeature("corner_lift_left", lambda f: _mouth_y(f) - _y(f, 291, 308, 409, 375),
                 "mouthSmileLeft", "mouthFrownLeft", 0.035, 0.025,
-                "corner 291 with 308, 409, 375 above the mouth's centre (0, 17, 13, 14), "
-                "plus half its pull out"),
-    MeshFeature("corner_lift_right",
-                lambda f: _corner_lift(f, 61, 78, 185, 146),
+                "corner 291 with 308, 409, 375 above the mouth's centre (0, 17, 13, 14)"),
+    MeshFeature("corner_lift_right", lambda f: _mouth_y(f) - _y(f, 61, 78, 185, 146),
                 "mouthSmileRight", "mouthFrownRight", 0.035, 0.025,
-                "corner 61 with 78, 185, 146 above the mouth's centre, plus half its pull out"),
-    MeshFeature("corner_out_left", lambda f: _corner_out(f, 291), "mouthStretchLeft", None,
+                "corner 61 with 78, 185, 146 above the mouth's centre"),
+    MeshFeature("corner_out_left", lambda f: _x(f, 291) - _mouth_x(f), "mouthStretchLeft", None,
                 0.04, 0.0, "mouth corner 291 out from the mouth's centre"),
-    MeshFeature("corner_out_right", lambda f: _corner_out(f, 61), "mouthStretchRight",
+    MeshFeature("corner_out_right", lambda f: _mouth_x(f) - _x(f, 61), "mouthStretchRight",
                 None, 0.04, 0.0, "mouth corner 61 out from the mouth's centre"),
     MeshFeature("lip_thin_left",
                 lambda f: -((_y(f, 310) - _y(f, 270)) + (_y(f, 321) - _y(f, 318))),

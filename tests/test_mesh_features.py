@@ -154,17 +154,15 @@ def test_every_arkit_shape_is_computed_or_said_why_not():
 def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
     """The neutral a still photo is read against (derived from many faces) names every
     feature, no stale one, and is a face at rest: eyes open about a quarter of their width,
-    lips nearly closed, mouth corners level with the mouth's centre (the smile's feature
-    at rest is only its share of the corners' pull out)."""
+    lips nearly closed, mouth corners level with the mouth's centre."""
     from device.mesh_model import NEUTRAL_FEATURES
 
     assert list(NEUTRAL_FEATURES) == list(mf.FEATURE_NAMES)
     n = dict(zip(mf.FEATURE_NAMES, mf.default_neutral(), strict=True))
     assert 0.18 < n["eye_open_left"] < 0.35 and 0.18 < n["eye_open_right"] < 0.35
     assert 0.0 <= n["lip_gap"] < 0.3 * mf.FEATURES[0].extent_pos
-    for side in ("left", "right"):
-        lift = n[f"corner_lift_{side}"] - mf.SMILE_OUTWARD * n[f"corner_out_{side}"]
-        assert abs(lift) < 0.02  # the corners lie deeper: the mesh's level tilt lifts them 0.01
+    # (the corners lie deeper than the lips' centre: the mesh's level tilt lifts them 0.01)
+    assert abs(n["corner_lift_left"]) < 0.02 and abs(n["corner_lift_right"]) < 0.02
 
 
 def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
