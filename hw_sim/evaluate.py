@@ -204,7 +204,8 @@ def head_leakage(
 ) -> dict[str, dict[str, float]]:
     """Per sweep take of a head video, per shape: the largest change of its weight from its
     median over the last 10 frames of the still take before it (a frame without a face counts
-    as a change of 1), with the records `lag` frames behind the truth."""
+    as a change of 1), with the records `lag` frames behind the truth. The video's last `lag`
+    frames have no record to pair with: they are left out, not counted as lost faces."""
     by_frame = {rec["frame"] - lag: rec for rec in records}
     names = sorted({k for rec in records for k in (rec["weights"] or {})})
 
@@ -212,7 +213,9 @@ def head_leakage(
         rows = []
         for i in range(a, b):
             rec = by_frame.get(i)
-            w = rec["weights"] if rec is not None and rec["face"] and rec["weights"] else {}
+            if rec is None:  # past the end of the records (the lag)
+                continue
+            w = rec["weights"] if rec["face"] and rec["weights"] else {}
             rows.append([w.get(k, np.nan) for k in names])
         return np.array(rows, dtype=np.float64).reshape(-1, len(names))
 

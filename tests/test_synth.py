@@ -111,3 +111,21 @@ def test_facear_cache_lists_and_cleans(tmp_path):
     out = subprocess.run([*cmd[:-1], "--clean"], cwd=root, env=env, capture_output=True,
                          text=True, check=True).stdout  # fmt: skip
     assert "removed 2 files" in out and not any(folder.iterdir())
+
+
+def test_head_leakage_counts_lost_faces_but_not_the_frames_the_lag_leaves_unpaired():
+    """The last take of a head video ends the video: records `lag` frames behind the truth
+    leave its last frames without a record, which are no lost face (they made every shape's
+    movement under pitch with a held expression read 1.0)."""
+    from hw_sim import evaluate
+
+    truth = {"takes": {"neutral": [0, 10], "pitch": [10, 20]}}
+
+    def record(i: int, face: bool = True) -> dict:
+        return {"frame": i, "face": face, "weights": {"jawOpen": 0.1} if face else {}}
+
+    lag = 2
+    records = [record(i) for i in range(20)]  # frames 0-19: truth frames 18, 19 unpaired
+    assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 0.0
+    records[15] = record(15, face=False)
+    assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 1.0
