@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__, config
+from .atomicio import write_atomic
 from .errors import ConfigError, FaceARError, InputError
 
 PACKAGES = ("device", "headless_render", "hw_sim")
@@ -285,10 +286,7 @@ class Installer:
             return False
         state = "updated" if target.exists() else "created"
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f".{target.name}.facear-tmp")
-        tmp.write_text(text)
-        tmp.chmod(mode)
-        os.replace(tmp, target)
+        write_atomic(target, text.encode(), mode)
         self.note(what, state, path)
         return True
 
