@@ -173,7 +173,10 @@ def test_camera_view_has_the_landmarks_drawn(service):
     assert frame.shape[:2] == (480, 640)
     b, g, r = (frame[:, :, i].astype(int) for i in range(3))
     green = (g > 150) & (g > r + 60) & (g > b + 40)  # landmark dots and contours
-    assert green.sum() > 200, "landmarks are drawn over the grey camera frame"
+    assert green.sum() > 200, "landmarks are drawn over the camera frame"
+    # in colour, as the camera gives it (the astronaut's orange suit and skin), not grey
+    warm = (r > b + 40).mean()
+    assert warm > 0.05, f"{warm:.3f} of the view is warm: the frame is shown grey"
 
 
 def test_rendered_face_stream(service):

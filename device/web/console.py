@@ -130,7 +130,7 @@ class WebConsole:
         obs = result.observation
         self.camera.publish(
             overlay.CameraView(
-                frame.gray,
+                frame.gray if frame.color is None else frame.color,
                 obs.box if obs is not None else None,
                 obs.landmarks if obs is not None else None,
                 result.rotation,

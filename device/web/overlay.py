@@ -1,6 +1,6 @@
-"""The camera view for the console: the grey frame with the face box, the 68 landmarks and
-the head-pose axes drawn over it. Runs on an HTTP client's thread, only while someone
-watches, never on the tracking loop."""
+"""The camera view for the console: the camera's frame (in colour where the camera gives
+colour) with the face box, the 68 landmarks and the head-pose axes drawn over it. Runs on an
+HTTP client's thread, only while someone watches, never on the tracking loop."""
 
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ CONTOURS = (
 class CameraView:
     """What the tracking loop hands the console per frame: references, nothing drawn."""
 
-    gray: np.ndarray
+    image: np.ndarray  # BGR, or grey where the frame has no colour
     box: tuple[int, int, int, int] | None  # x, y, w, h
     landmarks: np.ndarray | None  # (68, 2)
     rotation: tuple[float, float, float] | None  # pitch, yaw, roll (degrees)
@@ -43,7 +43,8 @@ def pose_axes(rotation: tuple[float, float, float], length: float) -> np.ndarray
 
 def draw(view: CameraView, max_width: int = 640) -> np.ndarray:
     """An RGB image of the view, scaled down to max_width."""
-    rgb = cv2.cvtColor(view.gray, cv2.COLOR_GRAY2RGB)
+    code = cv2.COLOR_GRAY2RGB if view.image.ndim == 2 else cv2.COLOR_BGR2RGB
+    rgb = cv2.cvtColor(view.image, code)
     scale = min(1.0, max_width / rgb.shape[1])
     if scale < 1.0:
         rgb = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
