@@ -16,7 +16,7 @@ from .pipeline import Pipeline, track_frames
 from .profiles import requirements
 from .progress import Progress
 from .settings import wants_color
-from .sources import open_input
+from .sources import ImageFiles, open_input
 
 log = logging.getLogger("facear.track")
 
@@ -69,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--sequence",
         action="store_true",
         help="INPUT, an image folder, holds the frames of one video: track them as a video "
-        "(each from the one before, smoothed) instead of as unrelated photos",
+        "(each from the one before, smoothed) instead of as unrelated photos (a video or a "
+        "camera is a sequence already: the flag changes nothing there, and says so)",
     )
     add_tracking_args(p)
     p.set_defaults(func=run)
@@ -85,6 +86,9 @@ def run(args: argparse.Namespace) -> int:
     fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
     camera = open_input(args.input, color=wants_color(cfg["tracking"]), sequence=args.sequence)
+    if args.sequence and not isinstance(camera, ImageFiles):
+        log.warning("%s: --sequence is for a folder of images; a video or a camera is "
+                    "tracked as one sequence anyway", args.input)  # fmt: skip
     pipeline = track_pipeline(cfg, camera, calibration, args.calibrate_frames)
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115

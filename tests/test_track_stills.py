@@ -141,3 +141,10 @@ def test_bench_stills_tells_photos_tracked_alone_from_photos_tracked_as_a_video(
         # later: a few degrees short of the turn)
         assert res["sequence"]["max_pose_diff_deg"] > 1.0, res
         assert res["sequence"]["same_record"] < 2
+
+
+def test_sequence_on_a_video_says_it_changes_nothing(calib_test_video):
+    r = facear("track", str(calib_test_video), "--sequence", "--max-frames", "3")
+    assert r.returncode == 0, r.stderr
+    assert "--sequence is for a folder of images" in r.stderr
+    assert r.stdout == facear("track", str(calib_test_video), "--max-frames", "3").stdout
