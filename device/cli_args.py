@@ -8,13 +8,16 @@ from .landmarks import LANDMARKERS
 from .profiles import PROFILES
 
 
+def add_config_arg(
+    p: argparse.ArgumentParser, what: str = "TOML config file (flags override it)",
+    default: str | None = None,
+) -> None:  # fmt: skip
+    """The one --config flag every command that reads a config takes."""
+    p.add_argument("--config", metavar="FILE", default=default, help=what)
+
+
 def add_tracking_args(p: argparse.ArgumentParser, config_default: str | None = None) -> None:
-    p.add_argument(
-        "--config",
-        metavar="FILE",
-        default=config_default,
-        help="TOML config file (flags override it)",
-    )
+    add_config_arg(p, default=config_default)
     p.add_argument("--profile", choices=PROFILES, help="seed = the paper's algorithm exactly")
     p.add_argument("--detector", choices=DETECTORS, help="face detector")
     p.add_argument("--landmarks", choices=LANDMARKERS, help="68-point landmark backend")

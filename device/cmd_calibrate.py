@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from . import config
+from .cli_args import add_config_arg
 from .control import request
 from .errors import ConfigError, FaceARError
 
@@ -39,7 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="the service's control socket (default: service.control_socket of --config, "
         f"else $RUNTIME_DIRECTORY/control.sock, else {DEFAULT_SOCKET})",
     )
-    p.add_argument("--config", metavar="FILE", help="the service's config (for its socket)")
+    add_config_arg(p, "the service's config (for its socket)")
     p.add_argument("--wait", action="store_true", help="follow the take until it completes")
     p.add_argument(
         "--timeout",

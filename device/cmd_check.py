@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from . import config
+from .cli_args import add_config_arg
 
 # Modules whose import registers checks (this one's are below).
 CHECK_MODULES: tuple[str, ...] = ("device.cmd_check",)
@@ -67,11 +68,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument(
-        "--config",
-        metavar="FILE",
-        help=f"TOML config file (default {config.DEFAULT_PATH} if it exists)",
-    )
+    add_config_arg(p, f"TOML config file (default {config.DEFAULT_PATH} if it exists)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument(
         "--only", metavar="NAME", action="append", help="run only this check (repeatable)"

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from . import config
+from .cli_args import add_config_arg
 from .errors import ConfigError, FaceARError, InputError
 
 log = logging.getLogger("facear.render")
@@ -43,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--config", metavar="FILE", help="TOML config file (flags override it)")
+    add_config_arg(p)
     p.add_argument(
         "--rig",
         metavar="PATH",

@@ -10,6 +10,7 @@ import socket
 from pathlib import Path
 
 from . import config
+from .cli_args import add_config_arg
 from .errors import FaceARError, InputError
 from .web.security import TOKEN_FILE, read_address, read_token
 
@@ -34,11 +35,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         epilog=EXIT_CODES,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument(
-        "--config",
-        metavar="FILE",
-        help=f"the service's config (default: {DEFAULT_CONFIG} when it exists)",
-    )
+    add_config_arg(p, f"the service's config (default: {DEFAULT_CONFIG} when it exists)")
     p.add_argument(
         "--state-dir",
         metavar="DIR",
