@@ -45,6 +45,7 @@ from .outputs.sample import Sample
 from .outputs.worker import Mailbox, Output
 from .pipeline import Pipeline, TrackResult
 from .profiles import requirements
+from .retry import Backoff
 from .triggers import build_led, build_triggers
 from .triggers import check_config as check_trigger_config
 
@@ -94,7 +95,7 @@ class RunLoop:
         self.pipeline = pipeline
         self.outputs = list(outputs)
         self.duration = duration
-        self.reopen_range = (reopen_min_s, reopen_max_s)
+        self.reopen = Backoff(reopen_min_s, reopen_max_s)
         self.stop_timeout_s = stop_timeout_s
         self.clock = clock
         self.stats = RunStats()
@@ -275,12 +276,12 @@ class RunLoop:
     # -- threads --
 
     def _capture(self) -> None:
-        backoff = self.reopen_range[0]
+        self.reopen.reset()
         while not self.stopping:
             self._beat("capture")
             camera = self._camera
             if camera is None:  # not opened at start, or switched by replace_camera
-                backoff = self._reopen(backoff, wait_first=not self._take_switch())
+                self._reopen(wait_first=not self._take_switch())
                 continue
             try:
                 for frame in camera.frames():
@@ -295,7 +296,7 @@ class RunLoop:
                     before = self._frames.replaced
                     self._frames.put(frame)
                     self.stats.dropped += self._frames.replaced - before
-                    backoff = self.reopen_range[0]
+                    self.reopen.reset()
                 if self._switching():
                     continue
                 if not self.stopping:
@@ -318,7 +319,7 @@ class RunLoop:
                     self.error = e
                     self.request_stop("camera error")
                 return
-            backoff = self._reopen(backoff)
+            self._reopen()
 
     def _camera_failed(self, e: BaseException) -> None:
         self.camera_state = "lost"
@@ -341,30 +342,29 @@ class RunLoop:
         self._switch_camera.set()  # seen again at the top: open at once, no backoff
         return True
 
-    def _reopen(self, backoff: float, wait_first: bool = True) -> float:
+    def _reopen(self, wait_first: bool = True) -> None:
         with self._camera_lock:
             if self._camera is not None:
                 self._camera.close()
                 self._camera = None
-        wait = backoff if wait_first else 0.0
+        wait = self.reopen.delay if wait_first else 0.0
         count = wait_first and self._last_camera is not None  # a re-open after a loss
         while not self.stopping:
             if self._wait_known(wait):
-                return backoff
+                return
             self._beat("capture")
             self.camera_state = "opening"
             try:
                 camera = self.open_camera()
             except Exception as e:
-                backoff = min(backoff * 2, self.reopen_range[1])
-                wait = backoff
+                wait = self.reopen.grow()
                 self._camera_failed(e)
-                log.warning("camera re-open failed (%s); next try in %.1f s", e, backoff)
+                log.warning("camera re-open failed (%s); next try in %.1f s", e, wait)
                 continue
             with self._camera_lock:
                 if self.stopping:
                     camera.close()
-                    return backoff
+                    return
                 self._camera = self._last_camera = camera
             self.next_reopen_at = None
             self.camera_state = "waiting"
@@ -372,8 +372,7 @@ class RunLoop:
             if count:
                 self.stats.camera_reopens += 1
             log.info("camera %s", "re-opened" if count else "opened")
-            return backoff
-        return backoff
+            return
 
     def _wait_known(self, seconds: float) -> bool:
         """A backoff wait that counts as progress (beats) and ends early for a stop or a
@@ -1338,8 +1337,8 @@ class Service:
         if "outputs" in plan:
             loop.replace_outputs(plan["outputs"])
         if "opener" in plan:
-            loop.reopen_range = (new["service"]["camera_reopen_min_s"],
-                                 new["service"]["camera_reopen_max_s"])  # fmt: skip
+            loop.reopen.first = new["service"]["camera_reopen_min_s"]
+            loop.reopen.last = new["service"]["camera_reopen_max_s"]
             if "camera" in changes:
                 loop.replace_camera(plan["opener"])
         self.cfg = new

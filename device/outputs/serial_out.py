@@ -21,6 +21,7 @@ from typing import Any
 import serial
 
 from ..errors import ConfigError
+from ..retry import Backoff
 from . import wire
 from .channels import ChannelMixer, ChannelSpec, Command
 from .worker import ThreadedOutput
@@ -66,14 +67,13 @@ class SerialOutput(ThreadedOutput):
         self.ssc32_time_ms = ssc32_time_ms
         self.period = 1.0 / rate_hz
         self.shutdown_s = min(shutdown_s, 1.0)
-        self.backoff_range = (reconnect_min_s, reconnect_max_s)
+        self.backoff = Backoff(reconnect_min_s, reconnect_max_s)
         self.mixer = ChannelMixer(channels, hold_s, ease_s)
         self._opener = opener or (lambda: open_serial(port, baudrate, write_timeout_s))
         self._clock = clock
         self._port: Any = None
         self._ever_opened = False
         self._next_retry = 0.0
-        self._backoff = reconnect_min_s
         self._timeout_streak = 0
         self._blocked = False  # a write timed out since the port was opened
         self._seq = 0
@@ -136,10 +136,11 @@ class SerialOutput(ThreadedOutput):
                 "%s: cannot open (%s); retrying every %.1f-%.1f s",
                 self.name,
                 e,
-                *self.backoff_range,
+                self.backoff.first,
+                self.backoff.last,
             )
-            self._next_retry = now + self._backoff
-            self._backoff = min(self._backoff * 2, self.backoff_range[1])
+            self._next_retry = now + self.backoff.delay
+            self.backoff.grow()
             return
         # a previous writer's frames, or ours from before a blocked port was re-opened
         self._discard("re-opened" if self._ever_opened else "")
@@ -150,7 +151,7 @@ class SerialOutput(ThreadedOutput):
         else:
             log.info("%s: open (%s protocol)", self.name, self.protocol)
         self._ever_opened = True
-        self._backoff = self.backoff_range[0]
+        self.backoff.reset()
         self._timeout_streak = 0
 
     def _write(self, data: bytes) -> None:

@@ -21,6 +21,7 @@ import struct
 import threading
 from collections.abc import Callable
 
+from ..retry import Backoff
 from ..v4l2.abi import _IOC, _IOC_READ, _IOW
 
 log = logging.getLogger("facear.triggers")
@@ -128,7 +129,7 @@ class EvdevKey:
         self.code = key_code(key)
         self.on_press = on_press
         self.grab = grab
-        self.backoff_range = (reopen_min_s, reopen_max_s)
+        self.backoff = Backoff(reopen_min_s, reopen_max_s)
         self.name = f"evdev {path} {key_name(self.code)}"
         self.state = "starting"  # open, waiting (not there / cannot open), stopped
         self.device_name: str | None = None
@@ -158,7 +159,8 @@ class EvdevKey:
                 "presses": self.presses, "opens": self.opens}  # fmt: skip
 
     def _main(self) -> None:
-        backoff = self.backoff_range[0]
+        backoff = self.backoff
+        backoff.reset()
         warned = False
         while not self._stop.is_set():
             try:
@@ -168,10 +170,11 @@ class EvdevKey:
                     log.warning("%s: cannot open (%s); retrying", self.path, e.strerror)
                     warned = True
                 self.state = "waiting"
-                self._stop.wait(backoff)
-                backoff = min(backoff * 2, self.backoff_range[1])
+                self._stop.wait(backoff.delay)
+                backoff.grow()
                 continue
-            warned, backoff = False, self.backoff_range[0]
+            warned = False
+            backoff.reset()
             try:
                 self._setup(fd)
                 self.state = "open"
@@ -179,13 +182,13 @@ class EvdevKey:
                 self._read(fd)
             except Exception:  # a trigger must never take the service down
                 log.exception("%s: reader failed", self.path)
-                self._stop.wait(backoff)
+                self._stop.wait(backoff.delay)
             finally:
                 os.close(fd)
             if not self._stop.is_set():
                 self.state = "waiting"
                 log.warning("%s: input device gone; waiting for it to come back", self.path)
-                self._stop.wait(backoff)
+                self._stop.wait(backoff.delay)
         self.state = "stopped"
 
     def _setup(self, fd: int) -> None:
