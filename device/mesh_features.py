@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
-from .face3d import euler_degrees
-from .mesh_model import CANONICAL_MESH, NEUTRAL_FEATURES
+from .face3d import euler_degrees, rotation_matrix
+from .mesh_model import CANONICAL_MESH, LEVEL_PITCH, NEUTRAL_FEATURES
 from .meshfit import N_MESH_POINTS, MeshFit
 
 # Forehead, nose bridge and tip, cheekbones, temples and the eye corners: the points that
@@ -50,8 +50,10 @@ class MeshPose:
 
     @property
     def angles(self) -> tuple[float, float, float]:
-        """(pitch, yaw, roll) in degrees, the conventions of device/face3d.py."""
-        return euler_degrees(self.rotation)
+        """(pitch, yaw, roll) in degrees, the conventions of device/face3d.py, from level
+        (LEVEL_PITCH: how the derive people face a camera on average) rather than from the
+        canonical mesh's forehead -> chin upright, the frame the features are measured in."""
+        return euler_degrees(self.rotation @ _LEVEL.T)
 
     def frontalise(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) image-space points back in the canonical frame."""
@@ -67,6 +69,7 @@ def _centred(model: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 
 
 _RIGID = np.array(RIGID_POINTS)
+_LEVEL = rotation_matrix(LEVEL_PITCH, 0.0, 0.0)  # the level head, in the canonical frame
 _CANONICAL_CENTRED = _centred(CANONICAL_MESH)  # solved against on every frame
 
 

@@ -287,10 +287,12 @@ class MeshDefaultProfile(DefaultProfile):
     def _take_neutral(self, take: np.ndarray, still: np.ndarray) -> np.ndarray:
         """A take that does not start at rest (a smile held from the first frame) must not
         make that its neutral, nor one that smiles for most of its length the smile. A
-        feature with shapes on both sides rests at the first samples' median or the take's,
-        the one whose region (each eye, the rest of the face: an expression moves a region's
-        features together) lies nearer the typical face; a one-sided one at whichever of the
-        two lies nearer its rest."""
+        feature with shapes on both sides rests at the take's median (each expression is
+        pulled for a small part of a take), unless the first samples' median lies more than
+        REST_APART away over the feature's region (each eye, the rest of the face: an
+        expression moves a region's features together) and that region of it lies nearer
+        the typical face: then the take's median is an expression. A one-sided feature rests
+        at whichever of the two lies nearer its rest."""
         first, middle = np.median(still, axis=0), np.median(take, axis=0)
         neg, pos = self.features.default_extents()
         up_only, down_only = (neg == 0) & (pos > 0), (pos == 0) & (neg > 0)
@@ -301,7 +303,8 @@ class MeshDefaultProfile(DefaultProfile):
         for eye in np.unique(eyes):
             region = two_sided & (eyes == eye)
             off_first, off_middle = (((c - typical) / scale)[region] for c in (first, middle))
-            if (off_first**2).sum() < (off_middle**2).sum():
+            apart = np.sqrt(np.mean(((first - middle) / scale)[region] ** 2))
+            if apart > REST_APART and (off_first**2).sum() < (off_middle**2).sum():
                 rest[region] = first[region]
         return np.where(up_only, np.minimum(first, middle),
                         np.where(down_only, np.maximum(first, middle), rest))  # fmt: skip
@@ -343,6 +346,13 @@ DEFAULT_SETTINGS: dict[str, Any] = {
 # The brows and the nose bridge they are measured from, frontalised with the head pose rather
 # than the eye line's (see face3d.EYE_LINE_POINTS).
 BROW_REGION = list(range(17, 29))
+
+# How far apart (root mean square over a region's two-sided features, in full expressions)
+# a take's first samples and its median must lie for the median to be taken for an
+# expression (MeshDefaultProfile._take_neutral): on lp_d0, resting, then smiling for half the
+# clip, the mouth's were 0.72 apart; a take that follows the protocol, 0.04 at most (noise, on
+# which a choice between the two moved the synthetic lip rolls by 0.9); other real clips 0.25.
+REST_APART = 1 / 3
 
 # How far the uncalibrated neutral may move a sample, in full expressions (AutoNeutral)
 AUTO_NEUTRAL_DRIFT = 0.001

@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 from device import mesh_features as mf  # noqa: E402
 from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
 from device.config import load  # noqa: E402
-from device.face3d import rotation_matrix  # noqa: E402
+from device.face3d import euler_degrees  # noqa: E402
 from device.factory import build_pipeline  # noqa: E402
 from device.meshfit import MeshFit  # noqa: E402
 from device.sources import as_frame  # noqa: E402
@@ -94,14 +94,11 @@ def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
     return symmetric(reference)
 
 
-def level(mesh: np.ndarray, fits: list[MeshFit]) -> np.ndarray:
-    """The mesh tilted about its x axis so that the photos' mean pitch against it is 0:
-    "level" is how these people face a camera on average, not a line drawn on one face
-    (forehead -> chin alone read them 5 degrees nose-down; docs/mesh-features.md)."""
-    for _ in range(3):  # one step is exact but for the angles' coupling; converges at once
-        pitch = np.mean([mf.solve_pose(f.points, mesh).angles[0] for f in fits])
-        mesh = mesh @ rotation_matrix(float(pitch), 0.0, 0.0).T
-    return mesh
+def level_pitch(mesh: np.ndarray, fits: list[MeshFit]) -> float:
+    """The photos' mean pitch against `mesh` (forehead -> chin upright): the pose's "level"
+    is how these people face a camera on average, not a line drawn on one face (that line
+    upright read them 5 degrees nose-down; docs/mesh-features.md)."""
+    return float(np.mean([euler_degrees(mf.solve_pose(f.points, mesh).rotation)[0] for f in fits]))
 
 
 def typical_features(fits: list[MeshFit], mesh: np.ndarray) -> dict[str, float]:
@@ -111,11 +108,14 @@ def typical_features(fits: list[MeshFit], mesh: np.ndarray) -> dict[str, float]:
     return dict(zip(mf.FEATURE_NAMES, np.median(values, axis=0).tolist(), strict=True))
 
 
-def write_module(mesh: np.ndarray, neutral: dict[str, float], out: Path, n_faces: int) -> None:
+def write_module(
+    mesh: np.ndarray, neutral: dict[str, float], pitch: float, out: Path, n_faces: int
+) -> None:
     head = Path(out).read_text().split(NEUTRAL_START)[0].split(MESH_START)[0]
     names = "\n".join(f'    "{k}": {v:.5f},' for k, v in neutral.items())
     rows = "\n".join("    (" + ", ".join(f"{v:.4f}" for v in r) + ")," for r in mesh)
-    out.write_text(f"{head}{NEUTRAL_START}\n{names}\n}}\n\n{MESH_START}\n{rows}\n])  # fmt: skip\n")
+    out.write_text(f"{head}{NEUTRAL_START}\n{names}\n}}\n\nLEVEL_PITCH = {pitch:.2f}\n\n"
+                   f"{MESH_START}\n{rows}\n])  # fmt: skip\n")  # fmt: skip
     print(f"derive: wrote {out} from {n_faces} faces", file=sys.stderr)
 
 
@@ -127,8 +127,8 @@ def main() -> int:
     if args.faces is None:
         ap.error("no ../shared/devdata/faces beside the repository: give --faces DIR")
     fits = fit_meshes(args.faces)
-    mesh = level(canonical([f.points.astype(np.float64) for f in fits]), fits)
-    write_module(mesh, typical_features(fits, mesh), args.out, len(fits))
+    mesh = canonical([f.points.astype(np.float64) for f in fits])
+    write_module(mesh, typical_features(fits, mesh), level_pitch(mesh, fits), args.out, len(fits))
     return 0
 
 

@@ -10,7 +10,7 @@ from device import mesh_features as mf
 from device.arkit import ARKIT_NAMES
 from device.calibration import CalibrationTake
 from device.face3d import rotation_matrix
-from device.mesh_model import CANONICAL_MESH
+from device.mesh_model import CANONICAL_MESH, LEVEL_PITCH
 from device.meshfit import MeshFit
 from device.profiles import MeshDefaultProfile, make_profile
 
@@ -31,10 +31,14 @@ def canonical_eyes(mesh: np.ndarray, aperture: float = 0.3) -> tuple[np.ndarray,
     return eyes, irises
 
 
-def posed(mesh, eyes, irises, pitch=0.0, yaw=0.0, roll=0.0, scale=300.0, at=(320, 240, 0)):
-    """The mesh, its eye contours and irises as a camera would see the head turned (weak
-    perspective: MediaPipe's x, y, z in image pixels)."""
+def posed(mesh, eyes, irises, pitch=0.0, yaw=0.0, roll=0.0, scale=300.0, at=(320, 240, 0),
+          level=True):  # fmt: skip
+    """The mesh, its eye contours and irises as a camera would see the head turned from level
+    (mesh_model.LEVEL_PITCH; `level=False`: from the mesh's own upright), in weak perspective
+    (MediaPipe's x, y, z in image pixels)."""
     rot = rotation_matrix(pitch, yaw, roll)
+    if level:
+        rot = rot @ rotation_matrix(LEVEL_PITCH, 0.0, 0.0)
     t = np.array(at, float)
     pts = scale * mesh @ rot.T + t
     z_eye = [mesh[list(eye), 2].mean() for eye in mf.MESH_EYES]
@@ -70,7 +74,7 @@ def test_a_pose_of_30_degrees_reads_30():
     """Hand-made: the nose tip (1) of a head turned 30 degrees to the image's right moves
     right by sin(30) = 0.5 of its depth in front of the rigid points' centre."""
     eyes, irises = canonical_eyes(CANONICAL_MESH)
-    fit = posed(CANONICAL_MESH, eyes, irises, yaw=30.0, scale=1.0, at=(0, 0, 0))
+    fit = posed(CANONICAL_MESH, eyes, irises, yaw=30.0, scale=1.0, at=(0, 0, 0), level=False)
     depth = -CANONICAL_MESH[1, 2]  # in front of the centre (z = 0 there)
     assert fit.points[1, 0] == pytest.approx(
         CANONICAL_MESH[1, 0] * math.cos(math.radians(30)) + 0.5 * depth, abs=1e-6
@@ -161,8 +165,7 @@ def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
     n = dict(zip(mf.FEATURE_NAMES, mf.default_neutral(), strict=True))
     assert 0.18 < n["eye_open_left"] < 0.35 and 0.18 < n["eye_open_right"] < 0.35
     assert 0.0 <= n["lip_gap"] < 0.3 * mf.FEATURES[0].extent_pos
-    # (the corners lie deeper than the lips' centre: the mesh's level tilt lifts them 0.01)
-    assert abs(n["corner_lift_left"]) < 0.02 and abs(n["corner_lift_right"]) < 0.02
+    assert abs(n["corner_lift_left"]) < 0.01 and abs(n["corner_lift_right"]) < 0.01
 
 
 def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
