@@ -5,7 +5,8 @@ other one from the first; the other half is left for reporting): the mesh backen
 each photo as a camera gives it (colour; BlazeFace, then Face Mesh and Iris), a generalised
 Procrustes mean by 3-D similarity on mesh_features.RIGID_POINTS, turned upright, made
 left-right symmetric and scaled to a face width of 1; then each feature's median over the
-photos measured against that mesh. The photos stay in ../shared; only numbers are written.
+photos measured against that mesh, and their mean pitch against it (the head pose's level).
+The photos stay in ../shared; only numbers are written.
 
     .venv/bin/python scripts/derive_mesh_model.py [--faces DIR] [--out device/mesh_model.py]
 """
