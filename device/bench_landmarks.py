@@ -30,6 +30,7 @@ ROUNDS = 10  # timing rounds; the best counts
 
 
 NO_FACES = "no folder given (--faces DIR or $FACEAR_FACES) and ../shared/devdata/faces is absent"
+SHARED_FACES = Path(__file__).resolve().parents[2] / "shared" / "devdata" / "faces"
 
 
 def default_faces_dir() -> Path | None:
@@ -38,8 +39,7 @@ def default_faces_dir() -> Path | None:
     env = os.environ.get("FACEAR_FACES")
     if env:
         return Path(env)
-    path = Path(__file__).resolve().parent.parent.parent / "shared" / "devdata" / "faces"
-    return path if (path / "landmarks.json").is_file() else None
+    return SHARED_FACES if (SHARED_FACES / "landmarks.json").is_file() else None
 
 
 def load_faces(folder: Path) -> list[tuple[str, np.ndarray, np.ndarray]]:

@@ -37,7 +37,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from device.bench_landmarks import default_faces_dir
+from device.bench_landmarks import SHARED_FACES, default_faces_dir
 
 SIZE = (640, 480)
 PERSON_SEED = 7  # the synthetic person's face depths
@@ -465,7 +465,7 @@ def faces_dir(folder: str | Path | None = None) -> Path:
     (the path, present or not: the error that finds it absent names it)."""
     if folder:
         return Path(folder)
-    return default_faces_dir() or Path(__file__).resolve().parents[2] / "shared/devdata/faces"
+    return default_faces_dir() or SHARED_FACES
 
 
 @cache
