@@ -95,17 +95,17 @@ def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
     return symmetric(reference)
 
 
-def level_pitch(mesh: np.ndarray, fits: list[MeshFit]) -> float:
-    """The photos' mean pitch against `mesh` (forehead -> chin upright): the pose's "level"
-    is how these people face a camera on average, not a line drawn on one face (that line
-    upright read them 5 degrees nose-down; docs/mesh-features.md)."""
-    return float(np.mean([euler_degrees(mf.solve_pose(f.points, mesh).rotation)[0] for f in fits]))
+def level_pitch(poses: list[mf.MeshPose]) -> float:
+    """The photos' mean pitch against the canonical mesh (forehead -> chin upright): the
+    pose's "level" is how these people face a camera on average, not a line drawn on one face
+    (that line upright read them 5 degrees nose-down; docs/mesh-features.md)."""
+    return float(np.mean([euler_degrees(p.rotation)[0] for p in poses]))
 
 
-def typical_features(fits: list[MeshFit], mesh: np.ndarray) -> dict[str, float]:
-    """Each feature's median over the faces, measured against the canonical `mesh`: the
+def typical_features(fits: list[MeshFit], poses: list[mf.MeshPose]) -> dict[str, float]:
+    """Each feature's median over the faces, measured against the canonical mesh: the
     neutral a face is read against before its own rest is known (a still photo)."""
-    values = [mf.measure(mf.frontal_face(f, mf.solve_pose(f.points, mesh))) for f in fits]
+    values = [mf.measure(mf.frontal_face(f, p)) for f, p in zip(fits, poses, strict=True)]
     return dict(zip(mf.FEATURE_NAMES, np.median(values, axis=0).tolist(), strict=True))
 
 
@@ -129,7 +129,8 @@ def main() -> int:
         ap.error("no ../shared/devdata/faces beside the repository: give --faces DIR")
     fits = fit_meshes(args.faces)
     mesh = canonical([f.points.astype(np.float64) for f in fits])
-    write_module(mesh, typical_features(fits, mesh), level_pitch(mesh, fits), args.out, len(fits))
+    poses = [mf.solve_pose(f.points, mesh) for f in fits]  # each photo against the new mesh
+    write_module(mesh, typical_features(fits, poses), level_pitch(poses), args.out, len(fits))
     return 0
 
 
