@@ -37,8 +37,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "track",
         help="track a video file, image or image folder offline to JSON Lines",
         description="Run the pipeline over INPUT and write one JSON object per frame: "
-        '{"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"} '
-        '(the seed profile adds "seed_weights"). A video is tracked as one stream (each '
+        '{"frame", "t", "face", "box", "landmarks", "weights", "rotation", "rotation_camera", '
+        '"calibrated"} (the seed profile adds "seed_weights"); a calibrated default profile\'s '
+        '"rotation" is the turn from the take\'s rest, "rotation_camera" the head against the '
+        "camera (README). A video is tracked as one stream (each "
         "frame from the one before, smoothed over time). An image or an image folder is a set "
         "of unrelated photos: each is detected, fitted and measured on its own, unsmoothed, so "
         "a photo gives the same record in a folder as alone; without a calibration the default "

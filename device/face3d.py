@@ -70,6 +70,33 @@ EYE_LINE_POINTS = (0, 16, 27, 28, 29, 30, 31, 32, 33, 34, 35, 36, 39, 42, 45)
 HEAD_WIDTH_MM = 140.0  # a typical jaw width at ear level, to report translation in mm
 
 
+# The camera when its field of view is not known: a focal length of one image width, about
+# 53 degrees across (a typical webcam's is 50-70).
+DEFAULT_HORIZONTAL_FOV = 2 * math.degrees(math.atan(0.5))
+
+
+def focal_length(width: float, horizontal_fov: float | None = None) -> float:
+    """The pinhole focal length in pixels of an image `width` pixels wide taken across
+    `horizontal_fov` degrees (None: DEFAULT_HORIZONTAL_FOV)."""
+    fov = DEFAULT_HORIZONTAL_FOV if horizontal_fov is None else horizontal_fov
+    return 0.5 * width / math.tan(math.radians(fov) / 2)
+
+
+def ray_rotation(offset: np.ndarray, focal: float) -> np.ndarray:
+    """The smallest rotation that turns the camera's axis onto the ray through an image point
+    `offset` (x, y) pixels from the principal point: a weak-perspective pose, solved as if
+    the camera looked straight at the face, is this rotation away from the camera's frame
+    (a face off to one side is seen a little from that side)."""
+    d = np.array([offset[0], offset[1], focal], np.float64)
+    d /= np.linalg.norm(d)
+    axis = np.array([-d[1], d[0], 0.0])  # z x d
+    s = float(np.linalg.norm(axis))
+    if s < 1e-12:
+        return np.eye(3)
+    k = np.cross(np.eye(3), axis / s)  # the cross-product matrix of the unit axis
+    return np.eye(3) + s * k + (1 - float(d[2])) * (k @ k)  # Rodrigues: sin = s, cos = d_z
+
+
 def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
     """R from our angles in degrees (see the module's docstring for the conventions)."""
     p, y, r = (math.radians(v) for v in (-pitch, -yaw, roll))
@@ -117,14 +144,16 @@ class HeadPose:
 
 class PoseEstimator:
     """solvePnP on `points` (RIGID_POINTS unless told) against the mean face, seeded with the
-    previous pose so consecutive frames give consistent answers. The camera is taken to have
-    a focal length of one image width (about 53 degrees across) and its centre in the middle."""
+    previous pose so consecutive frames give consistent answers. The camera is a pinhole of
+    `horizontal_fov` degrees across (None: DEFAULT_HORIZONTAL_FOV) centred in the image."""
 
     def __init__(
-        self, model: np.ndarray = MEAN_FACE, points: tuple[int, ...] = RIGID_POINTS
-    ) -> None:
+        self, model: np.ndarray = MEAN_FACE, points: tuple[int, ...] = RIGID_POINTS,
+        horizontal_fov: float | None = None,
+    ) -> None:  # fmt: skip
         self.model = model
         self.points = list(points)
+        self.horizontal_fov = horizontal_fov
         self._rvec: np.ndarray | None = None
         self._tvec: np.ndarray | None = None
 
@@ -133,7 +162,7 @@ class PoseEstimator:
 
     def estimate(self, landmarks: np.ndarray, image_size: tuple[int, int]) -> HeadPose:
         w, h = image_size
-        focal = float(w)
+        focal = focal_length(w, self.horizontal_fov)
         centre = (w / 2.0, h / 2.0)
         cam = np.array([[focal, 0, centre[0]], [0, focal, centre[1]], [0, 0, 1]])
         obj = self.model[self.points]

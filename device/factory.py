@@ -26,6 +26,7 @@ def build_pipeline(
         "d_cutoff": t["one_euro_d_cutoff"],
         "pose_min_cutoff": t["pose_min_cutoff"],
         "pose_beta": t["pose_beta"],
+        "horizontal_fov": cfg["camera"]["horizontal_fov"] or None,
         "neutral_samples": c["neutral_samples"],
         "percentile": c["percentile"],
     }

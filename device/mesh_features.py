@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from .face3d import euler_degrees, rotation_matrix
+from .face3d import euler_degrees, ray_rotation, rotation_matrix
 from .mesh_model import CANONICAL_MESH, LEVEL_PITCH, NEUTRAL_FEATURES
 from .meshfit import N_MESH_POINTS, MeshFit
 
@@ -52,8 +52,16 @@ class MeshPose:
     def angles(self) -> tuple[float, float, float]:
         """(pitch, yaw, roll) in degrees, the conventions of device/face3d.py, from level
         (LEVEL_PITCH: how the derive people face a camera on average) rather than from the
-        canonical mesh's forehead -> chin upright, the frame the features are measured in."""
+        canonical mesh's forehead -> chin upright, the frame the features are measured in.
+        Against the line of sight: the mesh is weak-perspective, as if the camera looked
+        straight at the face (camera_angles turns them into the camera's frame)."""
         return euler_degrees(self.rotation @ _LEVEL.T)
+
+    def camera_angles(self, image_size: tuple[int, int], focal: float) -> tuple[float, ...]:
+        """`angles` in the camera's frame: a head facing along the camera's axis reads 0, 0,
+        0 anywhere in the picture (a pinhole of `focal` pixels, centred in the image)."""
+        offset = self.translation[:2] - np.array(image_size, np.float64) / 2
+        return euler_degrees(ray_rotation(offset, focal) @ self.rotation @ _LEVEL.T)
 
     def frontalise(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) image-space points back in the canonical frame."""

@@ -9,7 +9,7 @@ from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from .calibration import Calibration, CalibrationTake, Requirements
+from .calibration import ROTATION_KEYS, Calibration, CalibrationTake, Requirements
 from .detect import Box
 from .frame import Frame
 from .profiles import Profile
@@ -28,6 +28,7 @@ class TrackResult:
     calibrated: bool
     own_weights: dict[str, float] | None = None
     unclamped: dict[str, float] | None = None
+    rotation_camera: tuple[float, float, float] | None = None  # the default profile's
 
     @property
     def face(self) -> bool:
@@ -39,7 +40,6 @@ class TrackResult:
 
     def to_json(self, own_weights_key: str | None = None) -> dict[str, Any]:
         obs = self.observation
-        rot = self.rotation
         doc: dict[str, Any] = {
             "frame": self.frame,
             "t": round(self.t, 6),
@@ -50,16 +50,19 @@ class TrackResult:
             if obs
             else None,
             "weights": {k: round(v, 5) for k, v in self.weights.items()},
-            "rotation": {
-                "pitch": round(rot[0], 3) if rot else None,
-                "yaw": round(rot[1], 3) if rot else None,
-                "roll": round(rot[2], 3) if rot else None,
-            },
+            "rotation": _angles_json(self.rotation),
+            "rotation_camera": _angles_json(self.rotation_camera),
             "calibrated": self.calibrated,
         }
         if own_weights_key and self.own_weights is not None:
             doc[own_weights_key] = {k: round(v, 5) for k, v in self.own_weights.items()}
         return doc
+
+
+def _angles_json(rot: tuple[float, float, float] | None) -> dict[str, float | None]:
+    """{"pitch", "yaw", "roll"} in degrees to 3 decimals, each None without angles."""
+    values = rot or (0.0, 0.0, 0.0)
+    return {k: round(a, 3) if rot else None for k, a in zip(ROTATION_KEYS, values, strict=True)}
 
 
 class Pipeline:
@@ -140,7 +143,7 @@ class Pipeline:
         s = self.profile.solve(m, calibration)
         return TrackResult(
             frame.seq, t, obs, s.weights, s.rotation, self.calibration is not None,
-            s.own_weights, s.unclamped,
+            s.own_weights, s.unclamped, s.rotation_camera,
         )  # fmt: skip
 
 

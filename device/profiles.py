@@ -12,8 +12,16 @@ import numpy as np
 from . import expressions, mesh_features, seed
 from .appearance import eye_contrasts, eye_patch_model, refine_points
 from .arkit import SEED_SHAPES, arkit_name, swap_side
-from .calibration import Calibration, CalibrationTake, Requirements
-from .face3d import EYE_LINE_POINTS, HEAD_POSE_POINTS, HEAD_WIDTH_MM, PoseEstimator
+from .calibration import ROTATION_KEYS, Calibration, CalibrationTake, Requirements
+from .face3d import (
+    EYE_LINE_POINTS,
+    HEAD_POSE_POINTS,
+    HEAD_WIDTH_MM,
+    PoseEstimator,
+    euler_degrees,
+    focal_length,
+    rotation_matrix,
+)
 from .filters import MovingAverage, OneEuro
 from .meshfit import MeshFit
 
@@ -32,7 +40,8 @@ class Measurement:
 @dataclass(frozen=True)
 class Solution:
     weights: dict[str, float]  # ARKit names
-    rotation: tuple[float, float, float]  # pitch, yaw, roll in degrees
+    rotation: tuple[float, float, float]  # pitch, yaw, roll in degrees (what outputs drive)
+    rotation_camera: tuple[float, float, float] | None = None  # the head against the camera
     own_weights: dict[str, float] | None = None  # under the profile's own names (seed)
     unclamped: dict[str, float] | None = None  # weights before clamping to [0, 1] (benches)
 
@@ -173,8 +182,9 @@ class DefaultProfile:
         else:
             self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
         self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
-        self.pose = PoseEstimator(points=HEAD_POSE_POINTS)
-        self.eye_line_pose = PoseEstimator(points=EYE_LINE_POINTS)
+        fov = s["horizontal_fov"]
+        self.pose = PoseEstimator(points=HEAD_POSE_POINTS, horizontal_fov=fov)
+        self.eye_line_pose = PoseEstimator(points=EYE_LINE_POINTS, horizontal_fov=fov)
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         neg, pos = self.features.default_extents()
@@ -223,7 +233,9 @@ class DefaultProfile:
         neg = np.percentile(n - f, q, axis=0)
         pos = np.where(pos >= np.maximum(floor, DRIVEN_FRACTION * pos_default), pos, pos_default)
         neg = np.where(neg >= np.maximum(floor, DRIVEN_FRACTION * neg_default), neg, neg_default)
-        ref = np.array(take.rotations).mean(axis=0)
+        # the head's rest: the take's median pose (the person faces the camera as they will,
+        # and a glance away during the take does not move it)
+        ref = np.median(np.array(take.rotations), axis=0)
         return self._calibration(n, n - neg, n + pos, landmarks, take.collected, ref)
 
     def _take_neutral(self, take: np.ndarray, still: np.ndarray) -> np.ndarray:
@@ -271,8 +283,9 @@ class DefaultProfile:
                 if name is not None:
                     unclamped[name] = v
                     weights[name] = min(1.0, max(0.0, v))
-        pitch, yaw, roll = (float(a) for a in m.rotation)
-        return Solution(weights=weights, rotation=(pitch, yaw, roll), unclamped=unclamped)
+        camera = _angles(m.rotation)
+        rotation = camera if calibration.samples == 0 else relative_rotation(camera, calibration)
+        return Solution(weights, rotation, camera, unclamped=unclamped)
 
 
 class MeshDefaultProfile(DefaultProfile):
@@ -318,8 +331,26 @@ class MeshDefaultProfile(DefaultProfile):
         pose = mesh_features.solve_pose(mesh.points)
         face = mesh_features.frontal_face(mesh, pose)
         features = self.filter.update(t, mesh_features.measure(face))
-        angles = self.pose_filter.update(t, np.array(pose.angles))
+        fov, size = self.settings["horizontal_fov"], gray.shape[1::-1]
+        # no field of view: against the line of sight to the head (docs/mesh-features.md)
+        seen = pose.angles if fov is None else pose.camera_angles(size, focal_length(size[0], fov))
+        angles = self.pose_filter.update(t, np.array(seen))
         return Measurement(landmarks, features, angles, still or self.filter.ready, still)
+
+
+def _angles(values: Any) -> tuple[float, float, float]:
+    pitch, yaw, roll = (float(a) for a in values)
+    return pitch, yaw, roll
+
+
+def relative_rotation(
+    angles: tuple[float, float, float], calibration: Calibration
+) -> tuple[float, float, float]:
+    """(pitch, yaw, roll) of the head turned from the calibration's rest pose (its
+    rotation_reference) to `angles`, both against the camera: the rotation R R0^T, so a
+    turn of the head reads the same whichever way the person rested."""
+    rest = rotation_matrix(*(calibration.rotation_reference[k] for k in ROTATION_KEYS))
+    return euler_degrees(rotation_matrix(*angles) @ rest.T)
 
 
 def _side(name: str | None, mirror: bool) -> str | None:
@@ -336,6 +367,7 @@ DEFAULT_SETTINGS: dict[str, Any] = {
     # but follows the mesh's noise on the synthetic sweeps (docs/accuracy.md)
     "pose_min_cutoff": 1.0,
     "pose_beta": 0.1,
+    "horizontal_fov": None,  # the camera's, in degrees (None: face3d.DEFAULT_HORIZONTAL_FOV)
     "neutral_samples": 15,
     # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
     # 98th percentile lands half-way up each shape's bump and saturates it at half an

@@ -235,14 +235,20 @@ def head_pose_error(
     the tracked angle against the truth's head angle, as mean absolute error and mean signed
     error (bias), both absolute (against the truth's "head": the photo's estimated pose plus
     the scripted turn) and relative (each side less its median on the "neutral" take: the
-    scripted turn alone, exact). Degrees; frames without a face are left out."""
+    scripted turn alone, exact). The tracked angle is the head against the camera
+    ("rotation_camera", where a record has one: a calibrated default profile's "rotation" is
+    from its rest). Degrees; frames without a face are left out."""
     by_frame = {rec["frame"] - lag: rec for rec in records}
+
+    def camera(rec: dict[str, Any]) -> dict[str, float | None]:
+        own = rec.get("rotation_camera") or {}
+        return own if own.get("pitch") is not None else rec["rotation"]
 
     def series(take: str, axis: str) -> tuple[np.ndarray, np.ndarray]:
         a, b = truth["takes"][take]
-        pairs = [(by_frame[i]["rotation"][axis], truth["frames"][i]["head"][axis])
+        pairs = [(camera(by_frame[i])[axis], truth["frames"][i]["head"][axis])
                  for i in range(a, b) if i in by_frame and by_frame[i]["face"]
-                 and by_frame[i]["rotation"][axis] is not None]  # fmt: skip
+                 and camera(by_frame[i])[axis] is not None]  # fmt: skip
         arr = np.array(pairs, dtype=np.float64).reshape(-1, 2)
         return arr[:, 0], arr[:, 1]
 

@@ -47,6 +47,8 @@ def test_help_texts_show_no_format_escapes():
         ("[tracking]\nbogus = 1", "tracking.bogus"),
         ("[nosuch]\nx = 1", "nosuch"),
         ("[calibration]\nsamples = 0", "calibration.samples"),
+        ("[camera]\nhorizontal_fov = 5", "camera.horizontal_fov"),
+        ('[camera]\nhorizontal_fov = "wide"', "camera.horizontal_fov"),
     ],
 )
 def test_bad_config_names_key_value_and_what_is_accepted(tmp_path, toml, key):

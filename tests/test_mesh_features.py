@@ -9,7 +9,7 @@ import pytest
 from device import mesh_features as mf
 from device.arkit import ARKIT_NAMES
 from device.calibration import CalibrationTake
-from device.face3d import rotation_matrix
+from device.face3d import ray_rotation, rotation_matrix
 from device.mesh_model import CANONICAL_MESH, LEVEL_PITCH
 from device.meshfit import MeshFit
 from device.profiles import MeshDefaultProfile, make_profile
@@ -80,6 +80,35 @@ def test_a_pose_of_30_degrees_reads_30():
         CANONICAL_MESH[1, 0] * math.cos(math.radians(30)) + 0.5 * depth, abs=1e-6
     )
     assert mf.solve_pose(fit.points).angles[1] == pytest.approx(30.0, abs=1e-3)
+
+
+def pinhole_view(angles, at, focal=640.0, size=(640, 480)):
+    """The canonical mesh turned by `angles` from level and placed `at` (x, y, z in face
+    widths from the camera), seen by a pinhole camera as MediaPipe's mesh gives it: x, y the
+    image of each point, z its depth along the line of sight to the face, scaled as x, y."""
+    rot = rotation_matrix(*angles) @ rotation_matrix(LEVEL_PITCH, 0.0, 0.0)
+    at = np.array(at, float)
+    pts = CANONICAL_MESH @ rot.T + at
+    xy = focal * pts[:, :2] / pts[:, 2:3] + np.array(size) / 2
+    sight = ray_rotation(focal * at[:2] / at[2], focal)
+    z = focal * ((pts - at) @ sight)[:, 2] / np.linalg.norm(at)
+    return np.column_stack([xy, z])
+
+
+@pytest.mark.parametrize("angles", [(0.0, 0.0, 0.0), (10.0, -20.0, 5.0)])
+@pytest.mark.parametrize(
+    "at", [(0.0, 0.0, 4.0), (1.2, 0.0, 4.0), (-1.0, -0.8, 4.0), (0.0, 1.0, 3.0)]
+)
+def test_a_head_off_to_one_side_reads_its_pose_against_the_camera_not_the_line_of_sight(angles, at):
+    """The mesh is seen along the line of sight: a head that faces the camera's axis at the
+    frame's edge shows its side (`angles` read up to 20 degrees of turn); in the camera's
+    frame (what the profile reports) it reads the pose it has wherever it is, to the 1-1.5
+    degrees that a close head's own perspective costs a weak-perspective fit."""
+    pose = mf.solve_pose(pinhole_view(angles, at))
+    assert pose.camera_angles((640, 480), 640.0) == pytest.approx(angles, abs=1.5)
+    off_axis = math.degrees(math.atan(math.hypot(at[0], at[1]) / at[2]))
+    seen = max(abs(a - b) for a, b in zip(pose.angles, angles, strict=True))
+    assert seen == pytest.approx(off_axis, abs=0.3 * off_axis + 1.5)
 
 
 def weights_after(change, name: str) -> dict[str, float]:

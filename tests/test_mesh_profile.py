@@ -3,7 +3,7 @@ the mesh follows of a 2-D warp, and what the out-of-the-box config is."""
 
 import pytest
 
-from device import config
+from device import config, mesh_features
 from device.cmd_accuracy import measure
 from device.factory import build_pipeline
 from device.profiles import MeshDefaultProfile
@@ -72,3 +72,71 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
             pitches.append(mesh_features.solve_pose(obs.mesh.points).angles[0])
     assert len(pitches) >= 50
     assert abs(np.mean(pitches)) < 2.0, np.mean(pitches)
+
+
+def test_a_turn_reads_the_same_from_any_rest_the_person_was_calibrated_at():
+    """A person who rests turned (a camera off to one side) and then turns 20 degrees about
+    the camera's vertical reads a yaw of 20 and nothing else, however they rested; taking
+    the rest's angles off each angle would read pitch and roll that did not happen."""
+    from device.calibration import Calibration
+    from device.face3d import euler_degrees, rotation_matrix
+    from device.profiles import relative_rotation
+
+    rest = (8.0, -25.0, 6.0)
+    turned = euler_degrees(rotation_matrix(0.0, 20.0, 0.0) @ rotation_matrix(*rest))
+    reference = dict(zip(("pitch", "yaw", "roll"), rest, strict=True))
+    cal = Calibration("default", "mesh", {}, {}, reference, samples=1)
+    assert relative_rotation(turned, cal) == pytest.approx((0.0, 20.0, 0.0), abs=1e-9)
+    naive = [a - b for a, b in zip(turned, rest, strict=True)]
+    assert max(abs(naive[0]), abs(naive[2])) > 1.0
+
+
+def test_calibrated_rotation_is_from_the_rest_and_rotation_camera_carries_on(calib_test_video):
+    """Uncalibrated, `rotation` is the head against the camera; once the take completes it is
+    the turn from the take's rest (which then reads 0, 0, 0), and `rotation_camera` goes on
+    as it was: calibrating does not move the head against the camera."""
+    import numpy as np
+
+    def run(calibration=None, take=None):
+        pipeline = build_pipeline(config.load(None), calibration)
+        if take:
+            pipeline.start_calibration(take)
+        camera = VideoFile(calib_test_video)
+        results = [pipeline.process(f) for _, f in zip(range(70), camera.frames(), strict=False)]
+        camera.close()
+        return results, pipeline.calibration
+
+    taking, calibration = run(take=40)
+    before = [r for r in taking if not r.calibrated]
+    assert 30 < len(before) < 70
+    assert all(r.rotation == r.rotation_camera for r in before)
+    again, _ = run(calibration)
+    assert [r.rotation_camera for r in again] == [r.rotation_camera for r in taking]
+    rest = np.median([r.rotation for r in again[:40] if r.rotation is not None], axis=0)
+    assert np.abs(rest).max() < 0.5, rest
+    ref = calibration.rotation_reference
+    assert max(abs(v) for v in ref.values()) > 0.5  # the camera angles' rest is not 0 here
+
+
+def test_the_cameras_field_of_view_sets_how_much_an_off_centre_head_is_seen_from_the_side():
+    """camera.horizontal_fov: the same image of a head at the frame's edge is a head facing
+    the camera's axis under a wide lens, and one turned a little away from it under a narrow
+    one (it is seen less from the side); 0 (not known) reads it against the line of sight."""
+    import numpy as np
+    from test_mesh_features import canonical_eyes, posed
+
+    from device.face3d import DEFAULT_HORIZONTAL_FOV
+
+    eyes, irises = canonical_eyes(mesh_features.CANONICAL_MESH)
+    fit = posed(mesh_features.CANONICAL_MESH, eyes, irises, yaw=15.0, at=(560, 240, 0))
+    gray = np.zeros((480, 640), np.uint8)
+
+    def yaw(fov):
+        cfg = config.load(None, {"camera.horizontal_fov": fov})
+        profile = build_pipeline(cfg).profile
+        return float(profile.measure(0.0, np.zeros((68, 2)), gray, fit, still=True).rotation[1])
+
+    assert yaw(0.0) == pytest.approx(15.0, abs=0.01)
+    assert yaw(DEFAULT_HORIZONTAL_FOV) == pytest.approx(15.0 - 20.56, abs=0.01)  # atan(240/640)
+    assert yaw(90.0) == pytest.approx(15.0 - 36.87, abs=0.01)  # atan(240 / 320): focal 320
+    assert yaw(30.0) == pytest.approx(15.0 - 11.36, abs=0.01)  # atan(240 / 1194)

@@ -13,7 +13,8 @@ import pytest
 from hw_sim import synth
 
 FACEAR = [sys.executable, "-m", "device"]
-RECORD_KEYS = {"frame", "t", "face", "box", "landmarks", "weights", "rotation", "calibrated"}
+RECORD_KEYS = {"frame", "t", "face", "box", "landmarks", "weights", "rotation", "rotation_camera",
+               "calibrated"}  # fmt: skip
 
 
 def facear(*args: str) -> subprocess.CompletedProcess:
@@ -68,6 +69,7 @@ def test_video_without_a_face_gives_face_false_records(tmp_path):
         assert rec["frame"] == i and rec["face"] is False
         assert rec["box"] is None and rec["landmarks"] is None and rec["weights"] == {}
         assert rec["rotation"] == {"pitch": None, "yaw": None, "roll": None}
+        assert rec["rotation_camera"] == rec["rotation"]
     assert "no face found" in r.stderr
 
 

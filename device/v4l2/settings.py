@@ -17,6 +17,19 @@ def _check_controls(value: Any, key: str) -> list[str]:
     return value
 
 
+def _check_fov(value: Any, key: str) -> float:
+    """0 (not known) or a field of view a camera can have, in degrees."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not ok or not (value == 0 or FOV_RANGE[0] <= value <= FOV_RANGE[1]):
+        raise ConfigError(
+            key, value, f"0 (not known) or degrees in [{FOV_RANGE[0]}, {FOV_RANGE[1]}]"
+        )
+    return float(value)
+
+
+FOV_RANGE = (20, 170)  # narrower is a telephoto no face rig uses; 180 is no pinhole
+
+
 def _is_int(text: str) -> bool:
     try:
         int(text.strip(), 0)
@@ -46,6 +59,10 @@ section(
             minimum=2, maximum=32),
         Key("timeout_s", 5.0, "no frame for this long = camera lost (reopened with backoff)",
             minimum=0.1, maximum=600.0),
+        Key("horizontal_fov", 0.0, "the lens's field of view across the frame, in degrees: the\n"
+            "head pose is then against the camera's axis anywhere in the frame (0 = not known:\n"
+            "the mesh's against the line of sight to the face, dlib's for a 53-degree lens)",
+            check=_check_fov),
         Key("controls", [], 'controls set on open, as "name=value": exposure, gain,\n'
             "brightness, focus, ... or any key `facear cameras --controls` shows",
             check=_check_controls),
