@@ -204,16 +204,19 @@ def head_leakage(
 ) -> dict[str, dict[str, float]]:
     """Per sweep take of a head video, per shape: the largest change of its weight from its
     median over the last 10 frames of the still take before it (a frame without a face counts
-    as a change of 1), with the records `lag` frames behind the truth. The video's last `lag`
-    frames have no record to pair with: they are left out, not counted as lost faces."""
+    as a change of 1), with the records `lag` frames behind the truth. A record counts for a
+    take when its own frame lies in the take too: a take's last `lag` frames are left out, as
+    their records are of the next take's first frames (which may begin with an expression
+    held: the jaw take after the pitch sweep read as jawOpen moving 0.58 under pitch), or of
+    none past the video's end (no lost face either)."""
     by_frame = {rec["frame"] - lag: rec for rec in records}
     names = sorted({k for rec in records for k in (rec["weights"] or {})})
 
     def weights(a: int, b: int) -> np.ndarray:
         rows = []
-        for i in range(a, b):
+        for i in range(a, b - max(lag, 0)):
             rec = by_frame.get(i)
-            if rec is None:  # past the end of the records (the lag)
+            if rec is None:  # no record of this frame at all
                 continue
             w = rec["weights"] if rec["face"] and rec["weights"] else {}
             rows.append([w.get(k, np.nan) for k in names])

@@ -129,3 +129,18 @@ def test_head_leakage_counts_lost_faces_but_not_the_frames_the_lag_leaves_unpair
     assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 0.0
     records[15] = record(15, face=False)
     assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 1.0
+
+
+def test_head_leakage_leaves_out_the_records_of_the_next_takes_first_frames():
+    """A sweep followed by a take that starts with an expression held (the head scenario's
+    "jaw" after "pitch"): with records `lag` frames behind, the sweep's last truth frames
+    pair with records of the jaw take, whose jawOpen is no movement under pitch."""
+    from hw_sim import evaluate
+
+    truth = {"takes": {"neutral": [0, 10], "pitch": [10, 20], "jaw": [20, 30]}}
+    lag = 2
+    records = [{"frame": i, "face": True, "weights": {"jawOpen": 0.6 if i >= 20 else 0.1}}
+               for i in range(30)]  # fmt: skip
+    assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 0.0
+    records[17]["weights"] = {"jawOpen": 0.4}  # truth frame 15, in the sweep: a real leak
+    assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == pytest.approx(0.3)
