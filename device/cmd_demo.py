@@ -5,13 +5,13 @@ import logging
 import time
 
 from hw_sim import synth
-from hw_sim.file_camera import FileCamera
 
 from . import config
 from .cli_args import add_tracking_args, tracking_overrides
 from .factory import build_pipeline
 from .pipeline import track_frames
 from .terminal_view import TerminalView, render
+from .video_camera import VideoCamera
 
 log = logging.getLogger("facear.demo")
 SHOWN = 14  # the most active shapes shown (the seed's seven always)
@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     for loop in range(max(1, args.loops)):
         # real time whatever the machine: skip late frames, up to a second of them in a row
         # (only a machine that cannot even decode the video in real time falls behind)
-        camera = FileCamera(video, realtime=True, max_skip=max(1, round(truth["fps"])))
+        camera = VideoCamera(video, realtime=True, max_skip=max(1, round(truth["fps"])))
         try:
             for result in track_frames(pipeline, camera.frames(), calib_end or None):
                 shown += 1

@@ -6,9 +6,8 @@ STOPPING; SIGHUP reloads the config, SIGUSR1 starts a calibration take (docs/ser
 import argparse
 import json
 import logging
-import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -17,13 +16,14 @@ from .atomicio import write_atomic
 from .calibration import load_calibration
 from .cli_args import add_tracking_args, tracking_overrides
 from .errors import ConfigError, InputError
-from .frame import Camera, CameraLost, Frame
+from .frame import Camera, Frame
 from .notify import Notifier
 from .outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
 from .outputs.sample import Sample
 from .outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
 from .profiles import requirements
 from .service import Service, check_config
+from .video_camera import VideoCamera
 
 log = logging.getLogger("facear.run")
 
@@ -163,38 +163,9 @@ def camera_opener(source: str, cfg: Any, loop: bool = False, speed: float = 1.0)
         raise InputError(f"--camera {source}: no such video file (or a /dev/videoN node)")
 
     def open_file() -> Camera:
-        return VideoAsCamera(source, loop=loop, speed=speed)
+        return VideoCamera(source, loop=loop, speed=speed)
 
     return open_file
-
-
-class VideoAsCamera:
-    """A video file played as a live camera (hw_sim.file_camera.FileCamera), whose file is
-    its device node: while the file is gone (renamed, deleted) the camera is unplugged:
-    frames() raises CameraLost and opening fails, until the file is back."""
-
-    def __init__(self, path: str, loop: bool = False, speed: float = 1.0) -> None:
-        from hw_sim.file_camera import FileCamera  # noqa: PLC0415
-
-        if not os.path.isfile(path):
-            raise InputError(f"{path}: no such video file (unplugged)")
-        self.path = path
-        self.camera = FileCamera(path, realtime=True, loop=loop, speed=speed)
-        self.name = self.camera.name
-        self.frame_count = self.camera.frame_count
-
-    def frames(self) -> Iterator[Frame]:
-        for frame in self.camera.frames():
-            if not os.path.exists(self.path):
-                self.camera.close()
-                raise CameraLost(f"{self.path}: video file gone (unplugged)")
-            yield frame
-
-    def close(self) -> None:
-        self.camera.close()
-
-    def stats(self) -> dict[str, Any]:
-        return self.camera.stats()
 
 
 def _open_record(path: str) -> IO[str]:

@@ -23,7 +23,7 @@ from device.errors import CalibrationFileError
 from device.expressions import FEATURE_NAMES
 from device.profiles import requirements
 from device.service import CalibrationStore, status_line
-from hw_sim.file_camera import FileCamera
+from device.video_camera import VideoCamera
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -152,7 +152,7 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
     # the 68-point default profile, whose calibration default_calibration() is
     base = f'[service]\nstate_dir = "{state}"\ncalibrate_at_start = "never"\n[tracking]\n'
     conf.write_text(base + 'landmarks = "dlib"\n')
-    service = make_service(conf.read_text(), lambda: FileCamera(calib_test_video, loop=True),
+    service = make_service(conf.read_text(), lambda: VideoCamera(calib_test_video, loop=True),
                            load_config=lambda: config.load(conf))  # fmt: skip
     run = Running(service)
     try:

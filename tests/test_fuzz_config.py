@@ -155,11 +155,11 @@ def test_the_default_config_and_legit_nesting_pass_the_scan():
 def test_sighup_with_a_deep_config_keeps_the_running_one(calib_test_video, tmp_path):
     from test_service_faults import Running, make_service
 
-    from hw_sim.file_camera import FileCamera
+    from device.video_camera import VideoCamera
 
     conf = tmp_path / "c.toml"
     conf.write_text('[service]\ncalibrate_at_start = "never"\n')
-    service = make_service(conf.read_text(), lambda: FileCamera(calib_test_video, loop=True),
+    service = make_service(conf.read_text(), lambda: VideoCamera(calib_test_video, loop=True),
                            load_config=lambda: config.load(conf))  # fmt: skip
     run = Running(service)
     try:

@@ -25,7 +25,7 @@ from device.frame import CameraLost
 from device.pipeline import track_frames
 from device.service import RunLoop
 from device.sources import VideoFile
-from hw_sim.file_camera import FileCamera
+from device.video_camera import VideoCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -45,8 +45,8 @@ def tiny_video(tmp_path_factory) -> Path:
     return path
 
 
-def test_file_camera_paces_in_real_time(tiny_video):
-    cam = FileCamera(tiny_video)
+def test_video_camera_paces_in_real_time(tiny_video):
+    cam = VideoCamera(tiny_video)
     got = []
     for f in cam.frames():
         got.append((f.seq, f.timestamp, time.monotonic(), int(f.gray[0, 0])))
@@ -57,8 +57,8 @@ def test_file_camera_paces_in_real_time(tiny_video):
     assert abs(ts[0] - got[0][2]) < 1.0  # stamps are on the monotonic clock
 
 
-def test_file_camera_loops_as_fast_as_possible_with_continuing_stamps(tiny_video):
-    cam = FileCamera(tiny_video, realtime=False, loop=True)
+def test_video_camera_loops_as_fast_as_possible_with_continuing_stamps(tiny_video):
+    cam = VideoCamera(tiny_video, realtime=False, loop=True)
     frames = list(itertools.islice(cam.frames(), 25))
     cam.close()
     assert [f.seq for f in frames] == list(range(25))
@@ -66,19 +66,19 @@ def test_file_camera_loops_as_fast_as_possible_with_continuing_stamps(tiny_video
     assert cam.loops == 2
 
 
-def test_file_camera_fails_on_demand(tiny_video):
-    cam = FileCamera(tiny_video, fail_at=0.2)
+def test_video_camera_fails_on_demand(tiny_video):
+    cam = VideoCamera(tiny_video, fail_at=0.2)
     seen = []
     with pytest.raises(CameraLost, match="0.2 s"):
         for f in cam.frames():
             seen.append(f.seq)
     assert seen == [0, 1, 2, 3]
-    cam = FileCamera(tiny_video, loop=True)
+    cam = VideoCamera(tiny_video, loop=True)
     threading.Timer(0.2, cam.lose).start()
     with pytest.raises(CameraLost, match="unplug"):
         for _ in cam.frames():
             pass
-    cam = FileCamera(tiny_video, loop=True)
+    cam = VideoCamera(tiny_video, loop=True)
     threading.Timer(0.2, cam.close).start()
     assert len(list(cam.frames())) < 10  # close() ends the stream without an error
 
@@ -392,7 +392,7 @@ def test_a_lost_camera_is_reopened_and_the_run_goes_on(
     opened = []
 
     def open_camera():
-        cam = FileCamera(calib_test_video, loop=True, fail_at=1.0 if not opened else None)
+        cam = VideoCamera(calib_test_video, loop=True, fail_at=1.0 if not opened else None)
         opened.append(cam)
         return cam
 

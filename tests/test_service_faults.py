@@ -27,7 +27,7 @@ from device.cmd_run import camera_opener
 from device.notify import Notifier, NotifyListener
 from device.service import Service, status_line
 from device.sources import VideoFile
-from hw_sim.file_camera import FileCamera
+from device.video_camera import VideoCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -84,10 +84,15 @@ def make_service(cfg_text: str, opener, listener=None, watchdog_usec=None, **kw)
     return Service(cfg, lambda c: opener, notifier=Notifier.from_env(env), environ={}, **kw)
 
 
+GAP_AT = 32  # calib-test's frame 31 opens the jaw fully
+
+
 @pytest.fixture(scope="module")
 def face_gap_video(calib_test_video, tmp_path_factory) -> Path:
-    """3 s of the synthetic face, 6 s of an empty grey frame, 3 s of the face again (the
-    tracker keeps following the last face for a while after it is gone)."""
+    """1 s of the synthetic face, ending with its jaw wide open, 6 s of an empty grey frame,
+    then 5 s of the face again (the tracker keeps following the last face for a while after
+    it is gone). The pose the servos hold and ease from is the open jaw: the head itself
+    rests where the calibration puts its rotation channel's centre."""
     path = tmp_path_factory.mktemp("gap") / "face-gap-face.mkv"
     src = VideoFile(calib_test_video)
     frames = [f.gray for _, f in zip(range(180), src.frames(), strict=False)]
@@ -95,7 +100,7 @@ def face_gap_video(calib_test_video, tmp_path_factory) -> Path:
     h, w = frames[0].shape
     out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"FFV1"), 30.0, (w, h))
     blank = np.full((h, w), 128, np.uint8)
-    for g in frames[:90] + [blank] * 180 + frames[90:]:
+    for g in frames[:GAP_AT] + [blank] * 180 + frames[GAP_AT:]:
         out.write(cv2.cvtColor(g, cv2.COLOR_GRAY2BGR))
     out.release()
     return path
@@ -113,7 +118,7 @@ def test_watchdog_goes_on_through_camera_backoff_and_stops_for_a_hung_loop(
     def opener():
         if unplugged.is_set():
             raise OSError("camera unplugged (simulated)")
-        return FileCamera(calib_test_video, loop=True)
+        return VideoCamera(calib_test_video, loop=True)
 
     hang, hung = threading.Event(), threading.Event()
 
@@ -193,7 +198,7 @@ failsafe_ease_s = 1.0
 samples = 30
 """
     faces: list[tuple[float, bool]] = []
-    service = make_service(cfg, lambda: FileCamera(face_gap_video))
+    service = make_service(cfg, lambda: VideoCamera(face_gap_video))
     service.frame_hooks.append(lambda f, r, s: faces.append((time.monotonic(), r.face)))
     run = Running(service)
     try:
@@ -248,7 +253,7 @@ port = {osc_port}
 protocol = "vmc"
 bundle = false
 """
-        service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+        service = make_service(cfg, lambda: VideoCamera(calib_test_video, loop=True))
         run = Running(service)
         run.ready()
         t0 = time.monotonic()
@@ -377,7 +382,7 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
 def test_a_corrupt_saved_calibration_is_reported_and_the_service_runs(calib_test_video, tmp_path):
     (tmp_path / "calibration.json").write_text('{"kind": "facear-calibration", "schema": 1, "sh')
     cfg = f'[service]\nstate_dir = "{tmp_path}"\ncalibrate_at_start = "never"\n'
-    service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+    service = make_service(cfg, lambda: VideoCamera(calib_test_video, loop=True))
     run = Running(service)
     try:
         run.ready()
@@ -468,7 +473,7 @@ size = "160x120"
 fps = 10.0
 """
     rec = RenderRecorder(monkeypatch)
-    service = make_service(cfg, lambda: FileCamera(calib_test_video, loop=True))
+    service = make_service(cfg, lambda: VideoCamera(calib_test_video, loop=True))
     run = Running(service)
     try:
         run.ready()

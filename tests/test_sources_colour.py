@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from device.sources import ImageFiles, VideoFile
-from hw_sim.file_camera import FileCamera
+from device.video_camera import VideoCamera
 
 # four solid quadrants: blue, green, red, white (BGR), large enough to survive the codec
 QUADRANTS = np.zeros((64, 96, 3), np.uint8)
@@ -51,7 +51,7 @@ def test_a_video_file_delivers_colour_frames(tmp_path):
 
 
 def test_the_video_as_a_live_camera_keeps_its_colour(tmp_path):
-    camera = FileCamera(write_video(tmp_path / "quadrants.avi"), realtime=False)
+    camera = VideoCamera(write_video(tmp_path / "quadrants.avi"), realtime=False)
     try:
         frames = list(camera.frames())
     finally:

@@ -1,4 +1,8 @@
-"""A video file played as if it were a live camera.
+"""A video file played as if it were a live camera (`facear run --camera FILE`, the demo,
+the tests' simulated hardware).
+
+The file is its device node: while it is gone (renamed, deleted) the camera is unplugged:
+opening fails and frames() raises device.frame.CameraLost, until the file is back.
 
 Real-time pacing (each frame is delivered when its moment comes, at `speed` times the
 video's rate) or as fast as possible; optional looping; timestamps that keep increasing across
@@ -12,22 +16,24 @@ late is skipped (`skipped`). When decoding itself cannot keep up (an overloaded 
 most `max_skip` frames in a row are skipped, then the timeline slips (`slipped_s`): the video
 plays slower than real time but frames keep coming, each on its own timestamp.
 
-Tests make it fail like an unplugged camera: `fail_at=SECONDS` of playback, or `lose()` from
+Tests also make it fail like an unplugged camera: `fail_at=SECONDS` of playback, or `lose()` from
 any thread, makes frames() raise device.frame.CameraLost.
 """
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-from device.frame import CameraLost, Frame
-from device.sources import VideoFile
+from .errors import InputError
+from .frame import CameraLost, Frame
+from .sources import VideoFile
 
 
-class FileCamera:
+class VideoCamera:
     def __init__(
         self,
         path: str | Path,
@@ -42,6 +48,8 @@ class FileCamera:
     ) -> None:
         if speed <= 0:
             raise ValueError(f"speed must be > 0, got {speed}")
+        if not os.path.isfile(path):
+            raise InputError(f"{path}: no such video file (unplugged)")
         self.path = Path(path)
         self._video: VideoFile | None = VideoFile(self.path)  # InputError when unreadable
         self.name = f"{self.path} (as a live camera)"
@@ -145,6 +153,9 @@ class FileCamera:
     def _check(self, pos: float) -> None:
         if self._closed.is_set():
             raise _Closed
+        if not self.path.exists():
+            self.close()  # the file is let go of, as an unplugged device's node is
+            raise CameraLost(f"{self.path}: video file gone (unplugged)")
         if self._lost.is_set():
             raise CameraLost(f"{self.path}: camera lost (simulated unplug)")
         if self.fail_at is not None and pos / self.speed >= self.fail_at:
