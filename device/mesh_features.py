@@ -5,7 +5,8 @@ The head pose is a 3-D similarity (scale, rotation, translation) of the canonica
 (device/mesh_model.py) onto the fitted mesh, solved on points that no expression moves. Every
 feature is then measured on the mesh taken back into the canonical frame (face widths, x to
 the image's right, y down, z away from the camera), so roll, yaw and pitch alike leave it
-where it was: the mesh's own depth makes pitch as honest as the other two axes.
+where it was: the mesh's own depth makes pitch as honest as the other two axes. The head
+angles come from that pose refined with the depth weighted more (head_pose).
 
 Indices are MediaPipe's. The subject's left is the image's right on a non-mirrored camera
 (mesh 263/362/291/300..., iris-model eye 0); "Left"/"Right" in shape names are the subject's,
@@ -93,6 +94,45 @@ def solve_pose(points: np.ndarray, model: np.ndarray = CANONICAL_MESH) -> MeshPo
     if not scale > 0:
         raise ValueError("degenerate mesh: no head pose")
     return MeshPose(scale, rot, mb - scale * rot @ ma)
+
+
+def head_pose(points: np.ndarray, pose: MeshPose, model: np.ndarray = CANONICAL_MESH) -> MeshPose:
+    """The pose the head angles are read from: `pose` (solve_pose's) turned about the
+    camera's x axis (a nod) by the Gauss-Newton steps that fit RIGID_POINTS with the depth
+    residuals weighted DEPTH_WEIGHT times the image ones. The mesh's depth follows a nod more
+    fully than its image positions, which keep nearer a frontal face: with equal weights the
+    derive people's +/-20 degree pitch sweeps read 0.78 of their pitch (docs/accuracy.md).
+    Yaw and roll keep solve_pose's (refined too, they followed the peer less), and so do the
+    features: measured in the refined frame they moved more under head motion."""
+    a = np.asarray(model, np.float64)[_RIGID]
+    b = np.asarray(points, np.float64)[_RIGID]
+    weight = np.array([1.0, 1.0, DEPTH_WEIGHT])
+    rot, scale, shift = pose.rotation, pose.scale, pose.translation
+    for _ in range(POSE_STEPS):
+        q = a @ rot.T  # the model's points turned
+        residual = (scale * q + shift - b) * weight
+        jac = np.empty((len(a), 3, 5))  # a nod w about x: d(s R a)/dw = -s [q]x e_x
+        jac[:, :, 0] = np.column_stack([np.zeros(len(q)), q[:, 2], -q[:, 1]]) * -scale
+        jac[:, :, 1] = q
+        jac[:, :, 2:] = np.eye(3)
+        j = (jac * weight[None, :, None]).reshape(-1, 5)
+        step = np.linalg.solve(j.T @ j, -j.T @ residual.ravel())
+        rot = _nod(float(step[0])) @ rot
+        scale, shift = scale + float(step[1]), shift + step[2:]
+    return MeshPose(scale, rot, shift)
+
+
+def _nod(angle: float) -> np.ndarray:
+    """The rotation by `angle` radians about the camera's x axis."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+# The depth residuals' weight in head_pose: on the derive people's sweeps, before smoothing
+# (relative mean absolute error, degrees, pitch / roll; yaw stays 2.38): 1: 2.93 / 0.34,
+# 2: 2.00 / 0.38, 3: 1.83 / 0.40, 4: 1.85 / 0.41.
+DEPTH_WEIGHT = 3.0
+POSE_STEPS = 2  # from solve_pose's start: within 0.01 degrees of where the angles settle
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ NEUTRAL_FEATURES: dict[str, float] = {
     "brow_right": 0.13577,
 }
 
-LEVEL_PITCH = -5.01
+LEVEL_PITCH = -5.13
 
 CANONICAL_MESH = np.array([
     (0.0000, 0.3565, -0.2279),

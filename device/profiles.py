@@ -333,7 +333,8 @@ class MeshDefaultProfile(DefaultProfile):
         features = self.filter.update(t, mesh_features.measure(face))
         fov, size = self.settings["horizontal_fov"], gray.shape[1::-1]
         # no field of view: against the line of sight to the head (docs/mesh-features.md)
-        seen = pose.angles if fov is None else pose.camera_angles(size, focal_length(size[0], fov))
+        head = mesh_features.head_pose(mesh.points, pose)
+        seen = head.angles if fov is None else head.camera_angles(size, focal_length(size[0], fov))
         angles = self.pose_filter.update(t, np.array(seen))
         return Measurement(landmarks, features, angles, still or self.filter.ready, still)
 

@@ -95,11 +95,13 @@ def canonical(meshes: list[np.ndarray], rounds: int = 5) -> np.ndarray:
     return symmetric(reference)
 
 
-def level_pitch(poses: list[mf.MeshPose]) -> float:
-    """The photos' mean pitch against the canonical mesh (forehead -> chin upright): the
-    pose's "level" is how these people face a camera on average, not a line drawn on one face
-    (that line upright read them 5 degrees nose-down; docs/mesh-features.md)."""
-    return float(np.mean([euler_degrees(p.rotation)[0] for p in poses]))
+def level_pitch(fits: list[MeshFit], poses: list[mf.MeshPose], mesh: np.ndarray) -> float:
+    """The photos' mean pitch against the canonical mesh (forehead -> chin upright), as the
+    head angles are read (mesh_features.head_pose): the pose's "level" is how these people
+    face a camera on average, not a line drawn on one face (that line upright read them 5
+    degrees nose-down; docs/mesh-features.md)."""
+    heads = [mf.head_pose(f.points, p, mesh) for f, p in zip(fits, poses, strict=True)]
+    return float(np.mean([euler_degrees(h.rotation)[0] for h in heads]))
 
 
 def typical_features(fits: list[MeshFit], poses: list[mf.MeshPose]) -> dict[str, float]:
@@ -130,7 +132,8 @@ def main() -> int:
     fits = fit_meshes(args.faces)
     mesh = canonical([f.points.astype(np.float64) for f in fits])
     poses = [mf.solve_pose(f.points, mesh) for f in fits]  # each photo against the new mesh
-    write_module(mesh, typical_features(fits, poses), level_pitch(poses), args.out, len(fits))
+    level = level_pitch(fits, poses, mesh)
+    write_module(mesh, typical_features(fits, poses), level, args.out, len(fits))
     return 0
 
 

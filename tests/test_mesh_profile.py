@@ -69,7 +69,8 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
         frame = as_frame(image, 0.0, 0)
         obs = tracker.track(frame.gray, frame.color)
         if obs is not None and obs.mesh is not None:
-            pitches.append(mesh_features.solve_pose(obs.mesh.points).angles[0])
+            pose = mesh_features.solve_pose(obs.mesh.points)
+            pitches.append(mesh_features.head_pose(obs.mesh.points, pose).angles[0])
     assert len(pitches) >= 50
     assert abs(np.mean(pitches)) < 2.0, np.mean(pitches)
 

@@ -248,3 +248,35 @@ def test_synth_cli_writes_one_person_and_names_an_unknown_one(tmp_path):
     bad = facear("synth", str(tmp_path / "x.mkv"), "--person", "Nobody_00")
     assert bad.returncode == 2 and "no person 'Nobody_00'" in bad.stderr
     assert not (tmp_path / "x.mkv").exists()
+
+
+@needs_faces
+def test_the_default_profile_reads_a_nod_and_a_turn_of_these_people_to_3_degrees(people_clips):
+    """On the sampler's pitch and yaw swings (to 20 degrees), the head angles the default
+    profile reports (before smoothing) follow the scripted turn: mean absolute error over the
+    three people below 3 degrees on each axis, from the still face's angle. Solved with the
+    mesh's depth weighted as its image positions (mesh_features.DEPTH_WEIGHT = 1) the nods
+    read 3.6 degrees off: 0.65-0.85 of the pitch."""
+    from device import config, mesh_features
+    from device.factory import build_pipeline
+    from device.sources import VideoFile
+
+    errors: dict[str, list[float]] = {"pitch": [], "yaw": []}
+    for video in people_clips.values():
+        truth = synth.load_truth(synth.truth_path(video))
+        tracker = build_pipeline(config.load(None)).tracker
+        camera = VideoFile(video)
+        angles = []
+        for frame in camera.frames():
+            points = tracker.track(frame.gray, frame.color).mesh.points
+            head = mesh_features.head_pose(points, mesh_features.solve_pose(points))
+            angles.append(head.angles)
+        camera.close()
+        rest = np.median(angles[slice(*truth["takes"]["still"])], axis=0)
+        for k, axis in enumerate(("pitch", "yaw")):
+            a, b = truth["takes"][axis]
+            got = [angles[i][k] - rest[k] for i in range(a, b)]
+            true = [truth["frames"][i]["pose"][axis] for i in range(a, b)]
+            errors[axis].append(float(np.mean(np.abs(np.subtract(got, true)))))
+    assert np.mean(errors["pitch"]) < 3.0, errors
+    assert np.mean(errors["yaw"]) < 3.0, errors
