@@ -1,5 +1,6 @@
 """Agreement of two per-frame tracks of the same video (ours and a peer's): Pearson's r per
-signal with a search over a small frame lag, per clip and averaged over clips. Pure: parsed
+signal with a search over a small frame lag, per clip and averaged over clips; for the head
+angles also the median-removed mean absolute difference in degrees. Pure: parsed
 records in, figures out (reading the files is `device/cmd_compare.py`'s job).
 
 A record is one frame as `facear track` writes it: {"frame", "face", "weights", "rotation"}.
@@ -81,6 +82,18 @@ def best_lag_pearson(
     return best
 
 
+def median_removed_difference(x: np.ndarray, y: np.ndarray, lag: int) -> float | None:
+    """The mean absolute difference of x (late by `lag`) and y, each less its median over
+    the finite pairs: how far two angle tracks that may sit at different zeros (ours from
+    level or from a calibration's rest, the peer's from its own) part, in their units."""
+    a, b = shifted(x, y, lag)
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < MIN_PAIRS:
+        return None
+    a, b = a[ok], b[ok]
+    return float(np.mean(np.abs((a - np.median(a)) - (b - np.median(b)))))
+
+
 def series(records: Iterable[dict[str, Any]], name: str, length: int, sign: float = 1.0
            ) -> np.ndarray:  # fmt: skip
     """One signal by frame index (a weight, or an angle of ANGLES times `sign`); NaN where the
@@ -118,9 +131,12 @@ def compare_clip(
     }
 
     def fit(name: str, sign: float) -> dict[str, Any]:
-        f = best_lag_pearson(series(track, name, length), series(ref, name, length, sign),
-                             max_lag)  # fmt: skip
-        return {"r": f.r, "lag": f.lag, "pairs": f.pairs}
+        x, y = series(track, name, length), series(ref, name, length, sign)
+        f = best_lag_pearson(x, y, max_lag)
+        out: dict[str, Any] = {"r": f.r, "lag": f.lag, "pairs": f.pairs}
+        if name in ANGLES:  # in degrees, at the best lag (0 where r is undefined)
+            out["difference"] = median_removed_difference(x, y, f.lag or 0)
+        return out
 
     return {
         "frames": length,
@@ -143,6 +159,10 @@ def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, di
             "clips": len(defined),
             "undefined": len(rs) - len(defined),
         }
+        diffs = [c[group][n].get("difference") for c in clips if n in c[group]]
+        if group == "angles":
+            known = [d for d in diffs if d is not None]
+            out[n]["difference"] = float(np.mean(known)) if known else None
     return out
 
 

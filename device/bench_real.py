@@ -156,6 +156,13 @@ def _mean_r(config: dict[str, Any], name: str) -> str:
     return "-" if fit is None or fit["r"] is None else f"{fit['r']:.2f}"
 
 
+def _mean_difference(config: dict[str, Any], angle: str) -> str:
+    """The mean over clips of the median-removed absolute difference, degrees."""
+    m = config["mean"]
+    d = None if m is None else m["angles"][angle].get("difference")
+    return "-" if d is None else f"{d:.2f}"
+
+
 def format_table(report: dict[str, Any]) -> str:
     configs = report["configs"]
     heads = [(f"{c['profile']}/{c['landmarks']}", "cal" if c["mode"] == "calibrated" else "uncal")
@@ -165,12 +172,16 @@ def format_table(report: dict[str, Any]) -> str:
     n_clips = max((len(c["clips"]) for c in configs), default=0)
     lines = [
         f"mean over {n_clips} clips of the best-lag Pearson r against the reference "
-        f"(lag +/-{report['max_lag']} frames; cal = calibrated on the whole clip)",
+        f"(lag +/-{report['max_lag']} frames; cal = calibrated on the whole clip); "
+        "_diff: the angle's mean absolute difference in degrees, each side less its median",
         f"{'':<{width}}  " + "  ".join(f"{h[0]:>{colw}}" for h in heads),
         f"{'':<{width}}  " + "  ".join(f"{h[1]:>{colw}}" for h in heads),
     ]
     lines += [f"{n:<{width}}  " + "  ".join(f"{_mean_r(c, n):>{colw}}" for c in configs)
               for n in ROWS]  # fmt: skip
+    lines += [f"{a + '_diff':<{width}}  " + "  ".join(f"{_mean_difference(c, a):>{colw}}"
+                                                    for c in configs)
+              for a in agreement.ANGLES]  # fmt: skip
     undefined = sum(m["undefined"] for c in configs if c["mean"]
                     for g in ("seed_shapes", "angles") for m in c["mean"][g].values())  # fmt: skip
     if undefined:

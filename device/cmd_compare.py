@@ -197,8 +197,17 @@ def format_table(report: dict[str, Any]) -> str:
         mr = "-" if m["r"] is None else f"{m['r']:.2f}"
         lines.append(f"{n:<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
                      + f"  {mr:>6}  {m['undefined']:>5}")  # fmt: skip
+    lines.append("head angles, mean absolute difference in degrees, each less its median:")
+    for a in agreement.ANGLES:
+        cells = [_degrees(c["angles"].get(a, {}).get("difference")) for c in clips]
+        lines.append(f"{a + '_diff':<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
+                     + f"  {_degrees(mean['angles'][a].get('difference')):>6}")  # fmt: skip
     lines.append(seed_line(mean))
     return "\n".join(lines)
+
+
+def _degrees(value: float | None) -> str:
+    return "-" if value is None else f"{value:.2f}"
 
 
 def seed_line(mean: dict[str, Any]) -> str:

@@ -99,8 +99,9 @@ def test_means_leave_undefined_clips_out_and_count_them() -> None:
 
 def write_pair(folder: Path, name: str, seed: int, lag: int = 3) -> tuple[Path, Path]:
     """A track and a reference of 80 frames: jawOpen lagged by `lag` in ours, mouthSmileLeft
-    unshifted, eyeBlinkLeft constant in the reference, pitch negated in the reference; our
-    frames 40-44 have no face (with garbage values a careless reader would use)."""
+    unshifted, eyeBlinkLeft constant in the reference, pitch negated in the reference, our
+    yaw 10 degrees off the reference's (a zero of its own); our frames 40-44 have no face
+    (with garbage values a careless reader would use)."""
     n = 80
     jaw, smile, pitch, yaw = (noise(n, seed + k) for k in range(4))
     track, ref = [], []
@@ -110,7 +111,7 @@ def write_pair(folder: Path, name: str, seed: int, lag: int = 3) -> tuple[Path, 
         track.append({"frame": i, "t": i / 30, "face": face,
                       "weights": {"jawOpen": j if face else 99.0, "mouthSmileLeft": smile[i],
                                   "eyeBlinkLeft": i % 7, "cheekPuff": 0.1 * i},
-                      "rotation": {"pitch": pitch[i] if face else None, "yaw": yaw[i],
+                      "rotation": {"pitch": pitch[i] if face else None, "yaw": yaw[i] + 10,
                                    "roll": 0.01 * i}, "calibrated": True})  # fmt: skip
         ref.append({"frame": i, "t": i / 30, "face": True,
                     "weights": {"jawOpen": 2 * jaw[i], "mouthSmileLeft": smile[i] + 1,
@@ -140,12 +141,22 @@ def test_compare_finds_the_lag_flips_pitch_and_marks_constants(tmp_path: Path) -
     assert clip["angles"]["yaw"]["r"] == pytest.approx(1.0)
     assert clip["angles"]["roll"]["r"] is None
     assert report["mean"]["shapes"]["eyeBlinkLeft"]["undefined"] == 1
+    # degrees apart, each less its median: the same turns at another zero are 0 apart
+    assert clip["angles"]["pitch"]["difference"] == pytest.approx(0.0, abs=1e-9)
+    assert clip["angles"]["yaw"]["difference"] == pytest.approx(0.0, abs=1e-9)
+    ours = 0.01 * np.array([i for i in range(80) if not 40 <= i < 45])
+    assert clip["angles"]["roll"]["difference"] == pytest.approx(
+        np.mean(np.abs(ours - np.median(ours)))
+    )
+    assert report["mean"]["angles"]["roll"]["difference"] == clip["angles"]["roll"]["difference"]
 
     table = facear_here("compare", str(tp), str(rp)).stdout
     rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[2:]}
     assert rows["jawOpen"][0] == "1.00@+3"
     assert rows["eyeBlinkLeft"][:3] == ["-", "-", "1"]  # cell, mean, undefined count
     assert rows["pitch"][0] == "1.00@+0"
+    assert "head angles, mean absolute difference in degrees" in table
+    assert rows["pitch_diff"][0] == "0.00" and rows["roll_diff"][0] != "0.00"
     assert "seed shapes (mean r over clips): jawOpen 1.00, mouthSmileLeft 1.00" in table
 
 
