@@ -1,6 +1,6 @@
 # The two commands the README opens with: `make demo` (run-time packages only) and
 # `make test` (adds the test toolchain).
-.PHONY: setup setup-test demo test test-arm64 lint bench mutate fuzz synth-people
+.PHONY: setup setup-test demo test check test-arm64 lint bench mutate fuzz synth-people
 
 setup:
 	bash scripts/setup.sh
@@ -13,6 +13,11 @@ demo: setup
 
 test: setup-test
 	.venv/bin/python -m pytest -q
+
+# units and fast integration: everything but the tests marked slow (a generated synthetic
+# video, a real clip, a browser) and the VM boots (pyproject.toml's markers)
+check: setup-test
+	.venv/bin/python -m pytest -q -m "not slow and not vm"
 
 # the property-based fuzz tests with many more examples (tests/conftest.py's "fuzz" profile)
 fuzz: setup-test

@@ -8,16 +8,16 @@ from helpers import require
 
 from hw_sim import synth
 
-try:  # the fuzz tests' profiles: a few hundred examples per parser in `make test`, many more
-    # in `make fuzz` (HYPOTHESIS_PROFILE=fuzz); 2 s per example either way
-    from hypothesis import HealthCheck, settings
-except ImportError:  # a dev dependency: the fuzz tests' import fails with the reason
-    pass
-else:
-    _common = {"deadline": 2000, "suppress_health_check": [HealthCheck.too_slow]}
-    settings.register_profile("default", max_examples=200, **_common)
-    settings.register_profile("fuzz", max_examples=5000, **_common)
-    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
+# Fixtures that generate a synthetic face video (seconds to tens of seconds, once a session):
+# a test that needs one, directly or through another fixture, is `slow`, as are the ones
+# marked so by hand (a browser, a real clip); `make check` runs the rest.
+VIDEO_FIXTURES = frozenset({"calib_test_video", "calib_test_video_lossless", "people_clips"})
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if VIDEO_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(scope="session")
@@ -95,11 +95,9 @@ try:
 except ImportError:  # hypothesis is a dev extra: the fuzz tests skip without it
     pass
 else:
-    import os as _os
-
     _slow_ok = [HealthCheck.too_slow, HealthCheck.data_too_large]
     settings.register_profile("default", max_examples=200, deadline=2000,
                               suppress_health_check=_slow_ok)  # fmt: skip
     settings.register_profile("fuzz", max_examples=5000, deadline=2000,
                               suppress_health_check=_slow_ok)  # fmt: skip
-    settings.load_profile(_os.environ.get("HYPOTHESIS_PROFILE", "default"))
+    settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))

@@ -214,6 +214,7 @@ def test_compare_bad_input_names_the_file_and_line(tmp_path: Path) -> None:
 # -- the bench on one real clip ---------------------------------------------------------------
 
 
+@pytest.mark.slow  # a real clip through every profile
 def test_bench_real_on_one_real_clip() -> None:
     clips = need_shared("devdata", "real_clips")
     done = facear_here("bench", "real", "--clips", str(clips), "--only", "lp_d0", "--json")

@@ -149,6 +149,7 @@ def test_slow_client_never_blocks_the_producer(server):
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 
 
+@pytest.mark.slow  # a headless browser
 def test_headless_chromium_shows_the_stream(tmp_path):
     """`facear render --live --sink mjpeg` opened by headless Chromium: a screenshot of
     the face."""
