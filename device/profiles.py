@@ -319,7 +319,13 @@ class MeshDefaultProfile(DefaultProfile):
             apart = np.sqrt(np.mean(((first - middle) / scale)[region] ** 2))
             if apart > REST_APART and (off_first**2).sum() < (off_middle**2).sum():
                 rest[region] = first[region]
-        return np.where(up_only, np.minimum(first, middle),
+        # a one-sided feature rests at the nearer of the two to its rest; one that rests at a
+        # floor (the lips shut) at the take's REST_PERCENTILE when that lies more than
+        # REST_APART below it: a take that is hardly ever at the floor (speech)
+        up_rest = np.minimum(first, middle)
+        low = np.percentile(take, REST_PERCENTILE, axis=0)
+        up_rest = np.where(_FLOORED & ((up_rest - low) / scale > REST_APART), low, up_rest)
+        return np.where(up_only, up_rest,
                         np.where(down_only, np.maximum(first, middle), rest))  # fmt: skip
 
     def measure(
@@ -386,6 +392,14 @@ BROW_REGION = list(range(17, 29))
 # clip, the mouth's were 0.72 apart; a take that follows the protocol, 0.04 at most (noise, on
 # which a choice between the two moved the synthetic lip rolls by 0.9); other real clips 0.25.
 REST_APART = 1 / 3
+# The features whose rest is a floor they cannot go below (the lips shut: the inner lips'
+# gap), and the take's percentile that stands for it when a take is hardly ever there
+# (MeshDefaultProfile._take_neutral). Not the other one-sided features: other expressions
+# move them below their rest (the jaw opening lowers mouthClose's lip_close), and resting at
+# such a take's 5th percentile read the astronaut at rest as mouthClose 0.97.
+FLOORED_FEATURES = ("lip_gap",)
+REST_PERCENTILE = 5.0
+_FLOORED = np.isin(mesh_features.FEATURE_NAMES, FLOORED_FEATURES)
 
 # How far the uncalibrated neutral may move a sample, in full expressions (AutoNeutral)
 AUTO_NEUTRAL_DRIFT = 0.001

@@ -216,6 +216,36 @@ def test_the_profile_on_the_mesh_weights_every_shape_and_calibrates():
     assert all(v == pytest.approx(0.0, abs=1e-6) for v in s.weights.values())  # at rest
 
 
+def test_a_speech_take_rests_the_jaw_at_the_lips_shut_not_half_open():
+    """A person who talks through the take has the lips apart most of it and shut now and
+    then (the Obama clip: its median read as the jaw's rest clamped half its frames to 0).
+    The jaw must read shut lips as closed and its median opening as open."""
+    profile = make_profile("default", landmarks="mesh")
+    eyes, irises = canonical_eyes(CANONICAL_MESH)
+
+    def mouth(gap: float):
+        mesh = CANONICAL_MESH.copy()
+        mesh[[14, 87, 317, 17, 84, 314, 152, 148, 377], 1] += gap  # lower lip and chin drop
+        return posed(mesh, eyes, irises)
+
+    shut, talking, wide = mouth(0.0), mouth(0.06), mouth(0.12)
+    take = CalibrationTake(200)
+    for k in range(200):
+        fit = shut if k % 30 >= 23 else wide if k % 30 in (10, 11) else talking
+        m = profile.measure(k / 30, np.zeros((68, 2)), np.zeros((4, 4), np.uint8), fit)
+        if m.ready:
+            take.add(m.features, m.rotation)
+    cal = profile.calibrate(take, "mesh")
+    read = {}
+    for start, (name, fit) in enumerate((("shut", shut), ("talking", talking))):
+        for k in range(60):  # let the smoothing settle on this face
+            m = profile.measure(10 * (start + 1) + k / 30, np.zeros((68, 2)),
+                                np.zeros((4, 4), np.uint8), fit)  # fmt: skip
+        read[name] = profile.solve(m, cal).weights["jawOpen"]
+    assert read["shut"] == pytest.approx(0.0, abs=0.05), read
+    assert read["talking"] > 0.3, read
+
+
 @pytest.mark.parametrize("smiling_at", [
     lambda k: k < 40 or 150 <= k < 160,  # from the first frame, then let go (lp_d14)
     lambda k: k >= 80,  # at rest, then smiling for most of the take (lp_d0)
