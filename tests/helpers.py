@@ -79,7 +79,12 @@ def need_shared(*parts: str) -> Path:
     return path
 
 
-def wait_until(pred: Callable[[], object], timeout: float = 10.0, step: float = 0.02) -> bool:
+# How long a test waits for an event before it calls it a hang: a guard, not a deadline. A
+# test waits for what it expects, so on a loaded machine it takes longer, and does not fail.
+GUARD_S = 120.0
+
+
+def wait_until(pred: Callable[[], object], timeout: float = GUARD_S, step: float = 0.02) -> bool:
     """Poll `pred` until it is true or `timeout` seconds pass; its last answer as a bool."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:

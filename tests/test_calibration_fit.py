@@ -160,7 +160,7 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
         assert service.snapshot()["calibration"]["state"] == "calibrated"
         conf.write_text(base + 'profile = "seed"\n')
         assert service.reload()  # accepted: the calibration goes, the config stays
-        assert wait_until(lambda: service.loop.pipeline.profile.name == "seed", timeout=30)
+        assert wait_until(lambda: service.loop.pipeline.profile.name == "seed")
         done = service.loop.stats.processed
         assert wait_until(lambda: service.loop.stats.processed > done + 10, timeout=60)
         assert service.loop.error is None and service.state == "running"

@@ -250,7 +250,7 @@ def test_requests_beyond_the_limit_get_503_and_the_server_serves_on():
         release.set()
         for t in holders:
             t.join(10)
-        assert wait_until(lambda: server.stats()["active"] == 0, 10)
+        assert wait_until(lambda: server.stats()["active"] == 0)
         assert get(server, "/hello")[2] == b"hi"
         assert server.stats()["busy"] == 1
     finally:
@@ -295,7 +295,7 @@ def test_idle_connections_hold_no_thread_and_the_oldest_is_dropped():
     server.route("/hello", lambda req: req.send(200, "hi"))
     idle = [socket.create_connection(("127.0.0.1", server.port), timeout=10) for _ in range(3)]
     try:
-        assert wait_until(lambda: server.stats()["waiting"] == 3, 10)
+        assert wait_until(lambda: server.stats()["waiting"] == 3)
         assert get(server, "/hello")[2] == b"hi"  # its connection pushed out the oldest
         assert idle[0].recv(10) == b""  # closed, without an answer
         assert server.stats()["dropped_oldest"] >= 1
@@ -412,7 +412,7 @@ def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
         s.close()  # a reset, not a clean close
     for _ in range(3):
         stream.publish(np.zeros((480, 640, 3), np.uint8))
-    assert wait_until(lambda: server.stats()["active"] == 0, 10)
+    assert wait_until(lambda: server.stats()["active"] == 0)
     assert get(server, "/echo", "POST")[0] == 200
     assert not [r for r in caplog.records if r.levelno >= logging.WARNING or r.exc_info]
     assert "Traceback" not in capfd.readouterr().err

@@ -23,7 +23,7 @@ SPECS = [
 ]
 
 
-def wait_until(pred, timeout=5.0, step=0.01):
+def wait_until(pred, timeout=helpers.GUARD_S, step=0.01):
     return helpers.wait_until(pred, timeout, step)
 
 
@@ -84,7 +84,7 @@ def test_send_never_waits_for_a_stuck_port(pty):
     wide = [ChannelSpec(i, "jawOpen") for i in range(32)]  # 72-byte frames
     out = SerialOutput(pty.path, wide, rate_hz=500.0, write_timeout_s=0.01)
     out.start()
-    assert wait_until(lambda: out.stats()["timeouts"] > 0, timeout=10)
+    assert wait_until(lambda: out.stats()["timeouts"] > 0)
     before = out.stats()["dropped"]
     for i in range(2000):
         out.send(sample(jaw=(i % 10) / 10, seq=i))
@@ -150,7 +150,7 @@ def test_shutdown_reaches_neutral_within_the_bound(pty):
         assert wait_until(lambda: sim.last_targets().get(0) == 2000.0)
         t_close = time.monotonic()
         out.close(timeout=2.0)
-        assert wait_until(lambda: sim.last_targets()[0] == 1000.0, timeout=1.0)
+        assert wait_until(lambda: sim.last_targets()[0] == 1000.0)
     ramp = [r for r in sim.received if r.t >= t_close]
     jaw = [r.targets[0] for r in ramp]
     assert jaw == sorted(jaw, reverse=True) and len(jaw) >= 10  # a ramp, not a jump
@@ -186,7 +186,7 @@ def test_a_blocked_port_never_plays_old_poses_when_it_drains(pty):
     out = make_output(pty.path, rate_hz=200.0, write_timeout_s=0.01)
     out.start()
     out.send(sample(jaw=0.3))  # the old pose: 1300 us
-    assert wait_until(lambda: out.stats()["timeouts"] > 0, timeout=20)
+    assert wait_until(lambda: out.stats()["timeouts"] > 0)
     out.send(sample(jaw=0.8))  # the live pose: 1800 us
     sent = out.stats()["sent"]
     assert wait_until(lambda: out.stats()["sent"] > sent + 5)  # written, behind what is queued

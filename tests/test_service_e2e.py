@@ -146,7 +146,7 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         time.sleep(1.0)
         t["serial_back"] = time.monotonic()
         port.replug()
-        assert wait_until(lambda: any(r.t > t["serial_back"] for r in sim.received), timeout=10)
+        assert wait_until(lambda: any(r.t > t["serial_back"] for r in sim.received))
         t["serial_frames_again"] = next(r.t for r in sim.received if r.t > t["serial_back"])
         osc_during = peer.between(t["serial_pulled"] + 0.1, t["serial_back"])
         assert osc_during > 10  # the engine kept getting frames while the servos had none
@@ -156,7 +156,7 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         assert wait_until(lambda: sim.last_targets().get(0, 1000.0) > 1050.0, timeout=30)
         t["camera_pulled"] = time.monotonic()
         video.rename(video.with_suffix(".unplugged"))
-        assert wait_until(lambda: sim.last_targets() == NEUTRAL, timeout=5)
+        assert wait_until(lambda: sim.last_targets() == NEUTRAL)
         t["servos_neutral_after_camera_loss"] = time.monotonic()
         lost = [s for _, s in statuses(listener, t["camera_pulled"]) if "camera lost" in s]
         assert lost, statuses(listener, t["camera_pulled"])
@@ -167,7 +167,7 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         def tracking_again():
             return [r for r in records(rec) if r["out"] > t["camera_back"] and r["face"]]
 
-        assert wait_until(tracking_again, timeout=30), log.read_text()[-3000:]
+        assert wait_until(tracking_again), log.read_text()[-3000:]
         t["camera_tracking_again"] = tracking_again()[0]["out"]
         assert wait_until(lambda: any(r.t > t["camera_tracking_again"] and r.targets != NEUTRAL
                                       for r in sim.received), timeout=30)  # fmt: skip

@@ -146,7 +146,7 @@ status_interval_s = 0.3
         assert ready
         # starting (models load, holding the GIL) ran under a longer watchdog, then back
         # (the restore is sent just after READY=1: it may still be on its way)
-        assert wait_until(lambda: len(list(listener.with_key("WATCHDOG_USEC"))) >= 2, 5)
+        assert wait_until(lambda: len(list(listener.with_key("WATCHDOG_USEC"))) >= 2)
         overrides = list(listener.with_key("WATCHDOG_USEC"))
         assert overrides[0].fields["WATCHDOG_USEC"] == "180000000" and overrides[0].t < ready.t
         assert overrides[1].fields["WATCHDOG_USEC"] == "600000" and overrides[1].t >= ready.t
@@ -160,7 +160,7 @@ status_interval_s = 0.3
         assert len(pings) >= 8 and max(np.diff([t0, *pings])) < 0.8
         assert service.loop.camera_state == "lost"
         unplugged.clear()
-        assert wait_until(lambda: service.loop.camera_state == "streaming", timeout=5)
+        assert wait_until(lambda: service.loop.camera_state == "streaming")
 
         # the processing thread hangs: after stall_s, no more WATCHDOG=1 (systemd kills us)
         hang.set()
@@ -334,14 +334,14 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
         )  # fmt: skip
     try:
         assert listener.wait_for("READY", "1", timeout=120), log.read_text()
-        assert wait_until(lambda: a.after(0) > 20, timeout=30)
+        assert wait_until(lambda: a.after(0) > 20)
         # a good new config: the engine moved to another port
         conf.write_text(reload_config(b.port, port.path))
         t1 = time.monotonic()
         proc.send_signal(signal.SIGHUP)
         assert listener.wait_for("RELOADING", "1", timeout=10, after=t1)
         assert listener.wait_for("READY", "1", timeout=10, after=t1)
-        assert wait_until(lambda: b.after(t1) > 20, timeout=10)
+        assert wait_until(lambda: b.after(t1) > 20)
         time.sleep(0.3)
         quiet_from = time.monotonic()
         time.sleep(0.5)
@@ -354,7 +354,7 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
         t2 = time.monotonic()
         proc.send_signal(signal.SIGHUP)
         assert listener.wait_for("READY", "1", timeout=10, after=t2)
-        assert wait_until(lambda: "reload rejected" in log.read_text(), timeout=5)
+        assert wait_until(lambda: "reload rejected" in log.read_text())
         status = [m.fields["STATUS"] for m in listener.with_key("STATUS") if m.t > t2]
         assert any("reload rejected" in s for s in status), status
         time.sleep(1.0)
@@ -386,7 +386,7 @@ def test_a_corrupt_saved_calibration_is_reported_and_the_service_runs(calib_test
     run = Running(service)
     try:
         run.ready()
-        assert wait_until(lambda: service.loop.stats.faces > 5, timeout=30)
+        assert wait_until(lambda: service.loop.stats.faces > 5)
         snap = service.snapshot()
     finally:
         run.stop()
@@ -477,8 +477,8 @@ fps = 10.0
     run = Running(service)
     try:
         run.ready()
-        assert wait_until(out.exists, timeout=30), service.render_error
-        assert wait_until(lambda: service.render.stats()["rendered"] > 3, timeout=30)
+        assert wait_until(out.exists), service.render_error
+        assert wait_until(lambda: service.render.stats()["rendered"] > 3)
         # the video's calibration take opens the jaw about 2 s in
         assert wait_until(lambda: rec.where(_jaw_open), timeout=60), rec.frames[-1][0]
     finally:

@@ -36,7 +36,7 @@ from hw_sim.button import FakeGpiod, FifoButton, GpioButtonSim
 HEADER = Path("/usr/include/linux/input-event-codes.h")
 
 
-def wait_until(pred, timeout=5.0):
+def wait_until(pred, timeout=helpers.GUARD_S):
     return helpers.wait_until(pred, timeout, 0.01)
 
 

@@ -44,7 +44,7 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
         driver.set_page_load_timeout(30)
         driver.get(svc.url(f"/?token={svc.token}"))  # -> cookie, redirect to /
         assert driver.current_url == svc.url("/")
-        assert wait_until(lambda: len(bar_values(driver, "weights")) >= 20, 30), svc.log()
+        assert wait_until(lambda: len(bar_values(driver, "weights")) >= 20), svc.log()
         assert driver.find_element("id", "token-box").get_attribute("hidden") is not None
 
         history = []

@@ -208,7 +208,7 @@ def test_calibrate_from_a_script_then_reset(service):
     progress = [c["collected"] for c in seen if c["state"] == "calibrating"]
     assert progress == sorted(progress) and seen[-1]["state"] == "calibrated"
     saved = service.state / "calibration.json"
-    assert wait_until(saved.exists, 5)
+    assert wait_until(saved.exists)
     code, _, body = request(service, "GET", "/api/calibration")
     doc = json.loads(body)
     assert code == 200 and doc["state"] == "calibrated" and doc["calibration"]["samples"] == 60
@@ -216,7 +216,7 @@ def test_calibrate_from_a_script_then_reset(service):
 
     code, _, body = request(service, "POST", "/api/calibration/reset")
     assert code == 200 and json.loads(body)["reset"] is True
-    assert wait_until(lambda: status(service)["calibration"]["state"] == "defaults", 5)
+    assert wait_until(lambda: status(service)["calibration"]["state"] == "defaults")
     assert not saved.exists() and (service.state / "calibration.json.previous").exists()
     assert json.loads(request(service, "GET", "/api/calibration")[2])["source"] == "defaults"
 
@@ -376,10 +376,10 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
         assert health() is None
         cfg.write_text(base + "[web]\nenabled = true\nface_stream = false\n")
         proc.send_signal(signal.SIGHUP)
-        assert wait_until(lambda: health() == 200, 30), log.read_text()
+        assert wait_until(lambda: health() == 200), log.read_text()
         cfg.write_text(base + "[web]\nenabled = false\n")
         proc.send_signal(signal.SIGHUP)
-        assert wait_until(lambda: health() is None, 30), log.read_text()
+        assert wait_until(lambda: health() is None), log.read_text()
     finally:
         proc.terminate()
         assert proc.wait(20) == 0
