@@ -159,9 +159,9 @@ def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, di
             "clips": len(defined),
             "undefined": len(rs) - len(defined),
         }
-        diffs = [c[group][n].get("difference") for c in clips if n in c[group]]
         if group == "angles":
-            known = [d for d in diffs if d is not None]
+            known = [c[group][n]["difference"] for c in clips
+                     if n in c[group] and c[group][n]["difference"] is not None]  # fmt: skip
             out[n]["difference"] = float(np.mean(known)) if known else None
     return out
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from . import agreement
 from .cmd_bench import Bench, print_report, register_bench
-from .cmd_compare import REF_SUFFIX, add_max_lag, read_records
+from .cmd_compare import REF_SUFFIX, add_max_lag, figure, read_records
 from .errors import FaceARError, InputError
 
 DEFAULT_PROFILES = ("seed", "default")
@@ -153,14 +153,13 @@ def _mean_r(config: dict[str, Any], name: str) -> str:
     if m is None:
         return "-"
     fit = m["angles" if name in agreement.ANGLES else "shapes"].get(name)
-    return "-" if fit is None or fit["r"] is None else f"{fit['r']:.2f}"
+    return figure(None if fit is None else fit["r"])
 
 
 def _mean_difference(config: dict[str, Any], angle: str) -> str:
     """The mean over clips of the median-removed absolute difference, degrees."""
     m = config["mean"]
-    d = None if m is None else m["angles"][angle].get("difference")
-    return "-" if d is None else f"{d:.2f}"
+    return figure(None if m is None else m["angles"][angle]["difference"])
 
 
 def format_table(report: dict[str, Any]) -> str:

@@ -194,19 +194,19 @@ def format_table(report: dict[str, Any]) -> str:
         + f"  {'mean':>6}  {'undef':>5}",
     ]  # fmt: skip
     for n, cells, m in rows:
-        mr = "-" if m["r"] is None else f"{m['r']:.2f}"
         lines.append(f"{n:<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
-                     + f"  {mr:>6}  {m['undefined']:>5}")  # fmt: skip
+                     + f"  {figure(m['r']):>6}  {m['undefined']:>5}")  # fmt: skip
     lines.append("head angles, mean absolute difference in degrees, each less its median:")
     for a in agreement.ANGLES:
-        cells = [_degrees(c["angles"].get(a, {}).get("difference")) for c in clips]
+        cells = [figure(c["angles"].get(a, {}).get("difference")) for c in clips]
         lines.append(f"{a + '_diff':<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
-                     + f"  {_degrees(mean['angles'][a].get('difference')):>6}")  # fmt: skip
+                     + f"  {figure(mean['angles'][a].get('difference')):>6}")  # fmt: skip
     lines.append(seed_line(mean))
     return "\n".join(lines)
 
 
-def _degrees(value: float | None) -> str:
+def figure(value: float | None) -> str:
+    """A mean r or difference to two decimals; "-" where it is undefined."""
     return "-" if value is None else f"{value:.2f}"
 
 

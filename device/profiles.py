@@ -305,7 +305,8 @@ class MeshDefaultProfile(DefaultProfile):
         REST_APART away over the feature's region (each eye, the rest of the face: an
         expression moves a region's features together) and that region of it lies nearer
         the typical face: then the take's median is an expression. A one-sided feature rests
-        at whichever of the two lies nearer its rest."""
+        at whichever of the two lies nearer its rest, the lips' gap lower still in a take
+        that is hardly ever at its floor (FLOORED_FEATURES)."""
         first, middle = np.median(still, axis=0), np.median(take, axis=0)
         neg, pos = self.features.default_extents()
         up_only, down_only = (neg == 0) & (pos > 0), (pos == 0) & (neg > 0)

@@ -216,9 +216,7 @@ def head_leakage(
         rows = []
         for i in range(a, b - max(lag, 0)):
             rec = by_frame.get(i)
-            if rec is None:  # no record of this frame at all
-                continue
-            w = rec["weights"] if rec["face"] and rec["weights"] else {}
+            w = rec["weights"] if rec is not None and rec["face"] and rec["weights"] else {}
             rows.append([w.get(k, np.nan) for k in names])
         return np.array(rows, dtype=np.float64).reshape(-1, len(names))
 
