@@ -1,4 +1,4 @@
-from .cli import entry
+from device.cli.main import entry
 
 if __name__ == "__main__":  # not when a child process (the renderer's) imports it
     entry()

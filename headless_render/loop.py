@@ -203,7 +203,7 @@ class RenderLoop:
         )
 
     def _run(self) -> None:
-        from device.priority import lower_this_thread  # noqa: PLC0415
+        from device.service.priority import lower_this_thread  # noqa: PLC0415
 
         # before the GL context or the render process: llvmpipe's threads, and a process
         # spawned from this thread, inherit it

@@ -2,7 +2,7 @@
 
 A rig's target names are mapped to ARKit names by, in order:
 1. the user's table (config `render.name_map`, `facear render --map`), exact name;
-2. the seed's names (left_brow_raise, jaw_open, ...) through device.arkit.SEED_TO_ARKIT;
+2. the seed's names (left_brow_raise, jaw_open, ...) through device.core.arkit.SEED_TO_ARKIT;
 3. the ARKit name itself, compared without case, "_" and "." and with a namespace prefix
    ("blendShape1.", "ARKit_", "BS_") dropped; side suffixes _L/_R, .L/.R, Left/Right,
    _left/_right are accepted, as avatar tools export them (eyeBlink_L, EyeBlinkLeft,
@@ -16,7 +16,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable, Mapping
 
-from device.arkit import ARKIT_NAMES, SEED_TO_ARKIT
+from device.core.arkit import ARKIT_NAMES, SEED_TO_ARKIT
 
 _ARKIT_BY_KEY = {n.lower(): n for n in ARKIT_NAMES}
 

@@ -166,7 +166,7 @@ def load_obj_folder(
 def save_obj_folder(rig: Rig, folder: str | Path, seed_names: bool = False) -> list[Path]:
     """Write `rig` as neutral.obj plus one OBJ per target (for tests and for editing the
     built-in face in a modelling tool). Returns the files written."""
-    from device.arkit import ARKIT_TO_SEED  # noqa: PLC0415
+    from device.core.arkit import ARKIT_TO_SEED  # noqa: PLC0415
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from device.arkit import ARKIT_NAMES
+from device.core.arkit import ARKIT_NAMES
 
 from . import rig as R
 from .rig import Rig

@@ -37,7 +37,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from device.bench_landmarks import SHARED_FACES, default_faces_dir
+from hw_sim.faces import SHARED_FACES, default_faces_dir
 
 SIZE = (640, 480)
 PERSON_SEED = 7  # the synthetic person's face depths
@@ -441,7 +441,7 @@ def base_face() -> BaseFace:
     import dlib
     import skimage.data
 
-    from device.landmarks import find_dlib_model
+    from device.tracking.landmarks import find_dlib_model
 
     x, y, w, h = CROP
     rgb = skimage.data.astronaut()[y : y + h, x : x + w]
@@ -548,7 +548,7 @@ def _photo_pose(
     (head widths behind the nose tip) and the pixels per head width at the nose, from solvePnP of
     the placed points against the person's 3-D face (the mean face's x, y with the person's
     depths). An estimate: the annotation does not know the true pose."""
-    from device.face3d import HEAD_POSE_POINTS, MEAN_FACE, PoseEstimator
+    from device.core.face3d import HEAD_POSE_POINTS, MEAN_FACE, PoseEstimator
 
     model = np.column_stack([MEAN_FACE[:, :2], depths])
     pose = PoseEstimator(model, HEAD_POSE_POINTS).estimate(lm, SIZE)
@@ -671,7 +671,7 @@ def person_depths(seed: int = PERSON_SEED) -> np.ndarray:
     """Per-point depth (head widths behind the nose tip) of the synthetic person: the
     tracker's mean-face depths perturbed point by point, so the tracker's 3-D model is close
     to, not the same as, the truth."""
-    from device.face3d import MEAN_FACE
+    from device.core.face3d import MEAN_FACE
 
     rng = np.random.default_rng(seed)
     z = MEAN_FACE[:, 2]
@@ -687,7 +687,7 @@ def region_depths(seed: int) -> np.ndarray:
     of the person's own (1 +/- 0.1) and one offset per DEPTH_REGIONS region (+/- 0.02 head
     widths). Unlike person_depths' point-by-point noise, the lids of an eye stay at one depth,
     so turning the head does not open or close an eye a few pixels high."""
-    from device.face3d import MEAN_FACE
+    from device.core.face3d import MEAN_FACE
 
     rng = np.random.default_rng(seed)
     z = MEAN_FACE[:, 2] * (1 + 0.1 * rng.standard_normal())
@@ -716,7 +716,7 @@ def posed(
     own pose `base`, pitch/yaw/roll, so the zero pose leaves it as it is), then scale and
     translate. The turn takes the head from `base` to base + the pose's angles (face3d's
     convention), so a pure pitch of a turned head stays a pure pitch in the tracker's angles."""
-    from device.face3d import rotation_matrix
+    from device.core.face3d import rotation_matrix
 
     focal = float(SIZE[0])
     z = depths[:, None] * hw
@@ -896,7 +896,7 @@ def write_video(
     """Write the scenario's video of `person` to `path` (VP8 in Matroska; FFV1 with
     `lossless`; MJPG for .avi) and its ground truth beside it as <path without
     suffix>.truth.json, with progress on stderr (as `label`). Returns the ground truth."""
-    from device.progress import Progress
+    from device.core.progress import Progress
 
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; expected one of {', '.join(SCENARIOS)}")
@@ -944,7 +944,7 @@ def write_video(
         "takes": {k: list(v) for k, v in script.takes.items()},
         "frames": frames,
     }
-    from device.atomicio import write_atomic
+    from device.core.atomicio import write_atomic
 
     write_atomic(truth_path(path), json.dumps(truth).encode())
     return truth

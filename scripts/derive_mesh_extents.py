@@ -22,9 +22,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from device import config, mesh_features  # noqa: E402
-from device.factory import build_pipeline  # noqa: E402
-from device.sources import VideoFile  # noqa: E402
+from device import config  # noqa: E402
+from device.core import mesh_features  # noqa: E402
+from device.tracking.factory import build_pipeline  # noqa: E402
+from device.tracking.sources import VideoFile  # noqa: E402
 from hw_sim import synth  # noqa: E402
 
 SCENARIOS = ("all-shapes", "more-shapes")

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Derives device/mesh_model.py, the canonical face mesh and the typical face's features, from
+"""Derives device/core/mesh_model.py, the canonical face mesh and the typical face's features, from
 the `derive` half of the development faces (../shared/devdata/faces, sorted by name, every
 other one from the first; the other half is left for reporting): the mesh backend fitted to
 each photo as a camera gives it (colour; BlazeFace, then Face Mesh and Iris), a generalised
@@ -8,7 +8,7 @@ left-right symmetric and scaled to a face width of 1; then each feature's median
 photos measured against that mesh, and their mean pitch against it (the head pose's level).
 The photos stay in ../shared; only numbers are written.
 
-    .venv/bin/python scripts/derive_mesh_model.py [--faces DIR] [--out device/mesh_model.py]
+    .venv/bin/python scripts/derive_mesh_model.py [--faces DIR] [--out device/core/mesh_model.py]
 """
 
 from __future__ import annotations
@@ -22,18 +22,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from device import mesh_features as mf  # noqa: E402
-from device.bench_landmarks import default_faces_dir, load_faces  # noqa: E402
 from device.config import load  # noqa: E402
-from device.face3d import euler_degrees  # noqa: E402
-from device.factory import build_pipeline  # noqa: E402
-from device.meshfit import MeshFit  # noqa: E402
-from device.sources import as_frame  # noqa: E402
+from device.core import mesh_features as mf  # noqa: E402
+from device.core.face3d import euler_degrees  # noqa: E402
+from device.core.meshfit import MeshFit  # noqa: E402
+from device.tracking.factory import build_pipeline  # noqa: E402
+from device.tracking.sources import as_frame  # noqa: E402
+from hw_sim.faces import default_faces_dir, load_faces  # noqa: E402
 
 # Symmetric pairs (subject's right, left) that give the face's left-right axis
 AXIS_PAIRS = ((33, 263), (133, 362), (61, 291), (234, 454), (70, 300))
 FOREHEAD, CHIN, FACE_SIDES = 10, 152, (234, 454)
-# where the generated part of device/mesh_model.py starts (its docstring stays)
+# where the generated part of device/core/mesh_model.py starts (its docstring stays)
 NEUTRAL_START, MESH_START = "NEUTRAL_FEATURES: dict[str, float] = {", "CANONICAL_MESH = np.array(["
 
 

@@ -47,7 +47,7 @@ class Mutation:
 
 MUTATIONS = (
     Mutation(
-        "seed pairs swapped (the two brows)", "device/seed.py",
+        "seed pairs swapped (the two brows)", "device/core/seed.py",
         "(33, 19), (33, 24), (66, 62)", "(33, 24), (33, 19), (66, 62)",
         ("tests/test_seed_formulas.py",),
     ),
@@ -57,7 +57,7 @@ MUTATIONS = (
         ("tests/test_serial_wire.py", "tests/test_serial_firmware.py"),
     ),
     Mutation(
-        "left/right flipped in the seed -> ARKit name map", "device/arkit.py",
+        "left/right flipped in the seed -> ARKit name map", "device/core/arkit.py",
         '''    "left_brow_raise": "browOuterUpRight",
     "right_brow_raise": "browOuterUpLeft",
     "jaw_open": "jawOpen",
@@ -91,7 +91,7 @@ MUTATIONS = (
         ("tests/test_render_gpu.py",),
     ),
     Mutation(
-        "yaw sign flipped", "device/seed.py",
+        "yaw sign flipped", "device/core/seed.py",
         "float(d[1] * YAW_DEG_PER_UNIT)", "float(-d[1] * YAW_DEG_PER_UNIT)",
         ("tests/test_seed_formulas.py",),
     ),

@@ -16,14 +16,14 @@ from helpers import wait_until
 from test_service_faults import Running, make_service
 
 from device import config
-from device.arkit import SEED_SHAPES
-from device.calibration import Calibration, load_calibration
-from device.control import request
-from device.errors import CalibrationFileError
-from device.expressions import FEATURE_NAMES
-from device.profiles import requirements
-from device.service import CalibrationStore, status_line
-from device.video_camera import VideoCamera
+from device.core.arkit import SEED_SHAPES
+from device.core.calibration import Calibration, load_calibration
+from device.core.errors import CalibrationFileError
+from device.core.expressions import FEATURE_NAMES
+from device.core.profiles import requirements
+from device.service.control import request
+from device.service.service import CalibrationStore, status_line
+from device.tracking.video_camera import VideoCamera
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -10,8 +10,8 @@ import signal
 
 import pytest
 
-from device.calibration import Calibration, Requirements, stale_temp_files
-from device.service import CalibrationStore
+from device.core.calibration import Calibration, Requirements, stale_temp_files
+from device.service.service import CalibrationStore
 
 # what the test files fit: the default profile's requirements over their own shape names
 FITS = Requirements("default", tuple(f"shape{i}" for i in range(60)), True, "dlib")

@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parent.parent
 SCRIPT = """
 import threading, time
 import cv2, numpy as np
-from device import cli
+from device.cli import main as cli
 img = np.zeros((3000, 3000), np.uint8)
 started = threading.Event()
 def work():

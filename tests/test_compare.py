@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from helpers import need_shared
 
-from device import agreement
+from device.core import agreement
 
 FACEAR = [sys.executable, "-m", "device"]
 
@@ -23,7 +23,7 @@ def facear(*args: str) -> subprocess.CompletedProcess:
 
 def facear_here(*args: str) -> subprocess.CompletedProcess:
     """The same command line in this process (no interpreter start-up: quicker)."""
-    from device.cli import main
+    from device.cli.main import main
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from device import config
-from device.detect import largest, make_detector
-from device.errors import ConfigError
+from device.core.errors import ConfigError
+from device.tracking.detect import largest, make_detector
 from hw_sim import synth
 
 
@@ -29,7 +29,7 @@ def test_an_unknown_section_reads_as_one(tmp_path):
 
 def test_help_texts_show_no_format_escapes():
     """argparse %-formats help strings, not descriptions: a '%%' there reaches the user."""
-    from device.cli import build_parser
+    from device.cli.main import build_parser
 
     parser = build_parser()
     sub = next(a for a in parser._actions if a.choices and "accuracy" in a.choices)

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from device import config
-from device.cmd_accuracy import measure
-from device.factory import build_pipeline
-from device.sources import VideoFile
+from device.cli.cmd_accuracy import measure
+from device.tracking.factory import build_pipeline
+from device.tracking.sources import VideoFile
 from hw_sim.synth import SEED_EXPRESSIONS
 
 # The default profile on the 68 points (dlib): the mesh backend's has tests/test_mesh_features.py
@@ -95,8 +95,8 @@ def test_calibration_file_has_a_neutral(calib_test_video, tmp_path):
 
 def test_eye_patch_keeps_its_height_when_the_head_turns():
     """A turned eye narrows in the image but keeps its height; so must the patch read."""
-    from device.appearance import eye_patch_model
-    from device.face3d import MEAN_FACE, HeadPose, rotation_matrix
+    from device.core.appearance import eye_patch_model
+    from device.core.face3d import MEAN_FACE, HeadPose, rotation_matrix
 
     patches = eye_patch_model(MEAN_FACE)
 
@@ -119,7 +119,7 @@ def test_eye_contrast_shrugs_off_resampling(monkeypatch):
     filtered patch's contrast (median, then blur) moves less under it than the raw patch's."""
     import cv2
 
-    from device import appearance
+    from device.core import appearance
 
     rng = np.random.default_rng(3)
     gray = np.full((120, 160), 150.0)
@@ -147,7 +147,7 @@ def test_a_catchlight_barely_moves_the_eye_contrast(monkeypatch):
     move the contrast further than the speck does."""
     import cv2
 
-    from device import appearance
+    from device.core import appearance
 
     def eye(catchlight: bool, lid: int = 0) -> np.ndarray:
         gray = np.full((120, 160), 150, np.uint8)
@@ -175,9 +175,9 @@ def test_a_catchlight_barely_moves_the_eye_contrast(monkeypatch):
 def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
     """29 shapes pulled in turn each fill ~3 % of a take: the extent must still be the
     shape's full pull, not half of it, while one stray frame does not set it."""
-    from device.calibration import CalibrationTake
-    from device.expressions import FEATURES, default_extents
-    from device.profiles import DefaultProfile
+    from device.core.calibration import CalibrationTake
+    from device.core.expressions import FEATURES, default_extents
+    from device.core.profiles import DefaultProfile
 
     profile = DefaultProfile()
     n = len(FEATURES)
@@ -201,9 +201,9 @@ def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
 def test_a_side_the_take_only_nudged_keeps_its_default_extent():
     """A seven-shape take moves other features a little (a smile nudges the jaw sideways):
     that must not become their extent, or those shapes fire at every smile."""
-    from device.calibration import CalibrationTake
-    from device.expressions import FEATURE_NAMES, default_extents
-    from device.profiles import DefaultProfile
+    from device.core.calibration import CalibrationTake
+    from device.core.expressions import FEATURE_NAMES, default_extents
+    from device.core.profiles import DefaultProfile
 
     neg, pos = default_extents()
     jaw, smile = FEATURE_NAMES.index("jaw_side"), FEATURE_NAMES.index("corner_lift_right")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from device import expressions
-from device.face3d import MEAN_FACE, HeadPose, PoseEstimator, euler_degrees, rotation_matrix
-from device.filters import MovingAverage, OneEuro
+from device.core import expressions
+from device.core.face3d import MEAN_FACE, HeadPose, PoseEstimator, euler_degrees, rotation_matrix
+from device.core.filters import MovingAverage, OneEuro
 from hw_sim import synth
 
 

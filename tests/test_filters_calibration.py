@@ -4,10 +4,10 @@ import os
 import numpy as np
 import pytest
 
-from device.arkit import SEED_SHAPES, arkit_name, swap_side
-from device.calibration import Calibration, CalibrationTake
-from device.errors import CalibrationFileError
-from device.filters import MovingAverage
+from device.core.arkit import SEED_SHAPES, arkit_name, swap_side
+from device.core.calibration import Calibration, CalibrationTake
+from device.core.errors import CalibrationFileError
+from device.core.filters import MovingAverage
 
 
 def test_sma_is_a_true_sliding_window():

@@ -15,11 +15,11 @@ from fuzz_budget import Budget  # noqa: E402
 from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from device import calibration as calib  # noqa: E402
 from device import config  # noqa: E402
-from device.calibration import Calibration  # noqa: E402
-from device.errors import CalibrationFileError, ConfigError  # noqa: E402
-from device.profiles import Measurement, make_profile, requirements  # noqa: E402
+from device.core import calibration as calib  # noqa: E402
+from device.core.calibration import Calibration  # noqa: E402
+from device.core.errors import CalibrationFileError, ConfigError  # noqa: E402
+from device.core.profiles import Measurement, make_profile, requirements  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 budget = Budget()
@@ -155,7 +155,7 @@ def test_the_default_config_and_legit_nesting_pass_the_scan():
 def test_sighup_with_a_deep_config_keeps_the_running_one(calib_test_video, tmp_path):
     from test_service_faults import Running, make_service
 
-    from device.video_camera import VideoCamera
+    from device.tracking.video_camera import VideoCamera
 
     conf = tmp_path / "c.toml"
     conf.write_text('[service]\ncalibrate_at_start = "never"\n')

@@ -12,9 +12,9 @@ from fuzz_budget import Budget  # noqa: E402
 from hypothesis import given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from device.http_head import Head, HttpError, parse_authority, parse_head, parse_origin  # noqa: E402
-from device.http_server import HttpServer  # noqa: E402
 from device.web.console import parse_json_body  # noqa: E402
+from device.web.http_head import Head, HttpError, parse_authority, parse_head, parse_origin  # noqa: E402
+from device.web.http_server import HttpServer  # noqa: E402
 from device.web.security import Guard, same_origin  # noqa: E402
 
 HEAD_STATUSES = {400, 411, 413, 414, 417, 431, 505}

@@ -10,9 +10,9 @@ from fuzz_budget import Budget  # noqa: E402
 from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from device.errors import InputError  # noqa: E402
-from device.imagesize import HeaderError, declared_size  # noqa: E402
-from device.sources import read_image  # noqa: E402
+from device.core.errors import InputError  # noqa: E402
+from device.tracking.imagesize import HeaderError, declared_size  # noqa: E402
+from device.tracking.sources import read_image  # noqa: E402
 
 budget = Budget()
 FORMATS = [".png", ".jpg", ".bmp", ".webp", ".tiff", ".pgm", ".ppm"]

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from helpers import need_tool, wait_until
 
-from device.http_server import HttpError, HttpServer, MjpegStream
+from device.web.http_server import HttpError, HttpServer, MjpegStream
 
 
 @pytest.fixture
@@ -401,7 +401,7 @@ def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
     server.route("/stream.mjpg", stream.handle)
     server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
     stream.publish(np.zeros((480, 640, 3), np.uint8))
-    caplog.set_level(logging.DEBUG, logger="device.http_server")
+    caplog.set_level(logging.DEBUG, logger="device.web.http_server")
     for text in (b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n",
                  b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nab",
                  b"GET /stre"):  # fmt: skip
@@ -419,7 +419,7 @@ def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
 
 
 def test_host_and_origin_are_parsed_exactly():
-    from device.http_head import parse_authority
+    from device.web.http_head import parse_authority
     from device.web.security import same_origin
 
     assert parse_authority("Example.local:8080") == ("example.local", 8080)

@@ -13,8 +13,8 @@ import cv2
 import numpy as np
 import pytest
 
-from device.imagesize import HeaderError, declared_size
-from device.sources import MAX_IMAGE_PIXELS
+from device.tracking.imagesize import HeaderError, declared_size
+from device.tracking.sources import MAX_IMAGE_PIXELS
 
 ROOT = Path(__file__).resolve().parent.parent
 

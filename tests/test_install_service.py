@@ -13,8 +13,9 @@ from pathlib import Path
 import pytest
 from helpers import need_tool
 
-from device import cli, config
-from device.cmd_install_service import render_rules, requirement_closure
+from device import config
+from device.cli import main as cli
+from device.cli.cmd_install_service import render_rules, requirement_closure
 from device.outputs import build_outputs
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -170,7 +171,7 @@ def test_bad_install_flags_exit_78(capsys):
 
 
 def test_copy_mode_takes_the_mesh_models_without_their_tensorflow():
-    from device.cmd_install_service import UNDECLARED, WITHOUT_DEPENDENCIES
+    from device.cli.cmd_install_service import UNDECLARED, WITHOUT_DEPENDENCIES
 
     dists = requirement_closure("facear-device", UNDECLARED, WITHOUT_DEPENDENCIES)
     names = {d.metadata["Name"].lower() for d in dists}

@@ -1,45 +1,166 @@
-"""Import rules between the code's parts: the product's run path does not depend on the
-simulator (hw_sim ships for the simulation commands and the tests only)."""
+"""Import rules between the code's layers (docs/layout.md):
+- device.core imports only core (and numpy, OpenCV, the standard library);
+- device.config imports nothing else of device;
+- nothing imports device.cli (but the cli itself and `python -m device`);
+- the run path (everything in device but the simulation commands) never imports hw_sim,
+  which ships for the simulation commands and the tests only;
+- no import circles, counting imports inside functions.
+"""
 
 import ast
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("device", "hw_sim", "headless_render")
 # the commands that simulate: they generate synthetic videos or measure on them
-SIMULATION_MODULES = {"cmd_demo", "cmd_synth", "cmd_accuracy", "cmd_cache", "bench_landmarks",
-                      "bench_track", "bench_web"}  # fmt: skip
+SIMULATION_COMMANDS = {
+    "device.cli.cmd_demo", "device.cli.cmd_synth", "device.cli.cmd_accuracy",
+    "device.cli.cmd_cache", "device.cli.bench_landmarks", "device.cli.bench_stills",
+    "device.cli.bench_track", "device.cli.bench_web", "device.cli.bench_real",
+}  # fmt: skip
+OUTSIDE = {"numpy", "cv2"}  # what core may import beside itself and the standard library
+STDLIB = sys.stdlib_module_names
 
 
-def imported_modules(path: Path) -> set[str]:
-    """Every module `path` imports, at its top or inside a function."""
-    names: set[str] = set()
+def module_files() -> dict[str, Path]:
+    """Module name -> file, for every module of the three packages."""
+    files = {}
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            parts = path.relative_to(ROOT).with_suffix("").parts
+            files[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return files
+
+
+MODULES = module_files()
+
+
+def imports_of(name: str) -> Iterator[str]:
+    """The absolute names `name` imports, at its top or inside a function; a "from X import
+    y" counts as X.y when that is a module."""
+    path = MODULES[name]
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.Import):
-            names.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module)
-    return names
+            yield from (alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*up, base] if base else up)
+            for alias in node.names:
+                full = f"{base}.{alias.name}"
+                yield full if full in MODULES else base
 
 
-def test_only_the_simulation_commands_import_the_simulator():
+def our_module(imported: str) -> str | None:
+    """The module of ours that an imported name belongs to (None: a third-party one)."""
+    while imported and imported not in MODULES:
+        imported = imported.rpartition(".")[0]
+    return imported or None
+
+
+def graph() -> dict[str, set[str]]:
+    return {
+        name: {m for i in imports_of(name) if (m := our_module(i)) and m != name}
+        for name in MODULES
+    }
+
+
+def in_layer(name: str, layer: str) -> bool:
+    return name == layer or name.startswith(layer + ".")
+
+
+def test_core_imports_only_core_numpy_and_opencv():
+    offenders = []
+    for name in MODULES:
+        if not in_layer(name, "device.core"):
+            continue
+        for imported in imports_of(name):
+            top = imported.split(".")[0]
+            ours = our_module(imported)
+            if ours is not None and not in_layer(ours, "device.core") and ours != "device":
+                offenders.append(f"{name} -> {imported}")
+            elif ours is None and top not in STDLIB and top not in OUTSIDE:
+                offenders.append(f"{name} -> {imported}")
+    assert offenders == []
+
+
+def test_config_imports_nothing_else_of_the_device():
     offenders = [
-        str(path.relative_to(ROOT))
-        for path in sorted((ROOT / "device").rglob("*.py"))
-        if path.stem not in SIMULATION_MODULES
-        and any(name == "hw_sim" or name.startswith("hw_sim.") for name in imported_modules(path))
+        f"{name} -> {target}"
+        for name, targets in graph().items()
+        if in_layer(name, "device.config")
+        for target in targets
+        if not in_layer(target, "device.config") and target != "device"
     ]
     assert offenders == []
 
 
-def test_the_service_and_its_parts_load_without_the_simulator():
+def test_nothing_imports_the_cli():
+    offenders = [
+        f"{name} -> {target}"
+        for name, targets in graph().items()
+        if not in_layer(name, "device.cli") and name != "device.__main__"
+        for target in targets
+        if in_layer(target, "device.cli")
+    ]
+    assert offenders == []
+
+
+def test_only_the_simulation_commands_import_the_simulator():
+    offenders = [
+        f"{name} -> {target}"
+        for name, targets in graph().items()
+        if in_layer(name, "device") and name not in SIMULATION_COMMANDS
+        for target in targets
+        if in_layer(target, "hw_sim")
+    ]
+    assert offenders == []
+
+
+def test_no_import_circles():
+    """Tarjan's strongly connected components of the import graph: each of more than one
+    module is a circle."""
+    edges = graph()
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    circles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while (w := stack.pop()) != v:
+                component.append(w)
+            if component:
+                circles.append(sorted([v, *component]))
+
+    for name in MODULES:
+        if name not in index:
+            visit(name)
+    assert circles == []
+
+
+def test_the_run_path_loads_without_the_simulator():
     """What `facear run` runs (the service, the pipeline, the outputs, the web console and a
     video played as a camera), imported in a fresh interpreter, brings in no hw_sim module."""
-    parts = ["device.service", "device.cmd_run", "device.factory", "device.pipeline",
-             "device.video_camera", "device.outputs.serial_out", "device.outputs.osc_out",
-             "device.outputs.sinks", "device.http_server", "device.web.console",
-             "device.v4l2.camera", "device.triggers.evdev"]  # fmt: skip
+    parts = [
+        name for name in MODULES
+        if in_layer(name, "device") and not in_layer(name, "device.cli")
+        and name != "device.__main__"
+    ] + ["device.cli.cmd_run"]  # fmt: skip
     code = (
         "import importlib, sys\n"
         f"for name in {parts!r}: importlib.import_module(name)\n"

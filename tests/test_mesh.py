@@ -11,11 +11,11 @@ import numpy as np
 import pytest
 from helpers import need_shared
 
-from device import mesh
-from device.detect import BlazeFaceDetector
-from device.errors import ModelError
-from device.landmarks import MeshLandmarker
-from device.tracker import MeshTracker, upright_frame
+from device.core.errors import ModelError
+from device.tracking import mesh
+from device.tracking.detect import BlazeFaceDetector
+from device.tracking.landmarks import MeshLandmarker
+from device.tracking.tracker import MeshTracker, upright_frame
 from hw_sim import synth
 
 
@@ -126,7 +126,7 @@ def test_facear_track_with_mesh_and_blazeface_writes_68_points(calib_test_video,
 
 
 def test_mesh_tracks_a_real_clip_on_every_frame(tracker_parts):
-    from device.sources import VideoFile
+    from device.tracking.sources import VideoFile
 
     camera = VideoFile(need_shared("devdata", "real_clips", "lp_d0.mp4"))
     try:
@@ -191,8 +191,8 @@ def test_the_models_get_a_colour_frame_as_rgb():
 
 def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     from device.config import load
-    from device.factory import build_pipeline
-    from device.frame import Frame
+    from device.core.frame import Frame
+    from device.tracking.factory import build_pipeline
 
     script = synth.Script(amounts=[{}], poses=[synth.Pose()])
     bgr, truth = next(synth.render_frames(script))

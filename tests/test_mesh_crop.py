@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from device import mesh
+from device.tracking import mesh
 
 
 @pytest.mark.parametrize(("lo", "hi"), [(0.0, 1.0), (-1.0, 1.0)])

@@ -6,13 +6,13 @@ import math
 import numpy as np
 import pytest
 
-from device import mesh_features as mf
-from device.arkit import ARKIT_NAMES
-from device.calibration import CalibrationTake
-from device.face3d import ray_rotation, rotation_matrix
-from device.mesh_model import CANONICAL_MESH, LEVEL_PITCH
-from device.meshfit import MeshFit
-from device.profiles import MeshDefaultProfile, make_profile
+from device.core import mesh_features as mf
+from device.core.arkit import ARKIT_NAMES
+from device.core.calibration import CalibrationTake
+from device.core.face3d import ray_rotation, rotation_matrix
+from device.core.mesh_model import CANONICAL_MESH, LEVEL_PITCH
+from device.core.meshfit import MeshFit
+from device.core.profiles import MeshDefaultProfile, make_profile
 
 
 def canonical_eyes(mesh: np.ndarray, aperture: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
@@ -188,7 +188,7 @@ def test_the_typical_face_is_read_on_every_feature_and_is_a_face_at_rest():
     """The neutral a still photo is read against (derived from many faces) names every
     feature, no stale one, and is a face at rest: eyes open about a quarter of their width,
     lips nearly closed, mouth corners level with the mouth's centre."""
-    from device.mesh_model import NEUTRAL_FEATURES
+    from device.core.mesh_model import NEUTRAL_FEATURES
 
     assert list(NEUTRAL_FEATURES) == list(mf.FEATURE_NAMES)
     n = dict(zip(mf.FEATURE_NAMES, mf.default_neutral(), strict=True))

@@ -3,11 +3,12 @@ the mesh follows of a 2-D warp, and what the out-of-the-box config is."""
 
 import pytest
 
-from device import config, mesh_features
-from device.cmd_accuracy import measure
-from device.factory import build_pipeline
-from device.profiles import MeshDefaultProfile
-from device.sources import VideoFile
+from device import config
+from device.cli.cmd_accuracy import measure
+from device.core import mesh_features
+from device.core.profiles import MeshDefaultProfile
+from device.tracking.factory import build_pipeline
+from device.tracking.sources import VideoFile
 
 
 @pytest.fixture(scope="module")
@@ -55,9 +56,9 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
     import numpy as np
     from helpers import require
 
-    from device import mesh_features
-    from device.bench_landmarks import default_faces_dir, load_faces
-    from device.sources import as_frame
+    from device.core import mesh_features
+    from device.tracking.sources import as_frame
+    from hw_sim.faces import default_faces_dir, load_faces
 
     folder = default_faces_dir()
     require(folder is not None and (folder / "landmarks.json").is_file(),
@@ -79,9 +80,9 @@ def test_a_turn_reads_the_same_from_any_rest_the_person_was_calibrated_at():
     """A person who rests turned (a camera off to one side) and then turns 20 degrees about
     the camera's vertical reads a yaw of 20 and nothing else, however they rested; taking
     the rest's angles off each angle would read pitch and roll that did not happen."""
-    from device.calibration import Calibration
-    from device.face3d import euler_degrees, rotation_matrix
-    from device.profiles import relative_rotation
+    from device.core.calibration import Calibration
+    from device.core.face3d import euler_degrees, rotation_matrix
+    from device.core.profiles import relative_rotation
 
     rest = (8.0, -25.0, 6.0)
     turned = euler_degrees(rotation_matrix(0.0, 20.0, 0.0) @ rotation_matrix(*rest))
@@ -126,7 +127,7 @@ def test_the_cameras_field_of_view_sets_how_much_an_off_centre_head_is_seen_from
     import numpy as np
     from test_mesh_features import canonical_eyes, posed
 
-    from device.face3d import DEFAULT_HORIZONTAL_FOV
+    from device.core.face3d import DEFAULT_HORIZONTAL_FOV
 
     eyes, irises = canonical_eyes(mesh_features.CANONICAL_MESH)
     fit = posed(mesh_features.CANONICAL_MESH, eyes, irises, yaw=15.0, at=(560, 240, 0))

@@ -6,7 +6,7 @@ import socket
 
 import pytest
 
-from device.notify import Notifier, NotifyListener
+from device.service.notify import Notifier, NotifyListener
 
 
 @pytest.fixture

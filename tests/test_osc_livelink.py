@@ -8,7 +8,7 @@ import struct
 
 import pytest
 
-from device.arkit import ARKIT_NAMES
+from device.core.arkit import ARKIT_NAMES
 from device.outputs.engines import LIVELINK_CURVES, decode_livelink, livelink_packet
 from device.outputs.osc_out import OscOutput
 from device.outputs.sample import Sample

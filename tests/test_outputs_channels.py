@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from device import config
-from device.errors import ConfigError
+from device.core.errors import ConfigError
 from device.outputs.channels import (
     ChannelMixer,
     ChannelSpec,

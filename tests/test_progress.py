@@ -2,7 +2,7 @@
 
 import io
 
-from device.progress import Progress, format_line
+from device.core.progress import Progress, format_line
 
 
 class Clock:

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from device.cli import main
+from device.cli.main import main
 from headless_render.obj_rig import save_obj_folder
 from headless_render.procedural import builtin_face
 
@@ -156,7 +156,7 @@ def test_check_reports_the_gl_backend(capsys):
 
 
 def test_check_registry_is_extensible(capsys):
-    from device import cmd_check
+    from device.cli import cmd_check
 
     @cmd_check.register_check("test_failing_thing")
     def failing(cfg):

@@ -7,7 +7,7 @@ import struct
 import numpy as np
 import pytest
 
-from device.arkit import ARKIT_NAMES, SEED_TO_ARKIT
+from device.core.arkit import ARKIT_NAMES, SEED_TO_ARKIT
 from headless_render.gltf_rig import load_gltf, save_glb
 from headless_render.names import map_names, parse_table, parse_weights, to_arkit
 from headless_render.obj_rig import load_obj_folder, save_obj_folder

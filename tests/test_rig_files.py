@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from device.cli import main
+from device.cli.main import main
 from headless_render import rigfiles
 from headless_render.gltf_rig import load_gltf
 from headless_render.rig import RigError, load_rig

@@ -19,13 +19,14 @@ from helpers import JAW_YAW_CHANNELS, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
-from device import cli, config
-from device.factory import build_pipeline
-from device.frame import CameraLost
-from device.pipeline import track_frames
-from device.service import RunLoop
-from device.sources import VideoFile
-from device.video_camera import VideoCamera
+from device import config
+from device.cli import main as cli
+from device.core.frame import CameraLost
+from device.service.service import RunLoop
+from device.tracking.factory import build_pipeline
+from device.tracking.pipeline import track_frames
+from device.tracking.sources import VideoFile
+from device.tracking.video_camera import VideoCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -385,7 +386,7 @@ def test_sigterm_drives_servos_to_neutral_and_exits(calib_test_video, tmp_path):
 def test_a_lost_camera_is_reopened_and_the_run_goes_on(
     calib_test_video, calibration_file, tmp_path
 ):
-    from device.calibration import Calibration
+    from device.core.calibration import Calibration
 
     cfg = config.load(None)
     pipeline = build_pipeline(cfg, Calibration.load(calibration_file))

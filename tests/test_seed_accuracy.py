@@ -8,7 +8,7 @@ import math
 import pytest
 
 from device import config
-from device.cmd_accuracy import measure
+from device.cli.cmd_accuracy import measure
 from hw_sim.synth import SEED_EXPRESSIONS
 
 

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from device import seed
-from device.arkit import SEED_SHAPES
+from device.core import seed
+from device.core.arkit import SEED_SHAPES
 
 
 def face() -> np.ndarray:

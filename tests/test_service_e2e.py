@@ -20,8 +20,8 @@ from helpers import JAW_YAW_CHANNELS, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
-from device.calibration import Calibration
-from device.notify import NotifyListener
+from device.core.calibration import Calibration
+from device.service.notify import NotifyListener
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -22,12 +22,13 @@ import numpy as np
 import pytest
 from helpers import wait_until
 
-from device import cli, config
-from device.cmd_run import camera_opener
-from device.notify import Notifier, NotifyListener
-from device.service import Service, status_line
-from device.sources import VideoFile
-from device.video_camera import VideoCamera
+from device import config
+from device.cli import main as cli
+from device.cli.cmd_run import camera_opener
+from device.service.notify import Notifier, NotifyListener
+from device.service.service import Service, status_line
+from device.tracking.sources import VideoFile
+from device.tracking.video_camera import VideoCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
 
 ROOT = Path(__file__).resolve().parent.parent

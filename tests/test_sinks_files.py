@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from device import config
-from device.errors import ConfigError, InputError
+from device.core.errors import ConfigError, InputError
 from device.outputs.sinks import MjpegSink, build_sinks
 from device.outputs.sinks.files import FileSink, VideoSink
 from device.outputs.sinks.v4l2out import OutputFormat, V4L2OutputSink, convert
@@ -117,7 +117,7 @@ def test_build_sinks_from_config(tmp_path):
 
 
 def test_mjpeg_sink_publishes():
-    from device.http_server import MjpegStream
+    from device.web.http_server import MjpegStream
 
     stream = MjpegStream()
     sink = MjpegSink(stream)

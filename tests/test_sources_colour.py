@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from device.sources import ImageFiles, VideoFile
-from device.video_camera import VideoCamera
+from device.tracking.sources import ImageFiles, VideoFile
+from device.tracking.video_camera import VideoCamera
 
 # four solid quadrants: blue, green, red, white (BGR), large enough to survive the codec
 QUADRANTS = np.zeros((64, 96, 3), np.uint8)

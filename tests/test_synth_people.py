@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from helpers import require
 
-from device.face3d import HEAD_POSE_POINTS, MEAN_FACE, PoseEstimator
+from device.core.face3d import HEAD_POSE_POINTS, MEAN_FACE, PoseEstimator
 from hw_sim import synth
 
 FACES = synth.faces_dir()
@@ -207,7 +207,7 @@ def test_head_scenario_sweeps_one_axis_at_a_time_to_20_degrees():
 
 
 def test_every_arkit_shape_is_scripted_or_named_as_not():
-    from device.arkit import ARKIT_NAMES
+    from device.core.arkit import ARKIT_NAMES
 
     scripted = set(synth.ALL_SHAPES)
     assert scripted.isdisjoint(synth.NOT_SCRIPTED)
@@ -257,9 +257,10 @@ def test_the_default_profile_reads_a_nod_and_a_turn_of_these_people_to_3_degrees
     three people below 3 degrees on each axis, from the still face's angle. Solved with the
     mesh's depth weighted as its image positions (mesh_features.DEPTH_WEIGHT = 1) the nods
     read 3.6 degrees off: 0.65-0.85 of the pitch."""
-    from device import config, mesh_features
-    from device.factory import build_pipeline
-    from device.sources import VideoFile
+    from device import config
+    from device.core import mesh_features
+    from device.tracking.factory import build_pipeline
+    from device.tracking.sources import VideoFile
 
     errors: dict[str, list[float]] = {"pitch": [], "yaw": []}
     for video in people_clips.values():

@@ -2,9 +2,9 @@ import io
 
 import numpy as np
 
-from device.pipeline import TrackResult
-from device.terminal_view import TerminalView, bar, render
-from device.tracker import Observation
+from device.cli.terminal_view import TerminalView, bar, render
+from device.tracking.pipeline import TrackResult
+from device.tracking.tracker import Observation
 
 
 def result(weights, rotation=(1.0, -2.0, 3.0)):

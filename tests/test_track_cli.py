@@ -167,8 +167,8 @@ def test_the_calibration_take_ends_at_its_frame_when_a_live_camera_skips_frames(
     """A live camera that cannot keep up skips frames (gaps in the sequence numbers, as the
     demo's file camera and V4L2 do): the take still ends at the video's frame N, not after N
     delivered frames (the demo said "calibrating" until frame 452 of a 198-frame take)."""
-    from device.frame import Frame
-    from device.pipeline import track_frames
+    from device.core.frame import Frame
+    from device.tracking.pipeline import track_frames
 
     class Pipeline:
         take = None

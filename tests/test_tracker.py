@@ -1,10 +1,10 @@
 import cv2
 import numpy as np
 
-from device.detect import make_detector
-from device.face3d import MEAN_FACE
-from device.landmarks import DlibLandmarker, Supersampled
-from device.tracker import LandmarkTracker, box_from_landmarks, shape_residual
+from device.core.face3d import MEAN_FACE
+from device.tracking.detect import make_detector
+from device.tracking.landmarks import DlibLandmarker, Supersampled
+from device.tracking.tracker import LandmarkTracker, box_from_landmarks, shape_residual
 from hw_sim import synth
 
 
@@ -37,7 +37,7 @@ def test_tracker_follows_then_loses_then_finds_the_face():
 
 def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
     """dlib's shape prior holds a raised brow down; refine_points finds the brow's dark line."""
-    from device.appearance import refine_points
+    from device.core.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 0.5, 1.0):
@@ -62,7 +62,7 @@ def test_refined_brows_follow_a_raise_the_fit_stops_short_of():
 def refinement_gain(shape, measure):
     """How far `measure` (points -> one number) moves from a neutral frame to one with
     `shape` at 1.0: on the true points, the tracking-mode fit and the refined fit."""
-    from device.appearance import refine_points
+    from device.core.appearance import refine_points
 
     script = synth.Script()
     for amount in (0.0, 1.0):

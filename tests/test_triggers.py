@@ -18,8 +18,8 @@ import helpers
 import pytest
 
 from device import config
-from device.control import ControlError, ControlServer, request
-from device.errors import ConfigError, InputError
+from device.core.errors import ConfigError, InputError
+from device.service.control import ControlError, ControlServer, request
 from device.triggers import build_triggers
 from device.triggers.evdev import (
     EV_KEY,

@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from device.errors import InputError
-from device.sources import open_input
+from device.core.errors import InputError
+from device.tracking.sources import open_input
 from device.v4l2 import V4L2Error, VideoNode, open_v4l2_camera
 from device.v4l2.node import node_names
 

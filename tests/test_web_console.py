@@ -274,7 +274,7 @@ def test_an_authenticated_client_is_served_while_100_slow_sockets_trickle(servic
     finish (each reopened when the server drops it); an authenticated client polling
     /api/status meanwhile gets every answer. The figures: `facear bench web --slow-clients
     100`."""
-    from device.bench_web import SlowClients, StatusPoller
+    from device.cli.bench_web import SlowClients, StatusPoller
 
     def http() -> dict:
         return status(service)["web"]["http"]
@@ -386,7 +386,7 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
 
 
 def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_test_video):
-    from device.control import request as control
+    from device.service.control import request as control
 
     state = tmp_path / "state"
     state.mkdir()

@@ -4,11 +4,11 @@ one-slot mailbox and a writer thread of its own, so none can stall the pipeline.
 
 from typing import Any
 
-from .channels import ChannelSpec, parse_channels
-from .osc_out import OscOutput
-from .sample import Sample
-from .serial_out import SerialOutput
-from .worker import Output
+from device.outputs.channels import ChannelSpec, parse_channels
+from device.outputs.osc_out import OscOutput
+from device.outputs.sample import Sample
+from device.outputs.serial_out import SerialOutput
+from device.outputs.worker import Output
 
 __all__ = ["ChannelSpec", "OscOutput", "Output", "Sample", "SerialOutput", "build_outputs"]
 

@@ -16,9 +16,9 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from ..arkit import ARKIT_NAMES
-from ..errors import ConfigError
-from .sample import ROTATIONS, Sample
+from device.core.arkit import ARKIT_NAMES
+from device.core.errors import ConfigError
+from device.outputs.sample import ROTATIONS, Sample
 
 MAX_CHANNELS = 32  # channel numbers 0..31 (the facear frame carries at most 32 values)
 PULSE_LIMITS = (100.0, 4000.0)  # what any of our wire protocols can carry, in microseconds

@@ -16,8 +16,8 @@ from pythonosc.osc_bundle_builder import IMMEDIATELY, OscBundleBuilder
 from pythonosc.osc_message import OscMessage
 from pythonosc.osc_message_builder import OscMessageBuilder
 
-from ..arkit import ARKIT_NAMES
-from .sample import Sample
+from device.core.arkit import ARKIT_NAMES
+from device.outputs.sample import Sample
 
 NAME_STYLES = ("arkit", "pascal", "lr")
 

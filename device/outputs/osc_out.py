@@ -9,9 +9,9 @@ import uuid
 from collections.abc import Mapping
 from typing import Any
 
-from . import engines
-from .sample import Sample
-from .worker import ThreadedOutput
+from device.outputs import engines
+from device.outputs.sample import Sample
+from device.outputs.worker import ThreadedOutput
 
 log = logging.getLogger(__name__)
 

@@ -29,7 +29,7 @@ class Sample:
     def from_result(
         cls, result: Any, calibrating: bool = False, captured: float | None = None
     ) -> "Sample":
-        """From a device.pipeline.TrackResult (and its frame's timestamp)."""
+        """From a device.tracking.pipeline.TrackResult (and its frame's timestamp)."""
         return cls(
             seq=int(result.frame),
             t=float(result.t),

@@ -20,11 +20,11 @@ from typing import Any
 
 import serial
 
-from ..errors import ConfigError
-from ..retry import Backoff
-from . import wire
-from .channels import ChannelMixer, ChannelSpec, Command
-from .worker import ThreadedOutput
+from device.core.errors import ConfigError
+from device.core.retry import Backoff
+from device.outputs import wire
+from device.outputs.channels import ChannelMixer, ChannelSpec, Command
+from device.outputs.worker import ThreadedOutput
 
 log = logging.getLogger(__name__)
 

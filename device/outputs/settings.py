@@ -1,14 +1,14 @@
-"""The [serial] and [osc] config sections (imported by device.settings)."""
+"""The [serial] and [osc] config sections (imported by device.tracking.settings)."""
 
 from typing import Any
 
-from ..config import Key, section
-from ..errors import ConfigError
-from .channels import DEFAULT_CHANNELS, check_channels
-from .engines import NAME_STYLES
-from .osc_out import PROTOCOLS as OSC_PROTOCOLS
-from .wire import MAESTRO_MODELS
-from .wire import PROTOCOLS as SERIAL_PROTOCOLS
+from device.config import Key, section
+from device.core.errors import ConfigError
+from device.outputs.channels import DEFAULT_CHANNELS, check_channels
+from device.outputs.engines import NAME_STYLES
+from device.outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
+from device.outputs.wire import MAESTRO_MODELS
+from device.outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
 
 
 def _check_name_table(value: Any, key: str) -> dict[str, str]:

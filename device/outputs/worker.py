@@ -12,7 +12,7 @@ from collections import deque
 from dataclasses import asdict, dataclass
 from typing import Any, Generic, Protocol, TypeVar
 
-from .sample import Sample
+from device.outputs.sample import Sample
 
 T = TypeVar("T")
 log = logging.getLogger(__name__)

@@ -1,6 +1,6 @@
 """Calibration triggers: a GPIO push-button (gpio.GpioButton), a key on an evdev input device
 (evdev.EvdevKey), SIGUSR1 (handled by the service's signal handler) and `facear calibrate`
-over the control socket (device.control). Each hardware trigger runs its own thread and
+over the control socket (device.service.control). Each hardware trigger runs its own thread and
 calls `on_press(source)`; the service turns that into a take on its processing thread.
 
 Config: [triggers] (device/triggers/settings.py); docs/service.md.
@@ -11,9 +11,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, Protocol
 
-from ..errors import ConfigError
-from .evdev import EvdevKey, key_code
-from .gpio import Debouncer, GpioButton, StatusLed
+from device.core.errors import ConfigError
+from device.triggers.evdev import EvdevKey, key_code
+from device.triggers.gpio import Debouncer, GpioButton, StatusLed
 
 
 class Trigger(Protocol):

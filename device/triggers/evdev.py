@@ -21,8 +21,8 @@ import struct
 import threading
 from collections.abc import Callable
 
-from ..retry import Backoff
-from ..v4l2.abi import _IOC, _IOC_READ, _IOW
+from device.core.retry import Backoff
+from device.v4l2.abi import _IOC, _IOC_READ, _IOW
 
 log = logging.getLogger("facear.triggers")
 

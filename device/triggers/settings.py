@@ -2,9 +2,9 @@
 
 from typing import Any
 
-from ..config import Key, section
-from ..errors import ConfigError
-from .evdev import key_code
+from device.config import Key, section
+from device.core.errors import ConfigError
+from device.triggers.evdev import key_code
 
 BIASES = ("as_is", "disabled", "pull_up", "pull_down")
 

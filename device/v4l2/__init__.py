@@ -9,10 +9,17 @@ dependencies, no OpenCV in the capture path (only an MJPEG camera imports it, to
 See docs/v4l2.md.
 """
 
-from ..frame import CameraLost
-from .camera import CaptureSettings, CaptureStats, Mode, V4L2Camera, choose_mode, open_v4l2_camera
-from .listing import DeviceInfo, list_devices
-from .node import V4L2Error, VideoNode
+from device.core.frame import CameraLost
+from device.v4l2.camera import (
+    CaptureSettings,
+    CaptureStats,
+    Mode,
+    V4L2Camera,
+    choose_mode,
+    open_v4l2_camera,
+)
+from device.v4l2.listing import DeviceInfo, list_devices
+from device.v4l2.node import V4L2Error, VideoNode
 
 __all__ = [
     "CameraLost",

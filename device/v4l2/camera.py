@@ -21,10 +21,17 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from fractions import Fraction
 
-from ..frame import CameraLost, Frame
-from . import abi
-from .formats import PIXEL_FORMATS, READABLE, FrameDecodeError, PixelFormat, decode, lookup
-from .node import (
+from device.core.frame import CameraLost, Frame
+from device.v4l2 import abi
+from device.v4l2.formats import (
+    PIXEL_FORMATS,
+    READABLE,
+    FrameDecodeError,
+    PixelFormat,
+    decode,
+    lookup,
+)
+from device.v4l2.node import (
     LOST_ERRNOS,
     ControlInfo,
     FormatDesc,

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .abi import fourcc
+from device.v4l2.abi import fourcc
 
 
 class FrameDecodeError(Exception):

@@ -2,8 +2,8 @@
 
 from dataclasses import dataclass, field
 
-from .formats import BY_CODE
-from .node import (
+from device.v4l2.formats import BY_CODE
+from device.v4l2.node import (
     ControlInfo,
     FormatDesc,
     IntervalRange,

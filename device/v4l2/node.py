@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 from pathlib import Path
 
-from ..errors import InputError
-from . import abi
-from .abi import cstr, fourcc_str
+from device.core.errors import InputError
+from device.v4l2 import abi
+from device.v4l2.abi import cstr, fourcc_str
 
 
 class V4L2Error(InputError):

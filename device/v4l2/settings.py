@@ -2,9 +2,9 @@
 
 from typing import Any
 
-from ..config import Key, section
-from ..errors import ConfigError
-from .formats import PIXEL_FORMATS
+from device.config import Key, section
+from device.core.errors import ConfigError
+from device.v4l2.formats import PIXEL_FORMATS
 
 
 def _check_controls(value: Any, key: str) -> list[str]:
@@ -72,8 +72,8 @@ section(
 
 def capture_settings(cfg) -> "CaptureSettings":  # noqa: F821 - imported below, kept lazy
     """CaptureSettings from a validated config's [camera] section."""
-    from ..settings import wants_color  # noqa: PLC0415 - that module imports this one
-    from .camera import CaptureSettings  # noqa: PLC0415
+    from device.tracking.settings import wants_color  # noqa: PLC0415 - that module imports this one
+    from device.v4l2.camera import CaptureSettings  # noqa: PLC0415
 
     c = cfg["camera"]
     return CaptureSettings(

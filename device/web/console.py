@@ -25,15 +25,15 @@ from functools import partial
 from importlib import resources
 from typing import TYPE_CHECKING, Any
 
-from ..http_server import HttpError, HttpServer, MjpegStream, Request
-from ..outputs.sample import ROTATIONS, Sample
-from . import overlay
-from .security import Guard, is_loopback, load_or_create_token, token_cookie
+from device.outputs.sample import ROTATIONS, Sample
+from device.web import overlay
+from device.web.http_server import HttpError, HttpServer, MjpegStream, Request
+from device.web.security import Guard, is_loopback, load_or_create_token, token_cookie
 
 if TYPE_CHECKING:
-    from ..frame import Frame
-    from ..pipeline import TrackResult
-    from ..service import Service
+    from device.core.frame import Frame
+    from device.service.service import Service
+    from device.tracking.pipeline import TrackResult
 
 log = logging.getLogger("facear.web")
 
@@ -72,7 +72,7 @@ def needs_token(cfg: dict[str, Any]) -> bool:
 class WebConsole:
     def __init__(self, service: Service, server: HttpServer, cfg: dict[str, Any],
                  face_stream: str | None = None) -> None:  # fmt: skip
-        from ..service import resolve_state_dir  # noqa: PLC0415
+        from device.service.service import resolve_state_dir  # noqa: PLC0415
 
         w = cfg["web"]
         self.service = service
@@ -103,7 +103,7 @@ class WebConsole:
     def url(self, with_token: bool = True) -> str:
         """The address a browser elsewhere uses (worked out once: it may look up the
         machine's own address)."""
-        from ..cmd_web_token import console_url  # noqa: PLC0415
+        from device.cli.cmd_web_token import console_url  # noqa: PLC0415
 
         if self._url is None or not self._url.endswith(f":{self.server.port}/"):
             self._url = console_url(self.server.host, self.server.port)

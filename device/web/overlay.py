@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..face3d import rotation_matrix
+from device.core.face3d import rotation_matrix
 
 BOX = (80, 160, 255)  # RGB
 POINTS = (0, 255, 120)

@@ -25,9 +25,9 @@ from dataclasses import dataclass
 from http.cookies import CookieError, SimpleCookie
 from pathlib import Path
 
-from ..atomicio import write_atomic
-from ..http_head import DEFAULT_PORTS, normal_host, parse_authority, parse_origin
-from ..http_server import HttpError, Request
+from device.core.atomicio import write_atomic
+from device.web.http_head import DEFAULT_PORTS, normal_host, parse_authority, parse_origin
+from device.web.http_server import HttpError, Request
 
 log = logging.getLogger(__name__)
 

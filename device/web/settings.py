@@ -2,8 +2,8 @@
 
 from typing import Any
 
-from ..config import Key, section
-from ..errors import ConfigError
+from device.config import Key, section
+from device.core.errors import ConfigError
 
 TOKEN_POLICIES = ("auto", "always")
 

@@ -166,8 +166,8 @@ ExecStart=/bin/sh /etc/facear-vm/run-checks.sh
 
 def other_profiles_calibration() -> dict:
     """A seed-profile calibration file, for the VM's default-profile service."""
-    from device.arkit import SEED_SHAPES
-    from device.calibration import Calibration
+    from device.core.arkit import SEED_SHAPES
+    from device.core.calibration import Calibration
 
     return Calibration(
         profile="seed", landmarks="dlib", lo=dict.fromkeys(SEED_SHAPES, 0.1),

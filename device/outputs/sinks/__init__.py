@@ -15,8 +15,8 @@ from __future__ import annotations
 from functools import partial
 from typing import Any
 
-from ...errors import ConfigError, InputError
-from .settings import SINK_NAMES, parse_size
+from device.core.errors import ConfigError, InputError
+from device.outputs.sinks.settings import SINK_NAMES, parse_size
 
 __all__ = ["SINK_NAMES", "MjpegSink", "build_render_loop", "build_sinks", "parse_size"]
 
@@ -41,7 +41,7 @@ class MjpegSink:
 
 def add_stream_routes(server: Any, path: str = "/stream.mjpg", quality: int = 85) -> Any:
     """Register the MJPEG stream (and /frame.jpg) on `server`; returns the MjpegStream."""
-    from ...http_server import MjpegStream  # noqa: PLC0415
+    from device.web.http_server import MjpegStream  # noqa: PLC0415
 
     stream = MjpegStream(quality=quality)
     server.route(path, stream.handle)
@@ -61,7 +61,7 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
     try:
         for name in names:
             if name == "file":
-                from .files import FileSink  # noqa: PLC0415
+                from device.outputs.sinks.files import FileSink  # noqa: PLC0415
 
                 try:
                     sinks.append(FileSink(r["file"], r["jpeg_quality"]))
@@ -70,21 +70,21 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
                         "render.file", r["file"], f"a writable image path ({e})"
                     ) from None
             elif name == "video":
-                from .files import VideoSink  # noqa: PLC0415
+                from device.outputs.sinks.files import VideoSink  # noqa: PLC0415
 
                 try:
                     sinks.append(VideoSink(r["video"], r["fps"]))
                 except ValueError as e:
                     raise ConfigError("render.video", r["video"], str(e)) from None
             elif name == "framebuffer":
-                from .framebuffer import FramebufferSink  # noqa: PLC0415
+                from device.outputs.sinks.framebuffer import FramebufferSink  # noqa: PLC0415
 
                 try:
                     sinks.append(FramebufferSink(r["framebuffer"]))
                 except (OSError, ValueError) as e:
                     raise InputError(f"render.framebuffer {r['framebuffer']}: {e}") from None
             elif name == "v4l2":
-                from .v4l2out import V4L2OutputSink  # noqa: PLC0415
+                from device.outputs.sinks.v4l2out import V4L2OutputSink  # noqa: PLC0415
 
                 try:
                     sinks.append(V4L2OutputSink(r["v4l2_device"], size, r["v4l2_format"]))

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ...atomicio import write_atomic
+from device.core.atomicio import write_atomic
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_FOURCC = {".avi": "MJPG", ".mp4": "mp4v", ".mkv": "MJPG", ".mov": "mp4v"}

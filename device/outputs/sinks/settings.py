@@ -2,8 +2,8 @@
 
 from typing import Any
 
-from ...config import Key, section
-from ...errors import ConfigError
+from device.config import Key, section
+from device.core.errors import ConfigError
 
 SINK_NAMES = ("file", "video", "framebuffer", "mjpeg", "v4l2")
 BACKEND_CHOICES = ("auto", "egl", "osmesa")

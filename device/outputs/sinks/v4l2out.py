@@ -21,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ...v4l2 import abi
-from .framebuffer import fit
+from device.outputs.sinks.framebuffer import fit
+from device.v4l2 import abi
 
 FORMATS = ("YUYV", "RGB3", "BGR3", "XR24", "RGBP")  # fourccs, in order of preference
 FORMAT_NAMES = {"YUYV": "YUYV", "RGB24": "RGB3", "BGR24": "BGR3", "XBGR32": "XR24",

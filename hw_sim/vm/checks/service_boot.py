@@ -39,7 +39,7 @@ def _wait(pred, timeout: float, step: float = 0.25):
 
 
 def _status() -> dict | None:
-    from device.control import ControlError, request
+    from device.service.control import ControlError, request
 
     try:
         return request(SOCKET, {"cmd": "status"}, timeout=10)["status"]

@@ -38,7 +38,7 @@ def formats(ctx) -> dict:
     """Negotiate several pixel formats; capture from each; list the nodes like `facear cameras`."""
     import time
 
-    from device.cmd_cameras import format_device
+    from device.cli.cmd_cameras import format_device
     from device.v4l2 import CaptureSettings, V4L2Camera
     from device.v4l2.listing import list_devices
 
@@ -236,7 +236,7 @@ def disconnect(ctx) -> dict:
     import threading
     import time
 
-    from device.frame import CameraLost
+    from device.core.frame import CameraLost
     from device.v4l2 import CaptureSettings, V4L2Camera, V4L2Error, VideoNode
 
     from ..guestlib import mappings, open_fds

@@ -1,0 +1,1 @@
+"""The `facear` commands. Nothing imports this layer."""

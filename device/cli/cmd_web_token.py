@@ -1,0 +1,116 @@
+"""`facear web-token`: the web console's address and access token (--qr: as a QR code for a
+phone). The service writes the token into its state folder on its first start with the
+console reachable from the network; this reads it."""
+
+import argparse
+import ipaddress
+import json
+import os
+import socket
+from pathlib import Path
+
+from device import config
+from device.cli.args import add_config_arg
+from device.core.errors import FaceARError, InputError
+from device.web.security import TOKEN_FILE, read_address, read_token
+
+DEFAULT_CONFIG = Path("/etc/facear/config.toml")
+DEFAULT_STATE_DIR = Path("/var/lib/facear")
+
+EXIT_CODES = """exit status:
+  0   printed
+  2   no token yet (start the service with the web console on the network first) or the
+      token file is unreadable (run as root or the service's user: sudo -u facear ...)
+  78  bad flag or config value"""
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "web-token",
+        help="show the web console's address and access token (--qr for a phone)",
+        description="Print the web console's address with its access token, which the "
+        f"service keeps in its state folder ({TOKEN_FILE}). Open the address once in a "
+        "browser: it stores the token as a cookie. Scripts send it as "
+        "'Authorization: Bearer TOKEN'.",
+        epilog=EXIT_CODES,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    add_config_arg(p, f"the service's config (default: {DEFAULT_CONFIG} when it exists)")
+    p.add_argument(
+        "--state-dir",
+        metavar="DIR",
+        help="the service's state folder (default: service.state_dir, else $STATE_DIRECTORY, "
+        f"else {DEFAULT_STATE_DIR})",
+    )
+    p.add_argument("--qr", action="store_true", help="also print the address as a QR code")
+    p.add_argument("--json", action="store_true", help="print {token, url, file} as JSON")
+    p.set_defaults(func=run)
+
+
+def this_machine_address() -> str:
+    """The address other machines reach this one at: the source address of the default
+    route (a UDP connect sends nothing), else the host name."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("192.0.2.1", 9))  # TEST-NET-1: never answered, only routed
+            return str(s.getsockname()[0])
+        except OSError:
+            return socket.gethostname()
+
+
+def console_url(host: str, port: int, token: str | None = None) -> str:
+    """The console's address as a browser on another machine would use it."""
+    if host in ("0.0.0.0", "", "::"):
+        host = this_machine_address()
+    try:
+        if ipaddress.ip_address(host).version == 6:
+            host = f"[{host}]"
+    except ValueError:
+        pass
+    return f"http://{host}:{port}/" + (f"?token={token}" if token else "")
+
+
+def _config(args: argparse.Namespace) -> config.Config:
+    path = args.config or (str(DEFAULT_CONFIG) if DEFAULT_CONFIG.is_file() else None)
+    return config.load(path, {"service.state_dir": args.state_dir})
+
+
+def run(args: argparse.Namespace) -> int:
+    from device.service.service import resolve_state_dir  # noqa: PLC0415
+
+    cfg = _config(args)
+    folder = resolve_state_dir(cfg, os.environ) or DEFAULT_STATE_DIR
+    try:
+        token = read_token(folder)
+    except PermissionError:
+        raise InputError(
+            f"{folder / TOKEN_FILE}: permission denied (run as root or the service's user: "
+            "sudo -u facear facear web-token)"
+        ) from None
+    except (OSError, ValueError) as e:
+        raise InputError(str(e)) from None
+    if token is None:
+        message = (
+            f"{folder / TOKEN_FILE}: no token yet; it is written when the service starts with "
+            "the web console on ([web] enabled, [http] host not loopback, or web.token = always)"
+        )
+        if args.json:  # still JSON for a script, with the exit status of the error
+            doc = {"token": None, "url": None, "file": str(folder / TOKEN_FILE), "error": message}
+            print(json.dumps(doc))
+            return InputError.exit_code
+        raise InputError(message)
+    # the address the service recorded when it started (--web may override the config)
+    host, port = read_address(folder) or (cfg["http"]["host"], cfg["http"]["port"])
+    url = console_url(host, port, token)
+    if args.json:
+        print(json.dumps({"token": token, "url": url, "file": str(folder / TOKEN_FILE)}))
+        return 0
+    print(f"token: {token}\naddress: {url}")
+    if args.qr:
+        from device.web.qr import terminal  # noqa: PLC0415
+
+        try:
+            print(terminal(url), end="")
+        except ImportError as e:  # pragma: no cover - segno is a dependency
+            raise FaceARError(f"--qr needs the segno package ({e})") from None
+    return 0
