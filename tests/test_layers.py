@@ -82,9 +82,11 @@ def test_core_imports_only_core_numpy_and_opencv():
         for imported in imports_of(name):
             top = imported.split(".")[0]
             ours = our_module(imported)
-            if ours is not None and not in_layer(ours, "device.core") and ours != "device":
-                offenders.append(f"{name} -> {imported}")
-            elif ours is None and top not in STDLIB and top not in OUTSIDE:
+            if ours is None:
+                allowed = top in STDLIB or top in OUTSIDE
+            else:
+                allowed = in_layer(ours, "device.core") or ours == "device"
+            if not allowed:
                 offenders.append(f"{name} -> {imported}")
     assert offenders == []
 
@@ -122,10 +124,8 @@ def test_only_the_simulation_commands_import_the_simulator():
     assert offenders == []
 
 
-def test_no_import_circles():
-    """Tarjan's strongly connected components of the import graph: each of more than one
-    module is a circle."""
-    edges = graph()
+def strongly_connected(edges: dict[str, set[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components of more than one module: the import circles."""
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -147,10 +147,14 @@ def test_no_import_circles():
             if component:
                 circles.append(sorted([v, *component]))
 
-    for name in MODULES:
+    for name in edges:
         if name not in index:
             visit(name)
-    assert circles == []
+    return circles
+
+
+def test_no_import_circles():
+    assert strongly_connected(graph()) == []
 
 
 def test_the_run_path_loads_without_the_simulator():
