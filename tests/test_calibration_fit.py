@@ -22,7 +22,8 @@ from device.core.errors import CalibrationFileError
 from device.core.expressions import FEATURE_NAMES
 from device.core.profiles import requirements
 from device.service.control import request
-from device.service.service import CalibrationStore, status_line
+from device.service.status import status_line
+from device.service.store import CalibrationStore
 from device.tracking.video_camera import VideoCamera
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -157,7 +158,7 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
     run = Running(service)
     try:
         run.ready()
-        assert service.snapshot()["calibration"]["state"] == "calibrated"
+        assert service.snapshot().calibration.state == "calibrated"
         conf.write_text(base + 'profile = "seed"\n')
         assert service.reload()  # accepted: the calibration goes, the config stays
         assert wait_until(lambda: service.loop.pipeline.profile.name == "seed")
@@ -169,7 +170,7 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
         run.stop()
     assert not (state / "calibration.json").exists()
     assert list(state.glob("calibration.json.rejected-*"))
-    cal = snap["calibration"]
+    cal = snap.to_json()["calibration"]
     assert cal["state"] == "uncalibrated" and cal["rejected"] and cal["source"] is None
     assert 'made with profile "default", tracking uses profile "seed"' in cal["error"]
     assert "bad saved file set aside" in status_line(snap)

@@ -11,7 +11,7 @@ import signal
 import pytest
 
 from device.core.calibration import Calibration, Requirements, stale_temp_files
-from device.service.service import CalibrationStore
+from device.service.store import CalibrationStore
 
 # what the test files fit: the default profile's requirements over their own shape names
 FITS = Requirements("default", tuple(f"shape{i}" for i in range(60)), True, "dlib")

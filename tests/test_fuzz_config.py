@@ -166,7 +166,7 @@ def test_sighup_with_a_deep_config_keeps_the_running_one(calib_test_video, tmp_p
         run.ready()
         conf.write_text("[tracking]\nx = " + "[" * 50_000 + "]" * 50_000)
         assert service.reload() is False
-        assert "nested at most 32" in service.snapshot()["config"]["error"]
+        assert "nested at most 32" in service.snapshot().config.error
         assert service.state == "running" and service.loop.error is None
     finally:
         assert run.stop() == "test"

@@ -5,7 +5,7 @@ import time
 
 from device.outputs.sample import Sample
 from device.outputs.worker import LatencyWindow, ThreadedOutput, percentile
-from device.service.service import end_to_end, latency_text
+from device.service.status import end_to_end, latency_text
 
 
 def test_nearest_rank_percentiles_over_the_window():

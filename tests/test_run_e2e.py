@@ -22,7 +22,7 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 from device import config
 from device.cli import main as cli
 from device.core.frame import CameraLost
-from device.service.service import RunLoop
+from device.service.loop import RunLoop
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.sources import VideoFile

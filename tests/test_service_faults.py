@@ -26,7 +26,8 @@ from device import config
 from device.cli import main as cli
 from device.cli.cmd_run import camera_opener
 from device.service.notify import Notifier, NotifyListener
-from device.service.service import Service, status_line
+from device.service.service import Service
+from device.service.status import status_line
 from device.tracking.sources import VideoFile
 from device.tracking.video_camera import VideoCamera
 from hw_sim.serial_sim import ServoControllerSim, VirtualSerialPort
@@ -170,7 +171,7 @@ status_interval_s = 0.3
         time.sleep(3.0)
         late = [m.t for m in listener.with_key("WATCHDOG") if m.t > t_hang + 1.5 + 0.7]
         assert late == []
-        assert service.snapshot()["health"].startswith("process thread stalled")
+        assert service.snapshot().health.startswith("process thread stalled")
         assert any("STALLED" in m.fields["STATUS"] for m in listener.with_key("STATUS")
                    if m.t > t_hang)  # fmt: skip
         hang.clear()  # it comes back: pings resume
@@ -391,7 +392,7 @@ def test_a_corrupt_saved_calibration_is_reported_and_the_service_runs(calib_test
         snap = service.snapshot()
     finally:
         run.stop()
-    cal = snap["calibration"]
+    cal = snap.to_json()["calibration"]
     assert cal["state"] == "defaults" and "corrupt or truncated" in cal["error"]
     assert "bad saved file" in status_line(snap)
 
@@ -405,7 +406,7 @@ def test_a_missing_v4l2_camera_is_waited_for_or_an_error(tmp_path, capsys):
         run.ready()  # READY with the re-open loop running
         assert wait_until(lambda: service.loop.stats.camera_lost == 0 and
                           service.loop.camera_state == "lost")  # fmt: skip
-        assert "no such device" in service.snapshot()["camera"]["error"]
+        assert "no such device" in service.snapshot().camera.error
     finally:
         run.stop()
     (tmp_path / "c.toml").write_text("[service]\nwait_for_camera = false\n")
@@ -478,8 +479,8 @@ fps = 10.0
     run = Running(service)
     try:
         run.ready()
-        assert wait_until(out.exists), service.render_error
-        assert wait_until(lambda: service.render.stats()["rendered"] > 3)
+        assert wait_until(out.exists), service.parts.render_error
+        assert wait_until(lambda: service.parts.render.stats()["rendered"] > 3)
         # the video's calibration take opens the jaw about 2 s in
         assert wait_until(lambda: rec.where(_jaw_open), timeout=60), rec.frames[-1][0]
     finally:

@@ -115,7 +115,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_tracking_args(p)
     p.set_defaults(func=run)
-    # fmt: skip
 
 
 def parse_host_port(text: str, flag: str = "--osc") -> tuple[str, int | None]:
@@ -230,7 +229,7 @@ def run(args: argparse.Namespace) -> int:
         return 130 if reason == "SIGINT" else 0
     if args.stats:
         report = loop.report()
-        snap = service.snapshot()
+        snap = service.snapshot().to_json()
         report["service"] = {k: snap[k] for k in ("calibration", "config", "ready_after_s")}
         write_atomic(args.stats, (json.dumps(report, indent=2) + "\n").encode())
     print(f"run: {reason}: {loop.summary()}", flush=True)

@@ -3,16 +3,16 @@ phone). The service writes the token into its state folder on its first start wi
 console reachable from the network; this reads it."""
 
 import argparse
-import ipaddress
 import json
 import os
-import socket
 from pathlib import Path
 
 from device import config
 from device.cli.args import add_config_arg
 from device.core.errors import FaceARError, InputError
+from device.service.service import resolve_state_dir
 from device.web.security import TOKEN_FILE, read_address, read_token
+from device.web.token import console_url
 
 DEFAULT_CONFIG = Path("/etc/facear/config.toml")
 DEFAULT_STATE_DIR = Path("/var/lib/facear")
@@ -47,37 +47,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def this_machine_address() -> str:
-    """The address other machines reach this one at: the source address of the default
-    route (a UDP connect sends nothing), else the host name."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.connect(("192.0.2.1", 9))  # TEST-NET-1: never answered, only routed
-            return str(s.getsockname()[0])
-        except OSError:
-            return socket.gethostname()
-
-
-def console_url(host: str, port: int, token: str | None = None) -> str:
-    """The console's address as a browser on another machine would use it."""
-    if host in ("0.0.0.0", "", "::"):
-        host = this_machine_address()
-    try:
-        if ipaddress.ip_address(host).version == 6:
-            host = f"[{host}]"
-    except ValueError:
-        pass
-    return f"http://{host}:{port}/" + (f"?token={token}" if token else "")
-
-
 def _config(args: argparse.Namespace) -> config.Config:
     path = args.config or (str(DEFAULT_CONFIG) if DEFAULT_CONFIG.is_file() else None)
     return config.load(path, {"service.state_dir": args.state_dir})
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.service.service import resolve_state_dir  # noqa: PLC0415
-
     cfg = _config(args)
     folder = resolve_state_dir(cfg, os.environ) or DEFAULT_STATE_DIR
     try:
@@ -107,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     print(f"token: {token}\naddress: {url}")
     if args.qr:
-        from device.web.qr import terminal  # noqa: PLC0415
+        from device.web.qr import terminal  # noqa: PLC0415 - cv2 and segno, for --qr only
 
         try:
             print(terminal(url), end="")

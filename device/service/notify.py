@@ -202,8 +202,9 @@ class NotifyListener:
                 if key in m.fields and (value is None or m.fields[key] == value)
             ]
 
-    def wait_for(self, key: str, value: str | None = None, timeout: float = 10.0,
-                 after: float = 0.0) -> Message | None:  # fmt: skip
+    def wait_for(
+        self, key: str, value: str | None = None, timeout: float = 10.0, after: float = 0.0
+    ) -> Message | None:
         """The first message with KEY (=value) that arrived after `after`, waiting for it."""
         deadline = time.monotonic() + timeout
         with self._cond:

@@ -23,17 +23,17 @@ import logging
 import time
 from functools import partial
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from pathlib import Path
+from typing import Any, Protocol
 
+from device.config import Config
+from device.core.frame import Frame
 from device.outputs.sample import ROTATIONS, Sample
+from device.tracking.pipeline import TrackResult
 from device.web import overlay
 from device.web.http_server import HttpError, HttpServer, MjpegStream, Request
 from device.web.security import Guard, is_loopback, load_or_create_token, token_cookie
-
-if TYPE_CHECKING:
-    from device.core.frame import Frame
-    from device.service.service import Service
-    from device.tracking.pipeline import TrackResult
+from device.web.token import console_url
 
 log = logging.getLogger("facear.web")
 
@@ -69,25 +69,51 @@ def needs_token(cfg: dict[str, Any]) -> bool:
     return cfg["web"]["token"] == "always" or not is_loopback(cfg["http"]["host"])
 
 
-class WebConsole:
-    def __init__(self, service: Service, server: HttpServer, cfg: dict[str, Any],
-                 face_stream: str | None = None) -> None:  # fmt: skip
-        from device.service.service import resolve_state_dir  # noqa: PLC0415
+class Snapshot(Protocol):
+    def to_json(self) -> dict[str, Any]: ...
 
+
+class ConsoleService(Protocol):
+    """What the console needs of the service (device.service.service.Service)."""
+
+    @property
+    def state_dir(self) -> Path | None:
+        """Where the token is kept (None: not saved)."""
+
+    def snapshot(self) -> Snapshot: ...
+
+    def calibration_progress(self) -> dict[str, Any]: ...
+
+    def calibration_doc(self) -> dict[str, Any]: ...
+
+    def request_calibration(self, source: str) -> bool: ...
+
+    def reset_calibration(self, source: str) -> tuple[bool, str]: ...
+
+
+class WebConsole:
+    def __init__(
+        self,
+        service: ConsoleService,
+        server: HttpServer,
+        cfg: Config,
+        face_stream: str | None = None,
+    ) -> None:
         w = cfg["web"]
         self.service = service
         self.server = server
         self.face_stream = face_stream  # the renderer's MJPEG path, when it runs
-        self.token_path = None
+        self.token_path: Path | None = None
         token = None
         if needs_token(cfg):
-            token, self.token_path = load_or_create_token(resolve_state_dir(cfg, service.environ))
+            token, self.token_path = load_or_create_token(service.state_dir)
         self.guard = Guard.build(token, w["allowed_hosts"])
         self.interval = 1.0 / w["events_hz"]
         self.camera = MjpegStream(
-            quality=75, max_fps=w["camera_fps"],
+            quality=75,
+            max_fps=w["camera_fps"],
             prepare=partial(overlay.draw, max_width=w["camera_width"]),
-        )  # fmt: skip
+        )
         self.static = load_static()
         self._sample: Sample | None = None
         self._url: str | None = None
@@ -103,8 +129,6 @@ class WebConsole:
     def url(self, with_token: bool = True) -> str:
         """The address a browser elsewhere uses (worked out once: it may look up the
         machine's own address)."""
-        from device.cli.cmd_web_token import console_url  # noqa: PLC0415
-
         if self._url is None or not self._url.endswith(f":{self.server.port}/"):
             self._url = console_url(self.server.host, self.server.port)
         return self._url + (f"?token={self.token}" if with_token and self.token else "")
@@ -170,7 +194,7 @@ class WebConsole:
         cached = self._status
         if cached is not None and now - cached[0] < 0.5:
             return cached[1]
-        doc = self.service.snapshot()
+        doc = self.service.snapshot().to_json()
         doc["web"] |= {  # the service's entry has enabled, error, url
             "token_required": self.token is not None,
             "face_stream": self.face_stream,
@@ -180,7 +204,7 @@ class WebConsole:
                 "clients": self.camera.clients,
                 "sent": self.camera.sent,
                 "dropped": self.camera.dropped,
-            },  # fmt: skip
+            },
         }
         self._status = (now, doc)
         return doc
@@ -199,7 +223,7 @@ class WebConsole:
     def api_calibrate(self, req: Request) -> None:
         _json_body(req)
         accepted = self.service.request_calibration("web")
-        cal = self.service.snapshot()["calibration"]
+        cal = self.service.snapshot().to_json()["calibration"]
         req.send_json({"accepted": accepted, "calibration": cal}, 202 if accepted else 409)
 
     def api_reset(self, req: Request) -> None:
