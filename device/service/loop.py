@@ -4,9 +4,10 @@
                                                          (pipeline, hooks)     (each its own
                                                                                 mailbox+thread)
 
-- The capture thread reads the camera as fast as it delivers and keeps only the newest frame,
-  so a slow pipeline drops frames instead of falling behind. A lost camera (CameraLost) is
-  re-opened with exponential backoff; the outputs' failsafe meanwhile eases servos to neutral.
+- The capture thread (capture.py) reads the camera as fast as it delivers and keeps only the
+  newest frame, so a slow pipeline drops frames instead of falling behind. A lost camera
+  (CameraLost) is re-opened with exponential backoff; the outputs' failsafe meanwhile eases
+  servos to neutral.
 - The processing thread runs the pipeline on the newest frame, calls the per-frame hooks and
   hands a Sample to every output; `send` never blocks.
 - stop() (or SIGTERM/SIGINT in run()) stops both threads and closes the outputs in parallel:
@@ -29,14 +30,15 @@ import threading
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from typing import Any
 
-from device.core.frame import Camera, CameraLost, Frame
+from device.core.frame import Camera, Frame
 from device.core.retry import Backoff
 from device.outputs.sample import Sample
 from device.outputs.worker import Mailbox, Output
-from device.service.status import end_to_end
+from device.service.capture import Capture
+from device.service.status import CameraStatus, RunStats, end_to_end
 from device.service.take import TakeEvent, TakeFailed, TakeFinished
 from device.tracking.pipeline import Pipeline, TrackResult
 
@@ -47,23 +49,6 @@ TakeListener = Callable[[TakeEvent], None]
 
 # How long stop() waits beyond its deadline for the capture and processing threads.
 LATE_THREAD_S = 5.0
-
-
-@dataclass
-class RunStats:
-    captured: int = 0  # frames the camera delivered
-    processed: int = 0  # frames the pipeline ran on
-    dropped: int = 0  # frames replaced by a newer one before the pipeline took them
-    faces: int = 0
-    camera_lost: int = 0
-    camera_reopens: int = 0
-    pipeline_errors: int = 0
-    hook_errors: int = 0
-    first_frame_timestamp: float | None = None  # the camera's clock (monotonic for live ones)
-    latency_s_mean: float | None = None  # monotonic now - frame timestamp, when handed out
-    latency_s_max: float | None = None
-    latency_s_recent: float | None = None  # the same, averaged over the last ~20 frames
-    calibrated: bool = False
 
 
 class RunLoop:
@@ -80,7 +65,6 @@ class RunLoop:
         clock: Callable[[], float] = time.monotonic,
         camera_required: bool = True,
     ) -> None:
-        self.open_camera = open_camera
         self.camera_required = camera_required  # False: a failed first open is retried
         self.pipeline = pipeline
         self.outputs = list(outputs)
@@ -94,9 +78,6 @@ class RunLoop:
         self.hooks: list[FrameHook] = []
         self._frames: Mailbox[Frame] = Mailbox()
         self._stop = threading.Event()
-        self._camera: Camera | None = None
-        self._last_camera: Camera | None = None  # for its counters after close
-        self._camera_lock = threading.Lock()
         self._threads: list[threading.Thread] = []
         self._latency_sum = 0.0
         self._latency_n = 0
@@ -105,14 +86,18 @@ class RunLoop:
         self._signalled: str | None = None
         self.take_listeners: list[TakeListener] = []  # a take ended (processing thread)
         self._calls: deque[Callable[[], None]] = deque()
-        self._switch_camera = threading.Event()
         # liveness: when each thread last made progress or was in a known wait
         self.beats = {"capture": clock(), "process": clock()}
-        # starting, opening, waiting (no frame yet), streaming, lost (re-open backoff), ended
-        self.camera_state = "starting"
-        self.camera_error: str | None = None
-        self.next_reopen_at: float | None = None
-        self.last_frame_at: float | None = None
+        self.capture = Capture(
+            open_camera,
+            self._frames,
+            self.stats,
+            stop=self._stop,
+            reopen=self.reopen,
+            clock=clock,
+            beat=lambda: self._beat("capture"),
+            end=self._capture_ended,
+        )
         self.last_face_at: float | None = None
 
     # -- control --
@@ -125,25 +110,21 @@ class RunLoop:
         """Open the camera (errors surface here, in the caller), start outputs and threads."""
         if self._started:
             return
-        self.camera_state = "opening"
-        try:
-            self._camera = self._last_camera = self.open_camera()
-            self.camera_state = "waiting"
-        except Exception as e:
-            if self.camera_required:
-                raise
-            self._camera_failed(e)  # the capture thread retries with backoff
-            log.warning("camera: %s; retrying with backoff", e)
+        self.capture.open_first(self.camera_required)
         for out in self.outputs:
             out.start()
-        for name, target in (("capture", self._capture), ("process", self._process)):
+        for name, target in (("capture", self.capture.run), ("process", self._process)):
             t = threading.Thread(target=target, name=f"run-{name}", daemon=True)
             t.start()
             self._threads.append(t)
         self._started = True
         until = f", for {self.duration:g} s" if self.duration else ""
-        name = getattr(self._camera, "name", "not open yet")
-        log.info("running: camera %s, %d output(s)%s", name, len(self.outputs), until)
+        log.info(
+            "running: camera %s, %d output(s)%s",
+            self.capture.name,
+            len(self.outputs),
+            until,
+        )
 
     def request_stop(self, reason: str) -> None:
         """Ask the loop to stop (safe from signal handlers and any thread)."""
@@ -182,11 +163,43 @@ class RunLoop:
 
     def replace_camera(self, open_camera: Callable[[], Camera]) -> None:
         """Use another camera opener: the current camera is closed and the new one opened."""
-        self.open_camera = open_camera
-        self._switch_camera.set()
-        with self._camera_lock:
-            if self._camera is not None:
-                self._camera.close()
+        self.capture.replace(open_camera)
+
+    # the camera, as the capture thread sees it
+    @property
+    def camera_state(self) -> str:
+        """starting, opening, waiting (no frame yet), streaming, lost (re-open backoff), ended"""
+        return self.capture.state
+
+    @property
+    def camera_error(self) -> str | None:
+        return self.capture.error
+
+    @property
+    def next_reopen_at(self) -> float | None:
+        return self.capture.next_reopen_at
+
+    @property
+    def camera(self) -> Camera | None:
+        """The camera opened last (still there after a close: for its name and counters)."""
+        return self.capture.camera
+
+    def camera_status(self, now: float) -> CameraStatus:
+        state = self.camera_state
+        retry = self.next_reopen_at - now if self.next_reopen_at is not None else None
+        return CameraStatus(
+            state=state,
+            name=getattr(self.camera, "name", None),
+            lost=self.stats.camera_lost,
+            reopens=self.stats.camera_reopens,
+            error=self.camera_error,
+            retry_in_s=round(max(retry, 0.0), 2) if retry is not None and state == "lost" else None,
+        )
+
+    def _capture_ended(self, reason: str, error: BaseException | None) -> None:
+        if error is not None:
+            self.error = error
+        self.request_stop(reason)
 
     def health(self, stall_s: float) -> str | None:
         """None while every thread makes progress or waits on something known (a frame from
@@ -218,9 +231,7 @@ class RunLoop:
         ]
         for c in closers:  # in parallel: each output's own shutdown (e.g. a neutral ramp)
             c.start()
-        with self._camera_lock:
-            if self._camera is not None:
-                self._camera.close()
+        self.capture.close()
         for t in self._threads + closers:
             t.join(max(0.0, deadline - self.clock()))
         late = [t for t in self._threads if t.is_alive()]
@@ -263,120 +274,7 @@ class RunLoop:
     def _on_signal(self, signum: int, _frame: Any) -> None:
         self._signalled = signal.Signals(signum).name  # acted on by run(), outside the handler
 
-    # -- threads --
-
-    def _capture(self) -> None:
-        self.reopen.reset()
-        while not self.stopping:
-            self._beat("capture")
-            camera = self._camera
-            if camera is None:  # not opened at start, or switched by replace_camera
-                self._reopen(wait_first=not self._take_switch())
-                continue
-            try:
-                for frame in camera.frames():
-                    if self.stopping:
-                        return
-                    self._beat("capture")
-                    self.camera_state = "streaming"
-                    self.last_frame_at = self.clock()
-                    self.stats.captured += 1
-                    if self.stats.first_frame_timestamp is None:
-                        self.stats.first_frame_timestamp = frame.timestamp
-                    before = self._frames.replaced
-                    self._frames.put(frame)
-                    self.stats.dropped += self._frames.replaced - before
-                    self.reopen.reset()
-                if self._switching():
-                    continue
-                if not self.stopping:
-                    self.camera_state = "ended"
-                    self.request_stop("camera ended")
-                return
-            except CameraLost as e:
-                if self.stopping:
-                    return
-                if self._switching():
-                    continue
-                self.stats.camera_lost += 1
-                self._camera_failed(e)
-                log.warning("camera lost (%s); re-opening with backoff", e)
-            except Exception as e:  # an unexpected camera error ends the run visibly
-                if self._switching():
-                    continue
-                if not self.stopping:
-                    log.exception("camera failed")
-                    self.error = e
-                    self.request_stop("camera error")
-                return
-            self._reopen()
-
-    def _camera_failed(self, e: BaseException) -> None:
-        self.camera_state = "lost"
-        self.camera_error = str(e)
-
-    def _take_switch(self) -> bool:
-        if self._switch_camera.is_set():
-            self._switch_camera.clear()
-            return True
-        return False
-
-    def _switching(self) -> bool:
-        """The camera ended because replace_camera closed it: drop it, open the new one."""
-        if not self._take_switch():
-            return False
-        with self._camera_lock:
-            if self._camera is not None:
-                self._camera.close()
-            self._camera = None
-        self._switch_camera.set()  # seen again at the top: open at once, no backoff
-        return True
-
-    def _reopen(self, wait_first: bool = True) -> None:
-        with self._camera_lock:
-            if self._camera is not None:
-                self._camera.close()
-                self._camera = None
-        wait = self.reopen.delay if wait_first else 0.0
-        count = wait_first and self._last_camera is not None  # a re-open after a loss
-        while not self.stopping:
-            if self._wait_known(wait):
-                return
-            self._beat("capture")
-            self.camera_state = "opening"
-            try:
-                camera = self.open_camera()
-            except Exception as e:
-                wait = self.reopen.grow()
-                self._camera_failed(e)
-                log.warning("camera re-open failed (%s); next try in %.1f s", e, wait)
-                continue
-            with self._camera_lock:
-                if self.stopping:
-                    camera.close()
-                    return
-                self._camera = self._last_camera = camera
-            self.next_reopen_at = None
-            self.camera_state = "waiting"
-            self.camera_error = None
-            if count:
-                self.stats.camera_reopens += 1
-            log.info("camera %s", "re-opened" if count else "opened")
-            return
-
-    def _wait_known(self, seconds: float) -> bool:
-        """A backoff wait that counts as progress (beats) and ends early for a stop or a
-        camera switch. True if the loop is stopping."""
-        self.next_reopen_at = self.clock() + seconds
-        end = self.next_reopen_at
-        while (left := end - self.clock()) > 0:
-            if self._stop.wait(min(left, 0.5)):
-                return True
-            self._beat("capture")
-            if self._switch_camera.is_set():
-                self._switch_camera.clear()
-                break
-        return self.stopping
+    # -- the processing thread --
 
     def _process(self) -> None:
         while not self.stopping:
@@ -462,13 +360,8 @@ class RunLoop:
             "latency_ms": end_to_end(outputs),
         }
 
-    @property
-    def camera(self) -> Camera | None:
-        """The camera opened last (still there after a close: for its name and counters)."""
-        return self._last_camera
-
     def _camera_stats(self) -> dict[str, Any]:
-        stats = getattr(self._last_camera, "stats", None)
+        stats = getattr(self.camera, "stats", None)
         return stats() if callable(stats) else {}
 
     def summary(self) -> str:

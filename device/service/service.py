@@ -24,11 +24,12 @@ from device.outputs import build_outputs
 from device.outputs.worker import Output
 from device.service.calibration import Calibrator, requirements_for
 from device.service.control import ControlServer
+from device.service.heartbeat import Heartbeat
 from device.service.http_parts import HttpParts
 from device.service.loop import FrameHook, RunLoop
 from device.service.notify import Notifier
 from device.service.reload import Builders, apply_to_loop, changed_sections, prepare
-from device.service.status import CameraStatus, ConfigStatus, Status, status_line
+from device.service.status import ConfigStatus, Status
 from device.service.store import CalibrationStore
 from device.service.take import Outcome
 from device.tracking.factory import build_pipeline
@@ -173,15 +174,10 @@ class Service:
         self.reloads = 0
         self.reloads_rejected = 0
         self.reload_error: str | None = None
+        self.heartbeat = Heartbeat(self.notifier, clock)
         self._reload_requested = False
         self._stop_reason: str | None = None
         self._starting = False
-        self._fps = 0.0
-        self._fps_mark: tuple[float, int] | None = None
-        self._last_status = 0.0
-        self._last_status_text = ""
-        self._last_ping = 0.0
-        self._stall_logged: str | None = None
 
     @property
     def state_dir(self) -> Path | None:
@@ -228,10 +224,10 @@ class Service:
         self.state = "running"
         self.ready_at = self.clock()
         self._tick(force_status=True)
-        self.notifier.ready(self._last_status_text)
+        self.notifier.ready(self.heartbeat.text)
         self.notifier.restore_watchdog()
-        self._last_ping = self.clock()
-        log.info("ready in %.1f s: %s", self.ready_at - self.started_at, self._last_status_text)
+        self.heartbeat.last_ping = self.clock()
+        log.info("ready in %.1f s: %s", self.ready_at - self.started_at, self.heartbeat.text)
 
     def _start_parts(self) -> None:
         cfg = self.cfg
@@ -356,41 +352,16 @@ class Service:
     def _tick(self, force_status: bool = False) -> None:
         assert self.loop is not None
         now = self.clock()
-        health = self.loop.health(self._stall_s())
-        interval = self.notifier.watchdog_interval
-        if health is None:
-            if self._stall_logged:
-                log.info("loop healthy again")
-            self._stall_logged = None
-            if interval is not None and now - self._last_ping >= max(interval - 0.2, interval / 2):
-                self.notifier.watchdog()
-                self._last_ping = now
-        elif health != self._stall_logged:
-            log.error("loop stalled (%s): not sending WATCHDOG=1", health)
-            self._stall_logged = health
-        if force_status or now - self._last_status >= self.cfg["service"]["status_interval_s"]:
-            self._update_fps(now)
-            self._last_status = now
-            snap = self.snapshot()
-            text = status_line(snap)
-            if text != self._last_status_text or force_status:
-                self.notifier.status(text)
-                self._last_status_text = text
-            cal = snap.calibration
-            if cal is not None and cal.state == "calibrating" and not force_status:
-                log.info("calibration: %d/%d samples", cal.progress.collected, cal.progress.needed)
+        beat = self.heartbeat
+        beat.watchdog(self.loop.health(self._stall_s()), now)
+        if force_status or beat.status_due(now, self.cfg["service"]["status_interval_s"]):
+            beat.count_frames(now, self.loop.stats.processed)
+            beat.publish(self.snapshot(), force_status)
         if self.led is not None:
             self.led.set(self._led_pattern())
 
     def _stall_s(self) -> float:
         return max(self.cfg["service"]["stall_s"], self.cfg["camera"]["timeout_s"] + 1.0)
-
-    def _update_fps(self, now: float) -> None:
-        assert self.loop is not None
-        processed = self.loop.stats.processed
-        if self._fps_mark is not None and now > self._fps_mark[0]:
-            self._fps = (processed - self._fps_mark[1]) / (now - self._fps_mark[0])
-        self._fps_mark = (now, processed)
 
     def _led_pattern(self) -> str:
         assert self.loop is not None
@@ -430,7 +401,10 @@ class Service:
             accepted = self.request_calibration("control")
             calibration = self.snapshot().to_json()["calibration"]
             return {"ok": True, "accepted": accepted, "calibration": calibration}
-        return {"ok": False, "error": f"unknown command {cmd!r}; expected calibrate or status"}
+        return {
+            "ok": False,
+            "error": f"unknown command {cmd!r}; expected calibrate or status",
+        }
 
     # ------------------------------------------------------------------ reload
 
@@ -458,7 +432,7 @@ class Service:
             self.reload_error = str(e)
             log.error("reload rejected, keeping the running config: %s", e)
             self._tick(force_status=True)
-            self.notifier.ready(self._last_status_text)
+            self.notifier.ready(self.heartbeat.text)
             return False
         apply_to_loop(self.loop, plan, new, self.calibrator)
         self._apply_around(new, changes)
@@ -468,7 +442,7 @@ class Service:
         what = "changed " + ", ".join(changes) if changes else "nothing changed"
         log.info("config reloaded from %s: %s", new.source, what)
         self._tick(force_status=True)
-        self.notifier.ready(self._last_status_text)
+        self.notifier.ready(self.heartbeat.text)
         return True
 
     def _apply_around(self, new: Config, changes: list[str]) -> None:
@@ -498,18 +472,8 @@ class Service:
         health = None
         face = False
         if loop is not None:
-            s = loop.stats
-            retry = loop.next_reopen_at - now if loop.next_reopen_at is not None else None
-            lost = retry is not None and loop.camera_state == "lost"
-            camera = CameraStatus(
-                state=loop.camera_state,
-                name=getattr(loop.camera, "name", None),
-                lost=s.camera_lost,
-                reopens=s.camera_reopens,
-                error=loop.camera_error,
-                retry_in_s=round(max(retry, 0.0), 2) if retry is not None and lost else None,
-            )
-            run = asdict(s)
+            camera = loop.camera_status(now)
+            run = asdict(loop.stats)
             outputs = {o.name: o.stats() for o in loop.outputs}
             health = loop.health(self._stall_s())
             face = loop.last_face_at is not None and now - loop.last_face_at < 1.0
@@ -518,7 +482,7 @@ class Service:
             pid=os.getpid(),
             uptime_s=round(now - self.started_at, 2),
             ready_after_s=round(self.ready_at - self.started_at, 2) if self.ready_at else None,
-            fps=round(self._fps, 2),
+            fps=round(self.heartbeat.fps, 2),
             face=face,
             camera=camera,
             calibration=self.calibrator.status(self.cfg["calibration"]["samples"]),

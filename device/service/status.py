@@ -10,6 +10,25 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 
+@dataclass
+class RunStats:
+    """The run loop's counters (updated by its threads; Status.run is a copy as a dict)."""
+
+    captured: int = 0  # frames the camera delivered
+    processed: int = 0  # frames the pipeline ran on
+    dropped: int = 0  # frames replaced by a newer one before the pipeline took them
+    faces: int = 0
+    camera_lost: int = 0
+    camera_reopens: int = 0
+    pipeline_errors: int = 0
+    hook_errors: int = 0
+    first_frame_timestamp: float | None = None  # the camera's clock (monotonic for live ones)
+    latency_s_mean: float | None = None  # monotonic now - frame timestamp, when handed out
+    latency_s_max: float | None = None
+    latency_s_recent: float | None = None  # the same, averaged over the last ~20 frames
+    calibrated: bool = False
+
+
 @dataclass(frozen=True)
 class CameraStatus:
     state: str  # starting, opening, waiting, streaming, lost, ended
