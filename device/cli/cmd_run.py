@@ -24,6 +24,8 @@ from device.outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
 from device.service.notify import Notifier
 from device.service.service import Service, check_config
 from device.tracking.video_camera import VideoCamera
+from device.v4l2 import open_v4l2_camera
+from device.v4l2.settings import capture_settings
 
 log = logging.getLogger("facear.run")
 
@@ -150,12 +152,11 @@ def _overrides(args: argparse.Namespace) -> dict[str, Any]:
     return o
 
 
-def camera_opener(source: str, cfg: Any, loop: bool = False, speed: float = 1.0):
+def camera_opener(
+    source: str, cfg: Any, loop: bool = False, speed: float = 1.0
+) -> Callable[[], Camera]:
     """A function opening the camera afresh (the run loop re-opens it after a loss)."""
     if source.startswith("/dev/"):
-        from device.v4l2 import open_v4l2_camera
-        from device.v4l2.settings import capture_settings
-
         settings = capture_settings(cfg)
         return lambda: open_v4l2_camera(source, settings)
     if not Path(source).is_file():
