@@ -5,7 +5,6 @@ server, renderer, web console), control.py (the control socket), notify.py (sd_n
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import os
 import signal
@@ -23,7 +22,7 @@ from device.core.frame import Camera
 from device.outputs import build_outputs
 from device.outputs.worker import Output
 from device.service.calibration import Calibrator, requirements_for
-from device.service.control import ControlServer
+from device.service.controls import Controls
 from device.service.heartbeat import Heartbeat
 from device.service.http_parts import HttpParts
 from device.service.loop import FrameHook, RunLoop
@@ -34,7 +33,6 @@ from device.service.store import CalibrationStore
 from device.service.take import Outcome
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import Pipeline
-from device.triggers import build_led, build_triggers
 from device.triggers import check_config as check_trigger_config
 
 log = logging.getLogger("facear.run")
@@ -154,7 +152,6 @@ class Service:
         self.notifier = notifier or Notifier(None)
         self.duration = duration
         self.environ = dict(os.environ if environ is None else environ)
-        self.gpiod_module = gpiod_module
         self.clock = clock
         self._wake = threading.Event()
         store = CalibrationStore(
@@ -164,10 +161,7 @@ class Service:
         self.frame_hooks: list[FrameHook] = []  # added to the loop at start (record, ...)
         self.loop: RunLoop | None = None
         self.parts = HttpParts()
-        self.control: ControlServer | None = None
-        self.control_path: Path | None = None
-        self.triggers: list[Any] = []
-        self.led: Any = None
+        self.controls = Controls(self.handle_control, self._on_press, gpiod_module)
         self.state = "created"
         self.started_at = clock()
         self.ready_at: float | None = None
@@ -265,8 +259,8 @@ class Service:
         self.notifier.status("starting: opening the camera and the outputs")
         self.parts.start(cfg, self)
         loop.start()
-        self._start_control(cfg)
-        self._start_triggers(cfg)
+        self.controls.start_control(resolve_control_socket(cfg, self.environ))
+        self.controls.start_triggers(cfg)
 
     def stop(self, reason: str | None = None) -> None:
         """Servos to neutral and everything closed, within about 2 s."""
@@ -277,10 +271,7 @@ class Service:
         self.notifier.stopping(f"stopping ({why})")
         if self.loop is not None:
             self.loop.stop(reason or self._stop_reason or "stopped")
-        for part in (*self.triggers, self.control, self.led):
-            if part is not None:
-                with contextlib.suppress(Exception):
-                    part.close()
+        self.controls.close()
         self.parts.stop()
         self.notifier.close()
         self.state = "stopped"
@@ -291,29 +282,6 @@ class Service:
             self.loop.request_stop(reason)
         if wake:  # not from a signal handler: the main thread may hold _wake's lock
             self._wake.set()
-
-    def _start_control(self, cfg: Config) -> None:
-        path = resolve_control_socket(cfg, self.environ)
-        self.control_path = path
-        if path is not None:
-            self.control = ControlServer(path, self.handle_control).start()
-
-    def _start_triggers(self, cfg: Config) -> None:
-        self.triggers = build_triggers(cfg, self._on_press, self.gpiod_module)
-        for t in self.triggers:
-            t.start()
-        led = build_led(cfg, self.gpiod_module)
-        if led is not None:
-            try:
-                self.led = led.start()
-            except (OSError, ValueError, ImportError) as e:
-                log.warning("status LED off: %s", e)
-
-    def _stop_triggers(self) -> None:
-        for part in (*self.triggers, self.led):
-            if part is not None:
-                part.close()
-        self.triggers, self.led = [], None
 
     # ------------------------------------------------------------------ the main thread
 
@@ -357,8 +325,7 @@ class Service:
         if force_status or beat.status_due(now, self.cfg["service"]["status_interval_s"]):
             beat.count_frames(now, self.loop.stats.processed)
             beat.publish(self.snapshot(), force_status)
-        if self.led is not None:
-            self.led.set(self._led_pattern())
+        self.controls.show(self._led_pattern())
 
     def _stall_s(self) -> float:
         return max(self.cfg["service"]["stall_s"], self.cfg["camera"]["timeout_s"] + 1.0)
@@ -451,14 +418,10 @@ class Service:
         if {"render", "http", "web"} & set(changes):
             self.parts.stop()
             self.parts.start(new, self)
-        if "service" in changes and resolve_control_socket(new, self.environ) != self.control_path:
-            if self.control is not None:
-                self.control.close()
-                self.control = None
-            self._start_control(new)
+        if "service" in changes:
+            self.controls.move_control(resolve_control_socket(new, self.environ))
         if "triggers" in changes:
-            self._stop_triggers()
-            self._start_triggers(new)
+            self.controls.restart_triggers(new)
 
     # ------------------------------------------------------------------ reporting
 
@@ -489,11 +452,11 @@ class Service:
             health=health or "ok",
             run=run,
             outputs=outputs,
-            triggers=[t.describe() for t in self.triggers],
+            triggers=self.controls.describe(),
             render=self.parts.render_status(),
             web=self.parts.web_status(self.cfg["web"]["enabled"]),
             config=ConfigStatus(
                 self.cfg.source, self.reloads, self.reloads_rejected, self.reload_error
             ),
-            control_socket=str(self.control_path) if self.control_path else None,
+            control_socket=str(path) if (path := self.controls.control_path) else None,
         )

@@ -5,7 +5,7 @@ field."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -105,7 +105,7 @@ class Status:
     health: str  # "ok" or what is stuck
     run: Mapping[str, Any]  # the loop's RunStats as a dict ({} before the loop)
     outputs: Mapping[str, Mapping[str, Any]]
-    triggers: list[Mapping[str, object]]  # each trigger's describe()
+    triggers: Sequence[Mapping[str, object]]  # each trigger's describe()
     render: Mapping[str, Any]
     web: WebStatus
     config: ConfigStatus
