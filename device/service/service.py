@@ -1,7 +1,8 @@
-"""`facear run` as the device's service: the run loop (loop.py) plus what a device service
-needs around it, started, reloaded and stopped here. The parts live beside it: calibration.py
-(takes), store.py (the persisted calibration), reload.py, status.py, http_parts.py (HTTP
-server, renderer, web console), control.py (the control socket), notify.py (sd_notify)."""
+"""`facear run` as the device's service: the run loop (loop.py, capture.py) plus what a device
+service needs around it, started, reloaded and stopped here. The parts live beside it:
+calibration.py and take.py (takes), store.py (the persisted calibration), reload.py,
+status.py, heartbeat.py (WATCHDOG=1, STATUS=), http_parts.py and render.py (HTTP server,
+renderer, web console), controls.py (control socket, triggers, LED), notify.py (sd_notify)."""
 
 from __future__ import annotations
 
