@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from .blendshapes import Rig, RigError, vertex_normals
 from .names import map_names
-from .rig import Rig, RigError, vertex_normals
 from .rigfiles import (
     MAX_JSON,
     MAX_VALUES,

@@ -20,6 +20,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from device.service.priority import lower_this_thread
+
+from .blendshapes import RigError
+
 log = logging.getLogger(__name__)
 
 
@@ -192,27 +196,23 @@ class RenderLoop:
         if self._renderer_factory is not None:
             return self._renderer_factory()
         if self.process:
-            from .remote import RemoteRenderer  # noqa: PLC0415
+            from .remote import RemoteRenderer  # noqa: PLC0415 - loads GL in the child only
 
             return RemoteRenderer(self.rig_factory, self.size, self.backend, self.samples,
                                   self.antialias)  # fmt: skip
-        from .renderer import Renderer  # noqa: PLC0415
+        from .renderer import Renderer  # noqa: PLC0415 - moderngl, only when rendering here
 
         return Renderer(
             self.rig_factory(), self.size, self.backend, self.samples, antialias=self.antialias
         )
 
     def _run(self) -> None:
-        from device.service.priority import lower_this_thread  # noqa: PLC0415
-
         # before the GL context or the render process: llvmpipe's threads, and a process
         # spawned from this thread, inherit it
         lower_this_thread(self.nice)
         try:
             renderer = self._make_renderer()
         except Exception as e:
-            from .rig import RigError  # noqa: PLC0415
-
             self.exception = e
             self.error = f"renderer: rig: {e}" if isinstance(e, RigError) else f"renderer: {e}"
             log.error("%s", self.error)

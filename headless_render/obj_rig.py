@@ -17,8 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from device.core.arkit import ARKIT_TO_SEED
+
+from .blendshapes import DEFAULT_SKIN, Rig, RigError
 from .names import map_names
-from .rig import DEFAULT_SKIN, Rig, RigError
 from .rigfiles import MAX_VALUES, MAX_VERTICES, check_finite, read_regular, resolve_relative
 
 NEUTRAL_NAMES = ("neutral.obj", "Neutral.obj", "base.obj", "Basis.obj")
@@ -166,8 +168,6 @@ def load_obj_folder(
 def save_obj_folder(rig: Rig, folder: str | Path, seed_names: bool = False) -> list[Path]:
     """Write `rig` as neutral.obj plus one OBJ per target (for tests and for editing the
     built-in face in a modelling tool). Returns the files written."""
-    from device.core.arkit import ARKIT_TO_SEED  # noqa: PLC0415
-
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     faces = "".join(f"f {a + 1} {b + 1} {c + 1}\n" for a, b, c in rig.faces.tolist())

@@ -23,8 +23,8 @@ import numpy as np
 
 from device.core.arkit import ARKIT_NAMES
 
-from . import rig as R
-from .rig import Rig
+from . import blendshapes as R
+from .blendshapes import Rig
 
 # -- layout (head units) -------------------------------------------------------------------
 RX, RY, RZ = 0.74, 0.98, 0.86  # cranium ellipsoid radii

@@ -17,6 +17,8 @@ from typing import Any
 
 import numpy as np
 
+from .blendshapes import RigError
+
 FRAME, ERROR = b"F", b"E"
 
 
@@ -84,8 +86,7 @@ def _serve(conn: Any, rig_factory: Callable[[], Any], size: tuple[int, int], bac
            samples: int, antialias: str) -> None:  # fmt: skip
     """The child: make the renderer, then answer each pose with its frame until told to stop
     (None) or the parent goes away."""
-    from .renderer import Renderer  # noqa: PLC0415
-    from .rig import RigError  # noqa: PLC0415
+    from .renderer import Renderer  # noqa: PLC0415 - moderngl in the child, not the parent
 
     try:
         renderer = Renderer(rig_factory(), size, backend, samples, antialias=antialias)

@@ -5,7 +5,7 @@ two texels per vertex per target; the vertex shader adds w_k d_k for the targets
 weight is non-zero (their indices and weights are uniforms), normalises the blended normal,
 applies the head rotation about the rig's pivot and projects. The same shader, with
 transform feedback, gives back the deformed vertices so tests can compare them with the
-numpy reference (rig.evaluate_cpu).
+numpy reference (blendshapes.evaluate_cpu).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from collections.abc import Mapping
 import moderngl
 import numpy as np
 
+from .blendshapes import Rig, rotation_matrix
 from .context import GLContext, create_context
-from .rig import Rig, rotation_matrix
 
 log = logging.getLogger(__name__)
 
@@ -26,7 +26,7 @@ TEX_W = 4096  # delta texture width (texels); rows as needed
 MAX_ACTIVE = 128  # targets blended at once (largest |w| kept beyond that)
 FOV_Y = 24.0  # degrees
 
-# Shading per material (rig.MATERIAL_NAMES order): specular, shininess, wrap, rim
+# Shading per material (blendshapes.MATERIAL_NAMES order): specular, shininess, wrap, rim
 _MATERIALS = np.array([
     [0.22, 22.0, 0.45, 1.0],   # skin
     [0.40, 48.0, 0.35, 0.8],   # lips

@@ -25,7 +25,7 @@ from urllib.parse import unquote, unquote_to_bytes
 
 import numpy as np
 
-from .rig import RigError
+from .blendshapes import RigError
 
 MAX_FILE = 256 << 20  # bytes of any one rig file (.glb, .bin, .obj)
 MAX_JSON = 32 << 20  # bytes of glTF JSON (a .gltf file, or a GLB's JSON chunk)

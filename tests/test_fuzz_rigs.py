@@ -17,7 +17,8 @@ from fuzz_budget import Budget  # noqa: E402
 from hypothesis import given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from headless_render.rig import RigError, load_rig  # noqa: E402
+from headless_render.blendshapes import RigError  # noqa: E402
+from headless_render.rig import load_rig  # noqa: E402
 
 budget = Budget()
 

@@ -38,7 +38,7 @@ def test_render_of_an_obj_rig_with_seed_names(tmp_path, capsys):
     rig = builtin_face()
     folder = tmp_path / "rig"
     # a small subset keeps the OBJ files small: neutral + the seed's seven shapes
-    from headless_render.rig import Rig
+    from headless_render.blendshapes import Rig
 
     seven = [
         "browOuterUpLeft",

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from helpers import in_ci
 
+from headless_render.blendshapes import evaluate_cpu, rotation_matrix
 from headless_render.context import BACKENDS, ContextError, create_context, probe
 from headless_render.procedural import builtin_face
 from headless_render.renderer import Renderer
-from headless_render.rig import evaluate_cpu, rotation_matrix
 
 GOLDEN = Path(__file__).parent / "data" / "render"
 POSES = [

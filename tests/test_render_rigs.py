@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 
 from device.core.arkit import ARKIT_NAMES, SEED_TO_ARKIT
+from headless_render.blendshapes import Rig, RigError, evaluate_cpu
 from headless_render.gltf_rig import load_gltf, save_glb
 from headless_render.names import map_names, parse_table, parse_weights, to_arkit
 from headless_render.obj_rig import load_obj_folder, save_obj_folder
 from headless_render.procedural import builtin_face
-from headless_render.rig import Rig, RigError, evaluate_cpu, load_rig
+from headless_render.rig import load_rig
 
 
 def tetra(k: int = 2) -> Rig:

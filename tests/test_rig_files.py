@@ -16,8 +16,9 @@ import pytest
 
 from device.cli.main import main
 from headless_render import rigfiles
+from headless_render.blendshapes import RigError
 from headless_render.gltf_rig import load_gltf
-from headless_render.rig import RigError, load_rig
+from headless_render.rig import load_rig
 
 ROOT = Path(__file__).resolve().parent.parent
 
