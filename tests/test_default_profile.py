@@ -176,8 +176,8 @@ def test_calibration_extents_reach_briefly_held_shapes_but_skip_a_stray_frame():
     """29 shapes pulled in turn each fill ~3 % of a take: the extent must still be the
     shape's full pull, not half of it, while one stray frame does not set it."""
     from device.core.calibration import CalibrationTake
+    from device.core.default_profile import DefaultProfile
     from device.core.expressions import FEATURES, default_extents
-    from device.core.profiles import DefaultProfile
 
     profile = DefaultProfile()
     n = len(FEATURES)
@@ -202,8 +202,8 @@ def test_a_side_the_take_only_nudged_keeps_its_default_extent():
     """A seven-shape take moves other features a little (a smile nudges the jaw sideways):
     that must not become their extent, or those shapes fire at every smile."""
     from device.core.calibration import CalibrationTake
+    from device.core.default_profile import DefaultProfile
     from device.core.expressions import FEATURE_NAMES, default_extents
-    from device.core.profiles import DefaultProfile
 
     neg, pos = default_extents()
     jaw, smile = FEATURE_NAMES.index("jaw_side"), FEATURE_NAMES.index("corner_lift_right")

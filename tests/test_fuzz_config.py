@@ -19,7 +19,8 @@ from device import config  # noqa: E402
 from device.core import calibration as calib  # noqa: E402
 from device.core.calibration import Calibration  # noqa: E402
 from device.core.errors import CalibrationFileError, ConfigError  # noqa: E402
-from device.core.profiles import Measurement, make_profile, requirements  # noqa: E402
+from device.core.profile_types import Measurement  # noqa: E402
+from device.core.profiles import make_profile, requirements  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 budget = Budget()

@@ -9,10 +9,11 @@ import pytest
 from device.core import mesh_features as mf
 from device.core.arkit import ARKIT_NAMES
 from device.core.calibration import CalibrationTake
+from device.core.default_profile import MeshDefaultProfile
 from device.core.face3d import ray_rotation, rotation_matrix
 from device.core.mesh_model import CANONICAL_MESH, LEVEL_PITCH
 from device.core.meshfit import MeshFit
-from device.core.profiles import MeshDefaultProfile, make_profile
+from device.core.profiles import make_profile
 
 
 def canonical_eyes(mesh: np.ndarray, aperture: float = 0.3) -> tuple[np.ndarray, np.ndarray]:

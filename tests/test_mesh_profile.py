@@ -6,7 +6,7 @@ import pytest
 from device import config
 from device.cli.cmd_accuracy import measure
 from device.core import mesh_features
-from device.core.profiles import MeshDefaultProfile
+from device.core.default_profile import MeshDefaultProfile
 from device.tracking.factory import build_pipeline
 from device.tracking.sources import VideoFile
 
@@ -81,8 +81,8 @@ def test_a_turn_reads_the_same_from_any_rest_the_person_was_calibrated_at():
     the camera's vertical reads a yaw of 20 and nothing else, however they rested; taking
     the rest's angles off each angle would read pitch and roll that did not happen."""
     from device.core.calibration import Calibration
+    from device.core.default_profile import relative_rotation
     from device.core.face3d import euler_degrees, rotation_matrix
-    from device.core.profiles import relative_rotation
 
     rest = (8.0, -25.0, 6.0)
     turned = euler_degrees(rotation_matrix(0.0, 20.0, 0.0) @ rotation_matrix(*rest))

@@ -11,7 +11,7 @@ from typing import Any
 
 from device.core.calibration import ROTATION_KEYS, Calibration, CalibrationTake, Requirements
 from device.core.frame import Frame
-from device.core.profiles import Profile
+from device.core.profile_types import Profile
 from device.tracking.detect import Box
 from device.tracking.tracker import FaceTracker, Observation
 
@@ -142,9 +142,16 @@ class Pipeline:
             return TrackResult(frame.seq, t, obs, {}, None, False)
         s = self.profile.solve(m, calibration)
         return TrackResult(
-            frame.seq, t, obs, s.weights, s.rotation, self.calibration is not None,
-            s.own_weights, s.unclamped, s.rotation_camera,
-        )  # fmt: skip
+            frame.seq,
+            t,
+            obs,
+            s.weights,
+            s.rotation,
+            self.calibration is not None,
+            s.own_weights,
+            s.unclamped,
+            s.rotation_camera,
+        )
 
 
 def track_frames(
