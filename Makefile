@@ -31,7 +31,7 @@ test-arm64:
 lint: setup-test
 	.venv/bin/ruff check .
 	.venv/bin/ruff format --check .
-	.venv/bin/mypy device/core/arkit.py device/core/seed.py device/core/filters.py device/core/calibration.py device/core/expressions.py device/core/face3d.py device/core/appearance.py device/service/priority.py device/core/retry.py device/web/overlay.py device/web/qr.py device/tracking/mesh.py device/core/mesh68.py device/core/mesh_features.py device/core/meshfit.py hw_sim/evaluate.py
+	.venv/bin/mypy device hw_sim headless_render
 
 # a handful of plausible bugs, one at a time in a copy of the tree: each must fail a test
 mutate: setup-test

@@ -16,8 +16,19 @@ import numpy as np
 
 # Materials (per-vertex index): shading parameters live in the renderer.
 SKIN, LIPS, SCLERA, IRIS, PUPIL, TEETH, MOUTH, HAIR, BROW, TONGUE, LASH = range(11)
-MATERIAL_NAMES = ("skin", "lips", "sclera", "iris", "pupil", "teeth", "mouth", "hair", "brow",
-                  "tongue", "lash")  # fmt: skip
+MATERIAL_NAMES = (
+    "skin",
+    "lips",
+    "sclera",
+    "iris",
+    "pupil",
+    "teeth",
+    "mouth",
+    "hair",
+    "brow",
+    "tongue",
+    "lash",
+)
 
 DEFAULT_SKIN = (0.80, 0.58, 0.47)
 
@@ -33,6 +44,8 @@ class Rig:
     faces: np.ndarray  # (M, 3) uint32
     shape_names: list[str]  # K names, ARKit where known
     deltas: np.ndarray  # (K, N, 3) float32, b_k - b0
+    # colors, materials, normals, normal_deltas, pivot: None is filled in by __post_init__,
+    # so none is None once made (users assert so, for mypy)
     colors: np.ndarray | None = None  # (N, 3) float32, linear RGB
     materials: np.ndarray | None = None  # (N,) float32 material index
     normals: np.ndarray | None = None  # (N, 3), computed when None
@@ -145,6 +158,7 @@ def evaluate_cpu(
     """The numpy reference: (positions, normals), both (N, 3) float32, rotated."""
     w = rig.weight_vector(weights) if isinstance(weights, Mapping) else np.asarray(weights)
     w = w.astype(np.float64)
+    assert rig.normals is not None and rig.normal_deltas is not None and rig.pivot is not None
     pos = rig.positions.astype(np.float64) + np.tensordot(w, rig.deltas, axes=1)
     nrm = rig.normals.astype(np.float64) + np.tensordot(w, rig.normal_deltas, axes=1)
     nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)

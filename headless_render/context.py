@@ -107,9 +107,9 @@ _EGL_LIBS = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
 
 def _egl() -> GLContext:
     try:
-        ctx = moderngl.create_context(
-            standalone=True, backend="egl", require=GL_REQUIRE, **_EGL_LIBS
-        )
+        # Any: moderngl's stub types each of **settings as a dict
+        settings: dict[str, Any] = {"backend": "egl", **_EGL_LIBS}
+        ctx = moderngl.create_context(standalone=True, require=GL_REQUIRE, **settings)
     except Exception as e:  # glcontext raises plain Exceptions for a missing libEGL etc.
         raise ContextError(f"egl: {e}") from None
     return _describe(ctx, "egl", [])
@@ -169,10 +169,20 @@ class OSMesaLoader:
     def __init__(self) -> None:
         self.lib = _OSMesaLib.get()
         attrs = (ctypes.c_int * 13)(
-            _OSMESA_FORMAT, _OSMESA_RGBA, _OSMESA_DEPTH_BITS, 24, _OSMESA_STENCIL_BITS, 8,
-            _OSMESA_PROFILE, _OSMESA_CORE_PROFILE, _OSMESA_CONTEXT_MAJOR_VERSION, 3,
-            _OSMESA_CONTEXT_MINOR_VERSION, 3, 0,
-        )  # fmt: skip
+            _OSMESA_FORMAT,
+            _OSMESA_RGBA,
+            _OSMESA_DEPTH_BITS,
+            24,
+            _OSMESA_STENCIL_BITS,
+            8,
+            _OSMESA_PROFILE,
+            _OSMESA_CORE_PROFILE,
+            _OSMESA_CONTEXT_MAJOR_VERSION,
+            3,
+            _OSMESA_CONTEXT_MINOR_VERSION,
+            3,
+            0,
+        )
         self.handle = self.lib.OSMesaCreateContextAttribs(attrs, None)
         if not self.handle:
             raise OSError("OSMesaCreateContextAttribs failed (no OpenGL 3.3 core profile?)")
@@ -205,8 +215,10 @@ class OSMesaLoader:
 def _osmesa() -> GLContext:
     try:
         loader = OSMesaLoader()
-        ctx = moderngl.Context.__new__(moderngl.Context)
-        ctx.mglo, ctx.version_code = moderngl.mgl.create_context(context=loader)
+        # Any: moderngl's stubs have neither its C module (mgl) nor the private fields below
+        ctx: Any = moderngl.Context.__new__(moderngl.Context)
+        mgl: Any = moderngl.mgl  # type: ignore[attr-defined]
+        ctx.mglo, ctx.version_code = mgl.create_context(context=loader)
     except Exception as e:
         raise ContextError(f"osmesa: {e}") from None
     # What moderngl.create_context(standalone=True) sets on a new Context.

@@ -34,8 +34,14 @@ from .rigfiles import (
     resolve_relative,
 )
 
-_COMPONENT = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
-              5125: np.uint32, 5126: np.float32}  # fmt: skip
+_COMPONENT = {
+    5120: np.int8,
+    5121: np.uint8,
+    5122: np.int16,
+    5123: np.uint16,
+    5125: np.uint32,
+    5126: np.float32,
+}
 _NORM_DIV = {5120: 127.0, 5121: 255.0, 5122: 32767.0, 5123: 65535.0}
 _WIDTH = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4, "MAT2": 4, "MAT3": 9, "MAT4": 16}
 _GLB_MAGIC, _CHUNK_JSON, _CHUNK_BIN = 0x46546C67, 0x4E4F534A, 0x004E4942
@@ -83,21 +89,25 @@ class _Doc:
         if magic != _GLB_MAGIC or version != 2:
             raise RigError(f"{self.path}: GLB version {version}; only 2 is read")
         if length > len(raw):
-            raise RigError(f"{self.path}: truncated GLB (its header says {length} bytes, the "
-                           f"file has {len(raw)})")  # fmt: skip
+            raise RigError(
+                f"{self.path}: truncated GLB (its header says {length} bytes, the "
+                f"file has {len(raw)})"
+            )
         off, doc = 12, None
         while off + 8 <= length:
             clen, ctype = struct.unpack_from("<II", raw, off)
             if off + 8 + clen > length:
-                raise RigError(f"{self.path}: truncated GLB chunk at byte {off} ({clen} bytes "
-                               "declared)")  # fmt: skip
+                raise RigError(
+                    f"{self.path}: truncated GLB chunk at byte {off} ({clen} bytes declared)"
+                )
             data = raw[off + 8 : off + 8 + clen]
             if off == 12 and ctype != _CHUNK_JSON:
                 raise RigError(f"{self.path}: GLB whose first chunk is not JSON")
             if ctype == _CHUNK_JSON and doc is None:
                 if clen > MAX_JSON:
-                    raise RigError(f"{self.path}: a GLB JSON chunk of {clen} bytes; at most "
-                                   f"{MAX_JSON}")  # fmt: skip
+                    raise RigError(
+                        f"{self.path}: a GLB JSON chunk of {clen} bytes; at most {MAX_JSON}"
+                    )
                 doc = self._json(data, "bad GLB JSON chunk")
             elif ctype == _CHUNK_BIN and self.bin is None:
                 self.bin = data
@@ -112,15 +122,23 @@ class _Doc:
         items = self.json.get(kind)
         n = len(items) if isinstance(items, list) else 0
         if not _is_int(index) or not 0 <= index < n:
-            raise RigError(f"{self.path}: {where} refers to {kind}[{index!r}], which does not "
-                           f"exist (the file has {n})")  # fmt: skip
+            raise RigError(
+                f"{self.path}: {where} refers to {kind}[{index!r}], which does not "
+                f"exist (the file has {n})"
+            )
         entry = items[index]  # type: ignore[index]
         if not isinstance(entry, dict):
             raise RigError(f"{self.path}: {kind}[{index}] is not an object")
         return entry
 
-    def integer(self, obj: dict[str, Any], key: str, where: str, default: int | None = None,
-                maximum: int | None = None) -> int:  # fmt: skip
+    def integer(
+        self,
+        obj: dict[str, Any],
+        key: str,
+        where: str,
+        default: int | None = None,
+        maximum: int | None = None,
+    ) -> int:
         v = obj.get(key, default)
         if v is None:
             raise RigError(f"{self.path}: {where}.{key} is missing")
@@ -148,16 +166,18 @@ class _Doc:
             file = resolve_relative(self.path.parent, uri, f"{self.path}: {name}")
             size = file_size(file, f"{self.path}: {name}")
             if size < declared:
-                raise RigError(f"{self.path}: {name} declares {declared} bytes, but {file.name} "
-                               f"has {size}")  # fmt: skip
+                raise RigError(
+                    f"{self.path}: {name} declares {declared} bytes, but {file.name} has {size}"
+                )
             data = read_regular(file, what=f"{self.path}: {name}")
         if len(data) < declared:
             raise RigError(f"{self.path}: {name} declares {declared} bytes, but has {len(data)}")
         self._buffers[index] = data
         return data
 
-    def _view(self, view_index: Any, offset: int, count: int, ctype: int, width: int,
-              where: str) -> np.ndarray:  # fmt: skip
+    def _view(
+        self, view_index: Any, offset: int, count: int, ctype: int, width: int, where: str
+    ) -> np.ndarray:
         view = self.item("bufferViews", view_index, where)
         vname = f"bufferViews[{view_index}]"
         data = self.buffer(self.integer(view, "buffer", vname), vname)
@@ -169,15 +189,19 @@ class _Doc:
         elem = dtype.itemsize * width
         stride = self.integer(view, "byteStride", vname, 0, maximum=252) or elem
         if stride < elem:
-            raise RigError(f"{self.path}: {vname}.byteStride = {stride} is less than the "
-                           f"{elem} bytes of one element ({where})")  # fmt: skip
+            raise RigError(
+                f"{self.path}: {vname}.byteStride = {stride} is less than the "
+                f"{elem} bytes of one element ({where})"
+            )
         if count == 0:
             return np.zeros((0, width), dtype)
         start = view_start + offset
         end = start + stride * (count - 1) + elem
         if end > view_start + view_len:
-            raise RigError(f"{self.path}: {where} runs past the end of {vname} ({count} "
-                           f"elements of {elem} bytes)")  # fmt: skip
+            raise RigError(
+                f"{self.path}: {where} runs past the end of {vname} ({count} "
+                f"elements of {elem} bytes)"
+            )
         if stride == elem:
             return np.frombuffer(data, dtype, count * width, start).reshape(count, width)
         rows = np.lib.stride_tricks.as_strided(
@@ -190,12 +214,15 @@ class _Doc:
         name = f"accessors[{index}]"
         ctype = acc.get("componentType")
         if ctype not in _COMPONENT:
-            raise RigError(f"{self.path}: {name}.componentType = {ctype!r}: expected one of "
-                           f"{', '.join(map(str, _COMPONENT))}")  # fmt: skip
+            raise RigError(
+                f"{self.path}: {name}.componentType = {ctype!r}: expected one of "
+                f"{', '.join(map(str, _COMPONENT))}"
+            )
         akind = acc.get("type")
         if akind not in _WIDTH:
-            raise RigError(f"{self.path}: {name}.type = {akind!r}: expected one of "
-                           f"{', '.join(_WIDTH)}")  # fmt: skip
+            raise RigError(
+                f"{self.path}: {name}.type = {akind!r}: expected one of {', '.join(_WIDTH)}"
+            )
         if kind is not None and akind != kind:
             raise RigError(f"{self.path}: {where} must be a {kind} accessor, {name} is {akind}")
         width = _WIDTH[akind]
@@ -213,8 +240,9 @@ class _Doc:
             arr = np.maximum(arr / _NORM_DIV[ctype], -1.0)
         return arr
 
-    def _sparse(self, arr: np.ndarray, sparse: Any, name: str, ctype: int,
-                width: int) -> np.ndarray:  # fmt: skip
+    def _sparse(
+        self, arr: np.ndarray, sparse: Any, name: str, ctype: int, width: int
+    ) -> np.ndarray:
         where = f"{name}.sparse"
         if not isinstance(sparse, dict):
             raise RigError(f"{self.path}: {where} is not an object")
@@ -224,22 +252,36 @@ class _Doc:
             raise RigError(f"{self.path}: {where} needs indices and values objects")
         ictype = si.get("componentType")
         if ictype not in (5121, 5123, 5125):
-            raise RigError(f"{self.path}: {where}.indices.componentType = {ictype!r}: "
-                           "expected 5121, 5123 or 5125")  # fmt: skip
-        idx = self._view(si.get("bufferView"), self.integer(si, "byteOffset", where, 0), n,
-                         ictype, 1, f"{where}.indices")[:, 0].astype(np.int64)  # fmt: skip
+            raise RigError(
+                f"{self.path}: {where}.indices.componentType = {ictype!r}: "
+                "expected 5121, 5123 or 5125"
+            )
+        idx = self._view(
+            si.get("bufferView"),
+            self.integer(si, "byteOffset", where, 0),
+            n,
+            ictype,
+            1,
+            f"{where}.indices",
+        )[:, 0].astype(np.int64)
         if n and idx.max() >= len(arr):
-            raise RigError(f"{self.path}: {where} changes element {int(idx.max())} of "
-                           f"{len(arr)}")  # fmt: skip
-        vals = self._view(sv.get("bufferView"), self.integer(sv, "byteOffset", where, 0), n,
-                          ctype, width, f"{where}.values")  # fmt: skip
+            raise RigError(f"{self.path}: {where} changes element {int(idx.max())} of {len(arr)}")
+        vals = self._view(
+            sv.get("bufferView"),
+            self.integer(sv, "byteOffset", where, 0),
+            n,
+            ctype,
+            width,
+            f"{where}.values",
+        )
         arr = arr.copy()
         arr[idx] = vals.astype(np.float64)
         return arr
 
 
-def _numbers(d: _Doc, node: dict[str, Any], key: str, n: int, default: list[float],
-             where: str) -> list[float]:  # fmt: skip
+def _numbers(
+    d: _Doc, node: dict[str, Any], key: str, n: int, default: list[float], where: str
+) -> list[float]:
     v = node.get(key, default)
     if not isinstance(v, list) or len(v) != n or not all(finite_number(x) for x in v):
         raise RigError(f"{d.path}: {where}.{key} must be {n} finite numbers")
@@ -252,11 +294,13 @@ def _node_matrix(d: _Doc, node: dict[str, Any], where: str) -> np.ndarray:
     t = np.array(_numbers(d, node, "translation", 3, [0, 0, 0], where), np.float64)
     x, y, z, w = _numbers(d, node, "rotation", 4, [0, 0, 0, 1], where)
     s = np.array(_numbers(d, node, "scale", 3, [1, 1, 1], where), np.float64)
-    r = np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])  # fmt: skip
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
     m = np.eye(4)
     m[:3, :3] = r * s[None, :]
     m[:3, 3] = t
@@ -286,8 +330,11 @@ def _world_matrices(d: _Doc) -> dict[int, np.ndarray]:
         if not isinstance(roots, list):
             raise RigError(f"{d.path}: scenes[{doc.get('scene', 0)}].nodes is not a list")
     else:
-        kids = {c for i, n in enumerate(nodes) for c in _children(d, d.item("nodes", i, "nodes"),
-                                                                   f"nodes[{i}]")}  # fmt: skip
+        kids = {
+            c
+            for i, n in enumerate(nodes)
+            for c in _children(d, d.item("nodes", i, "nodes"), f"nodes[{i}]")
+        }
         roots = [i for i in range(len(nodes)) if i not in kids]
     stack = [(r, np.eye(4)) for r in reversed(roots)]
     while stack:
@@ -310,21 +357,23 @@ def _skin_matrices(
     if "inverseBindMatrices" in skin:
         ibm = d.accessor(skin["inverseBindMatrices"], "inverseBindMatrices", "MAT4")
         if len(ibm) < len(joints):
-            raise RigError(f"{d.path}: skins[{node['skin']}] has {len(joints)} joints but "
-                           f"{len(ibm)} inverse bind matrices")  # fmt: skip
+            raise RigError(
+                f"{d.path}: skins[{node['skin']}] has {len(joints)} joints but "
+                f"{len(ibm)} inverse bind matrices"
+            )
         ibm = ibm.reshape(-1, 4, 4).transpose(0, 2, 1)
     else:
         ibm = np.tile(np.eye(4), (len(joints), 1, 1))
     return np.stack([world.get(j, np.eye(4)) @ ibm[k] for k, j in enumerate(joints)])
 
 
-def _triangles(d: _Doc, prim: dict[str, Any], indices: np.ndarray | None, count: int,
-               where: str) -> np.ndarray:  # fmt: skip
+def _triangles(
+    d: _Doc, prim: dict[str, Any], indices: np.ndarray | None, count: int, where: str
+) -> np.ndarray:
     mode = prim.get("mode", 4)
     idx = np.arange(count) if indices is None else indices.astype(np.int64)
     if len(idx) and (idx.min() < 0 or idx.max() >= count):
-        raise RigError(f"{d.path}: {where}: an index refers to vertex {int(idx.max())} of "
-                       f"{count}")  # fmt: skip
+        raise RigError(f"{d.path}: {where}: an index refers to vertex {int(idx.max())} of {count}")
     if mode == 4:
         return idx[: len(idx) // 3 * 3].reshape(-1, 3)
     if len(idx) < 3:
@@ -338,8 +387,16 @@ def _triangles(d: _Doc, prim: dict[str, Any], indices: np.ndarray | None, count:
     return np.zeros((0, 3), np.int64)
 
 
-_MALFORMED = (KeyError, IndexError, TypeError, ValueError, AttributeError, OverflowError,
-              struct.error, np.linalg.LinAlgError)  # fmt: skip
+_MALFORMED = (
+    KeyError,
+    IndexError,
+    TypeError,
+    ValueError,
+    AttributeError,
+    OverflowError,
+    struct.error,
+    np.linalg.LinAlgError,
+)
 
 
 def load_gltf(path: str | Path, name_map: Mapping[str, str] | None = None) -> Rig:
@@ -390,8 +447,11 @@ def _load(path: Path, name_map: Mapping[str, str] | None) -> Rig:
     meshes = doc.get("meshes", [])
     if not isinstance(meshes, list) or not meshes:
         raise RigError(f"{path}: no meshes")
-    instances = [(world[i], d.item("nodes", i, "a scene"), f"nodes[{i}]")
-                 for i in sorted(world) if "mesh" in doc["nodes"][i]]  # fmt: skip
+    instances = [
+        (world[i], d.item("nodes", i, "a scene"), f"nodes[{i}]")
+        for i in sorted(world)
+        if "mesh" in doc["nodes"][i]
+    ]
     if not instances:  # meshes not placed in a scene: take each once
         instances = [(np.eye(4), {"mesh": i}, f"meshes[{i}]") for i in range(len(meshes))]
     notes: list[str] = []
@@ -422,17 +482,27 @@ def _target_names(d: _Doc, obj: dict[str, Any], where: str) -> list[str] | None:
     return names
 
 
-def _attribute(d: _Doc, attrs: dict[str, Any], key: str, count: int, where: str,
-               kind: str | None = None) -> np.ndarray:  # fmt: skip
+def _attribute(
+    d: _Doc, attrs: dict[str, Any], key: str, count: int, where: str, kind: str | None = None
+) -> np.ndarray:
     arr = d.accessor(attrs[key], f"{where}.{key}", kind)
     if len(arr) != count:
         raise RigError(f"{d.path}: {where}.{key} has {len(arr)} elements, POSITION {count}")
     return arr
 
 
-def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: dict[str, Any],
-               world: dict[int, np.ndarray], prim: dict[str, Any], names: list[str] | None,
-               where: str, mesh: dict[str, Any]) -> None:  # fmt: skip
+def _primitive(
+    d: _Doc,
+    parts: _Parts,
+    notes: list[str],
+    m: np.ndarray,
+    node: dict[str, Any],
+    world: dict[int, np.ndarray],
+    prim: dict[str, Any],
+    names: list[str] | None,
+    where: str,
+    mesh: dict[str, Any],
+) -> None:
     attrs = prim.get("attributes", {})
     if not isinstance(attrs, dict) or "POSITION" not in attrs:
         return
@@ -453,8 +523,9 @@ def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: di
         if joints.shape != weights.shape:
             raise RigError(f"{d.path}: {where}: JOINTS_0 and WEIGHTS_0 differ in shape")
         if joints.size and (joints.min() < 0 or joints.max() >= len(mats)):
-            raise RigError(f"{d.path}: {where}: JOINTS_0 refers to joint {int(joints.max())} "
-                           f"of {len(mats)}")  # fmt: skip
+            raise RigError(
+                f"{d.path}: {where}: JOINTS_0 refers to joint {int(joints.max())} of {len(mats)}"
+            )
         vm = np.einsum("vj,vjab->vab", weights, mats[joints])
     else:
         vm = np.broadcast_to(m, (count, 4, 4))
@@ -463,8 +534,9 @@ def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: di
     try:
         inv_t = np.linalg.inv(lin).transpose(0, 2, 1) if count else lin
     except np.linalg.LinAlgError:
-        raise RigError(f"{d.path}: {where}: its node's transform is singular (a zero "
-                       "scale?)") from None  # fmt: skip
+        raise RigError(
+            f"{d.path}: {where}: its node's transform is singular (a zero scale?)"
+        ) from None
     if "NORMAL" in attrs:
         nn = np.einsum("vab,vb->va", inv_t, _attribute(d, attrs, "NORMAL", count, where, "VEC3"))
         nn /= np.maximum(np.linalg.norm(nn, axis=1, keepdims=True), 1e-12)
@@ -478,8 +550,9 @@ def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: di
         mat = d.item("materials", mi, f"{where}.material")
         pbr = mat.get("pbrMetallicRoughness", {})
         if isinstance(pbr, dict):
-            colour *= np.array(_numbers(d, pbr, "baseColorFactor", 4, [1, 1, 1, 1],
-                                        f"materials[{mi}]")[:3])  # fmt: skip
+            colour *= np.array(
+                _numbers(d, pbr, "baseColorFactor", 4, [1, 1, 1, 1], f"materials[{mi}]")[:3]
+            )
             if "baseColorTexture" in pbr:
                 notes.append("textures are not applied (base colour factor only)")
     if "COLOR_0" in attrs:
@@ -496,8 +569,11 @@ def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: di
         if not isinstance(target, dict):
             raise RigError(f"{d.path}: {twhere} is not an object")
         tname = pnames[ti] if pnames and ti < len(pnames) else f"target{ti}"
-        dp = (_attribute(d, target, "POSITION", count, twhere, "VEC3")
-              if "POSITION" in target else np.zeros_like(p))  # fmt: skip
+        dp = (
+            _attribute(d, target, "POSITION", count, twhere, "VEC3")
+            if "POSITION" in target
+            else np.zeros_like(p)
+        )
         dn = _attribute(d, target, "NORMAL", count, twhere, "VEC3") if "NORMAL" in target else None
         dpw = np.einsum("vab,vb->va", lin, dp)
         dnw = np.einsum("vab,vb->va", inv_t, dn) if dn is not None else None
@@ -509,8 +585,13 @@ def _primitive(d: _Doc, parts: _Parts, notes: list[str], m: np.ndarray, node: di
     parts.n += count
 
 
-def _assemble(path: Path, parts: _Parts, notes: list[str], meshes: list[Any],
-              name_map: Mapping[str, str] | None) -> Rig:  # fmt: skip
+def _assemble(
+    path: Path,
+    parts: _Parts,
+    notes: list[str],
+    meshes: list[Any],
+    name_map: Mapping[str, str] | None,
+) -> Rig:
     positions = np.concatenate(parts.pos)
     faces = np.concatenate(parts.tri)
     n_total = parts.n
@@ -527,12 +608,11 @@ def _assemble(path: Path, parts: _Parts, notes: list[str], meshes: list[Any],
     normals = np.concatenate(parts.nrm) if parts.have_normals else None
     if normals is not None and not np.isfinite(normals).all():
         normals = None  # computed from the faces instead
-    if normals is not None and not have_target_normals:
+    if normals is not None and not have_target_normals and k:
         geo0 = vertex_normals(positions, faces)
-        ndeltas = np.stack([vertex_normals(positions + dd, faces) - geo0 for dd in deltas]) \
-            if k else ndeltas  # fmt: skip
-    if normals is None or not np.isfinite(ndeltas).all():
-        normals, ndeltas = None, None
+        ndeltas = np.stack([vertex_normals(positions + dd, faces) - geo0 for dd in deltas])
+    if normals is not None and not np.isfinite(ndeltas).all():
+        normals = None  # the normals and their deltas computed from the faces instead
     mapped, unknown = map_names(source_order, name_map)
     dupes = {n for n in mapped if mapped.count(n) > 1}
     if dupes:
@@ -540,9 +620,11 @@ def _assemble(path: Path, parts: _Parts, notes: list[str], meshes: list[Any],
             f"{path}: several targets map to {', '.join(sorted(dupes))}; fix the name mapping"
         )
     if any(n.startswith("target") for n in source_order) and not any(
-        isinstance(m_, dict) and isinstance(m_.get("extras"), dict)
-        and m_["extras"].get("targetNames") for m_ in meshes
-    ):  # fmt: skip
+        isinstance(m_, dict)
+        and isinstance(m_.get("extras"), dict)
+        and m_["extras"].get("targetNames")
+        for m_ in meshes
+    ):
         notes.append("no targetNames in the mesh extras: targets are named target0, ...")
     return Rig(
         name=path.stem,
@@ -552,9 +634,7 @@ def _assemble(path: Path, parts: _Parts, notes: list[str], meshes: list[Any],
         deltas=deltas.astype(np.float32),
         colors=np.concatenate(parts.col).astype(np.float32),
         normals=None if normals is None else normals.astype(np.float32),
-        normal_deltas=None
-        if normals is None or not k or ndeltas is None
-        else ndeltas.astype(np.float32),
+        normal_deltas=None if normals is None or not k else ndeltas.astype(np.float32),
         source_names=list(source_order),
         unknown_names=unknown,
         notes=sorted(set(notes)),
@@ -601,6 +681,7 @@ def save_glb(
         return len(accessors) - 1
 
     n = rig.vertex_count
+    assert rig.normals is not None and rig.colors is not None and rig.normal_deltas is not None
     pos = rig.positions.astype(np.float32)
     attrs = {
         "POSITION": add_acc(pos, 5126, "VEC3", minmax=True),

@@ -190,7 +190,8 @@ class RenderLoop:
         self, weights: Mapping[str, float], rotation: tuple[float, float, float] | None = None
     ) -> None:
         """The tracker's newest result; never blocks."""
-        self.pose.put(Pose(dict(weights), tuple(rotation) if rotation else (0.0, 0.0, 0.0)))
+        pitch, yaw, roll = rotation if rotation else (0.0, 0.0, 0.0)
+        self.pose.put(Pose(dict(weights), (pitch, yaw, roll)))
 
     def _make_renderer(self) -> Any:
         if self._renderer_factory is not None:
@@ -198,8 +199,9 @@ class RenderLoop:
         if self.process:
             from .remote import RemoteRenderer  # noqa: PLC0415 - loads GL in the child only
 
-            return RemoteRenderer(self.rig_factory, self.size, self.backend, self.samples,
-                                  self.antialias)  # fmt: skip
+            return RemoteRenderer(
+                self.rig_factory, self.size, self.backend, self.samples, self.antialias
+            )
         from .renderer import Renderer  # noqa: PLC0415 - moderngl, only when rendering here
 
         return Renderer(

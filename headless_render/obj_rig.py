@@ -126,8 +126,10 @@ def load_obj_folder(
     source = [p.stem for p in targets]
     deltas = []
     if len(targets) * len(base) > MAX_VALUES:
-        raise RigError(f"{folder}: {len(targets)} targets x {len(base)} vertices: over "
-                       f"{MAX_VALUES}, too big a rig")  # fmt: skip
+        raise RigError(
+            f"{folder}: {len(targets)} targets x {len(base)} vertices: over "
+            f"{MAX_VALUES}, too big a rig"
+        )
     for p in targets:
         pos, *_ = read_obj(p, faces=False)
         if len(pos) != len(base):

@@ -62,7 +62,7 @@ TONGUE_C = srgb(0.78, 0.38, 0.38)
 LASH_C = srgb(0.08, 0.05, 0.05)
 
 
-def smoothstep(e0: float, e1: float, x: np.ndarray) -> np.ndarray:
+def smoothstep(e0: float | np.ndarray, e1: float | np.ndarray, x: np.ndarray) -> np.ndarray:
     t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
     return t * t * (3 - 2 * t)
 
@@ -119,8 +119,8 @@ class _Mesh:
 def grid_faces(rows: int, cols: int, wrap: bool) -> np.ndarray:
     """Two triangles per quad of a rows x cols vertex grid (row-major), counter-clockwise
     seen from outside when rows go down and columns go right-handed around +y."""
-    r, c = np.meshgrid(np.arange(rows - 1), np.arange(cols if wrap else cols - 1), indexing="ij")
-    r, c = r.ravel(), c.ravel()
+    grid = np.meshgrid(np.arange(rows - 1), np.arange(cols if wrap else cols - 1), indexing="ij")
+    r, c = grid[0].ravel(), grid[1].ravel()
     c1 = (c + 1) % cols
     a, b, d, e = r * cols + c, r * cols + c1, (r + 1) * cols + c, (r + 1) * cols + c1
     return np.concatenate([np.stack([a, d, b], 1), np.stack([b, d, e], 1)])
@@ -227,7 +227,7 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     dz, ao = _skin_height(x, y)
     z += dz * front**0.5
     ao = 1 - (1 - ao) * front
-    pos = np.stack([x, y, z], -1).reshape(-1, 3)
+    pos: np.ndarray = np.stack([x, y, z], -1).reshape(-1, 3)
 
     # the slit: pull its rows into the mouth to give the lips an inside
     up, lo, open_ = _lip_profiles(x)
@@ -259,11 +259,15 @@ def _skin(mesh: _Mesh) -> tuple[Part, np.ndarray, np.ndarray]:
     bottom = top + 1
     pos = np.concatenate([pos, [[0.0, RY, 0.0], [0.0, -RY + 0.02, -0.05]]])
     j = np.arange(cols)
-    fans = np.concatenate([
-        np.stack([np.full(cols, top), j, (j + 1) % cols], 1),
-        np.stack([np.full(cols, bottom), (rows - 1) * cols + (j + 1) % cols,
-                  (rows - 1) * cols + j], 1),
-    ])  # fmt: skip
+    fans = np.concatenate(
+        [
+            np.stack([np.full(cols, top), j, (j + 1) % cols], 1),
+            np.stack(
+                [np.full(cols, bottom), (rows - 1) * cols + (j + 1) % cols, (rows - 1) * cols + j],
+                1,
+            ),
+        ]
+    )
     faces = np.concatenate([faces, fans])
     lower_copy = np.concatenate([lower_copy, [False, False]])
     ao = np.concatenate([ao.ravel(), ao.reshape(rows, cols)[slit_row, dup_cols], [1, 1]])
@@ -351,9 +355,16 @@ def _sphere(rows_polar: np.ndarray, segs: int, radius: float) -> tuple[np.ndarra
 
 def _eyeball(mesh: _Mesh, side: int, centre: np.ndarray) -> Part:
     pupil, iris = math.radians(12.0), math.radians(29.0)
-    rows = np.concatenate([
-        [0.0, pupil * 0.5, pupil], [pupil], np.linspace(pupil, iris, 6)[1:], [iris],
-        np.linspace(iris, math.pi, 16)[1:-1], [math.pi - 0.001]])  # fmt: skip
+    rows = np.concatenate(
+        [
+            [0.0, pupil * 0.5, pupil],
+            [pupil],
+            np.linspace(pupil, iris, 6)[1:],
+            [iris],
+            np.linspace(iris, math.pi, 16)[1:-1],
+            [math.pi - 0.001],
+        ]
+    )
     segs = 48
     pos, faces = _sphere(rows, segs, EYE_R)
     th = np.repeat(rows, segs)
@@ -498,7 +509,7 @@ def _teeth(mesh: _Mesh, upper: bool, front_z: float) -> Part:
     rows_y = [top, top + (bottom - top) * 0.3, top + (bottom - top) * 0.55, None, None]
     thick = 0.035
     # outer face rows (top -> edge), edge, inner face rows (edge -> top)
-    profile = []
+    profile: list[tuple[np.ndarray, float, bool]] = []
     for i, ry in enumerate(rows_y[:3]):
         profile.append((np.full(n, ry), 0.0, i == 0))
     profile.append((edge_y, 0.0, False))
@@ -507,10 +518,10 @@ def _teeth(mesh: _Mesh, upper: bool, front_z: float) -> Part:
     profile.append((np.full(n, top), -thick, True))
     bulge = 0.004 * np.cos(np.clip(dist / 0.02, 0, 1) * math.pi / 2)
     pos_rows, col_rows = [], []
-    for ry, back, is_gum in profile:
+    for row_y, back, is_gum in profile:
         zz = z0 - depth + back + (bulge if back == 0 else 0)
         xx = x * (1 - 0.3 * (-back) / 0.2)
-        pos_rows.append(np.stack([xx, ry, zz], -1))
+        pos_rows.append(np.stack([xx, row_y, zz], -1))
         c = np.tile(GUM_C if is_gum else TEETH_C, (n, 1))
         if not is_gum:
             c = c * (1 - 0.55 * gap)[:, None]

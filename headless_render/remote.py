@@ -82,8 +82,14 @@ class RemoteRenderer:
         self.conn.close()
 
 
-def _serve(conn: Any, rig_factory: Callable[[], Any], size: tuple[int, int], backend: str,
-           samples: int, antialias: str) -> None:  # fmt: skip
+def _serve(
+    conn: Any,
+    rig_factory: Callable[[], Any],
+    size: tuple[int, int],
+    backend: str,
+    samples: int,
+    antialias: str,
+) -> None:
     """The child: make the renderer, then answer each pose with its frame until told to stop
     (None) or the parent goes away."""
     from .renderer import Renderer  # noqa: PLC0415 - moderngl in the child, not the parent

@@ -27,19 +27,22 @@ MAX_ACTIVE = 128  # targets blended at once (largest |w| kept beyond that)
 FOV_Y = 24.0  # degrees
 
 # Shading per material (blendshapes.MATERIAL_NAMES order): specular, shininess, wrap, rim
-_MATERIALS = np.array([
-    [0.22, 22.0, 0.45, 1.0],   # skin
-    [0.40, 48.0, 0.35, 0.8],   # lips
-    [0.55, 160.0, 0.10, 0.3],  # sclera
-    [0.70, 220.0, 0.05, 0.1],  # iris
-    [0.90, 300.0, 0.00, 0.0],  # pupil
-    [0.45, 70.0, 0.20, 0.2],   # teeth
-    [0.04, 6.0, 0.50, 0.0],    # mouth interior
-    [0.10, 10.0, 0.30, 0.6],   # hair
-    [0.04, 6.0, 0.30, 0.2],    # brow
-    [0.35, 40.0, 0.40, 0.1],   # tongue
-    [0.00, 1.0, 0.00, 0.0],    # lash line
-], np.float32)  # fmt: skip
+_MATERIALS = np.array(
+    [
+        [0.22, 22.0, 0.45, 1.0],  # skin
+        [0.40, 48.0, 0.35, 0.8],  # lips
+        [0.55, 160.0, 0.10, 0.3],  # sclera
+        [0.70, 220.0, 0.05, 0.1],  # iris
+        [0.90, 300.0, 0.00, 0.0],  # pupil
+        [0.45, 70.0, 0.20, 0.2],  # teeth
+        [0.04, 6.0, 0.50, 0.0],  # mouth interior
+        [0.10, 10.0, 0.30, 0.6],  # hair
+        [0.04, 6.0, 0.30, 0.2],  # brow
+        [0.35, 40.0, 0.40, 0.1],  # tongue
+        [0.00, 1.0, 0.00, 0.0],  # lash line
+    ],
+    np.float32,
+)
 
 _DEFORM = """
 uniform sampler2D deltas;
@@ -217,12 +220,15 @@ void main() { deform(in_pos, in_normal, tf_pos, tf_normal); }
 
 def perspective(fov_y: float, aspect: float, near: float, far: float) -> np.ndarray:
     f = 1.0 / math.tan(math.radians(fov_y) / 2)
-    return np.array([
-        [f / aspect, 0, 0, 0],
-        [0, f, 0, 0],
-        [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
-        [0, 0, -1, 0],
-    ], np.float32)  # fmt: skip
+    return np.array(
+        [
+            [f / aspect, 0, 0, 0],
+            [0, f, 0, 0],
+            [0, 0, (far + near) / (near - far), 2 * far * near / (near - far)],
+            [0, 0, -1, 0],
+        ],
+        np.float32,
+    )
 
 
 def _gl_mat(m: np.ndarray) -> bytes:
@@ -241,8 +247,10 @@ class Renderer:
         gl: GLContext | None = None,
         antialias: str = "auto",
         background: tuple[tuple[float, float, float], tuple[float, float, float]] = (
-            (0.20, 0.23, 0.28), (0.06, 0.06, 0.08)),
-    ) -> None:  # fmt: skip
+            (0.20, 0.23, 0.28),
+            (0.06, 0.06, 0.08),
+        ),
+    ) -> None:
         if antialias not in ANTIALIAS:
             raise ValueError(f"antialias {antialias!r}: expected one of {', '.join(ANTIALIAS)}")
         self.gl = gl if gl is not None else create_context(backend)
@@ -252,7 +260,7 @@ class Renderer:
         self._warned_active = False
         ctx = self.ctx
         self.prog = ctx.program(vertex_shader=_VS, fragment_shader=_FS)
-        self.tf_prog = ctx.program(vertex_shader=_TF_VS, varyings=["tf_pos", "tf_normal"])
+        self.tf_prog = ctx.program(vertex_shader=_TF_VS, varyings=("tf_pos", "tf_normal"))
         self.bg_prog = ctx.program(vertex_shader=_BG_VS, fragment_shader=_BG_FS)
         self.bg_vao = ctx.vertex_array(self.bg_prog, [])
         mats = np.zeros((16, 4), np.float32)
@@ -279,16 +287,20 @@ class Renderer:
     @staticmethod
     def _set(prog: moderngl.Program, name: str, data: bytes | int | float) -> None:
         if name in prog:  # the compiler drops unused uniforms
+            uniform = prog[name]
+            assert isinstance(uniform, moderngl.Uniform)
             if isinstance(data, bytes):
-                prog[name].write(data)
+                uniform.write(data)
             else:
-                prog[name].value = data
+                uniform.value = data
 
     def set_rig(self, rig: Rig) -> None:
         ctx = self.ctx
         self._release_rig()
         self.rig = rig
         n, k = rig.vertex_count, len(rig.shape_names)
+        assert rig.normals is not None and rig.colors is not None and rig.materials is not None
+        assert rig.normal_deltas is not None
         verts = np.hstack([rig.positions, rig.normals, rig.colors, rig.materials[:, None]])
         self.vbo = ctx.buffer(np.ascontiguousarray(verts, np.float32).tobytes())
         self.ibo = ctx.buffer(np.ascontiguousarray(rig.faces, np.uint32).tobytes())
@@ -436,6 +448,7 @@ class Renderer:
         elif self.antialias == "fxaa":
             ctx.disable(moderngl.DEPTH_TEST)
             self.fbo.use()
+            assert self.scene_tex is not None  # made with the fxaa framebuffers
             self.scene_tex.use(1)
             self.fxaa_vao.render(moderngl.TRIANGLES, vertices=3)
         w, h = self.size

@@ -138,8 +138,10 @@ def check_finite(label: str, positions: np.ndarray, deltas: np.ndarray, names: l
     for name, d in zip(names, deltas, strict=False):
         bad = ~np.isfinite(d).all(axis=1)
         if bad.any():
-            raise RigError(f"{label}: target {name}: vertex {int(np.argmax(bad))} moves by "
-                           "a non-finite amount (NaN or Inf)")  # fmt: skip
+            raise RigError(
+                f"{label}: target {name}: vertex {int(np.argmax(bad))} moves by "
+                "a non-finite amount (NaN or Inf)"
+            )
 
 
 def finite_number(value: object) -> bool:

@@ -48,8 +48,9 @@ def _shape_arrays(frames: list, shape: str) -> tuple[np.ndarray, np.ndarray, np.
     shape is driven and it is not (where its estimate is cross-talk)."""
     est = np.array([rec["weights"].get(shape, 0.0) for rec, _ in frames])
     true = np.array([gt["amounts"].get(shape, 0.0) for _, gt in frames])
-    others = np.array([any(v > 0 for k, v in gt["amounts"].items() if k != shape)
-                       for _, gt in frames], dtype=bool)  # fmt: skip
+    others = np.array(
+        [any(v > 0 for k, v in gt["amounts"].items() if k != shape) for _, gt in frames], dtype=bool
+    )
     return est, true, others & ~(true > 0)
 
 
@@ -64,13 +65,15 @@ def shape_scores(
         est, true, quiet = _shape_arrays(frames, shape)
         driven = true > 0
         rho = spearman(est[driven], true[driven]) if driven.sum() > 2 else float("nan")
-        scores.append(ShapeScore(
-            shape=shape,
-            spearman_driven=rho,
-            pearson_all=pearson(est, true),
-            crosstalk=float(est[quiet].mean()) if quiet.any() else float("nan"),
-            driven_frames=int(driven.sum()),
-        ))  # fmt: skip
+        scores.append(
+            ShapeScore(
+                shape=shape,
+                spearman_driven=rho,
+                pearson_all=pearson(est, true),
+                crosstalk=float(est[quiet].mean()) if quiet.any() else float("nan"),
+                driven_frames=int(driven.sum()),
+            )
+        )
     return scores
 
 
@@ -81,8 +84,10 @@ def undriven_weights(
     `take` (what fires where nothing should), largest first."""
     frames = _paired(records, truth, take, lag)
     names = {k for rec, _ in frames for k in rec["weights"]} - set(truth["shapes"])
-    p95 = {k: float(np.percentile([rec["weights"].get(k, 0.0) for rec, _ in frames], 95))
-           for k in names}  # fmt: skip
+    p95 = {
+        k: float(np.percentile([rec["weights"].get(k, 0.0) for rec, _ in frames], 95))
+        for k in names
+    }
     return dict(sorted(p95.items(), key=lambda kv: -kv[1]))
 
 
@@ -134,11 +139,15 @@ def landmark_error(records: list[dict[str, Any]], truth: dict[str, Any]) -> dict
 
 def format_scores(scores: list[ShapeScore], title: str = "") -> str:
     lines = [title] if title else []
-    lines.append(f"{'shape':<18} {'spearman(driven)':>16} {'pearson(all)':>13} "
-                 f"{'cross-talk':>11} {'driven':>7}")  # fmt: skip
+    lines.append(
+        f"{'shape':<18} {'spearman(driven)':>16} {'pearson(all)':>13} "
+        f"{'cross-talk':>11} {'driven':>7}"
+    )
     for s in scores:
-        lines.append(f"{s.shape:<18} {s.spearman_driven:>16.3f} {s.pearson_all:>13.3f} "
-                     f"{s.crosstalk:>11.3f} {s.driven_frames:>7d}")  # fmt: skip
+        lines.append(
+            f"{s.shape:<18} {s.spearman_driven:>16.3f} {s.pearson_all:>13.3f} "
+            f"{s.crosstalk:>11.3f} {s.driven_frames:>7d}"
+        )
     return "\n".join(lines)
 
 
@@ -175,13 +184,15 @@ def pooled_scores(per_video: list[dict[str, ShapeSamples]]) -> list[ShapeScore]:
         est = np.concatenate([p.est for p in parts])
         true = np.concatenate([p.true for p in parts])
         quiet = np.concatenate([p.quiet for p in parts])
-        scores.append(ShapeScore(
-            shape=shape,
-            spearman_driven=spearman(est, true) if len(est) > 2 else float("nan"),
-            pearson_all=float("nan"),
-            crosstalk=float(quiet.mean()) if len(quiet) else float("nan"),
-            driven_frames=len(est),
-        ))  # fmt: skip
+        scores.append(
+            ShapeScore(
+                shape=shape,
+                spearman_driven=spearman(est, true) if len(est) > 2 else float("nan"),
+                pearson_all=float("nan"),
+                crosstalk=float(quiet.mean()) if len(quiet) else float("nan"),
+                driven_frames=len(est),
+            )
+        )
     return scores
 
 
@@ -247,9 +258,11 @@ def head_pose_error(
 
     def series(take: str, axis: str) -> tuple[np.ndarray, np.ndarray]:
         a, b = truth["takes"][take]
-        pairs = [(camera(by_frame[i])[axis], truth["frames"][i]["head"][axis])
-                 for i in range(a, b) if i in by_frame and by_frame[i]["face"]
-                 and camera(by_frame[i])[axis] is not None]  # fmt: skip
+        pairs = [
+            (camera(by_frame[i])[axis], truth["frames"][i]["head"][axis])
+            for i in range(a, b)
+            if i in by_frame and by_frame[i]["face"] and camera(by_frame[i])[axis] is not None
+        ]
         arr = np.array(pairs, dtype=np.float64).reshape(-1, 2)
         return arr[:, 0], arr[:, 1]
 

@@ -47,8 +47,21 @@ CROP = (7, 0, 427, 320)  # x, y, w, h of the astronaut photo: 4:3 around the fac
 # Point weights of each expression's displacement, as index -> share of the full movement.
 # Whatever moves the lower lip's centre vertically moves the mouth corners by half as much,
 # as a real lower lip drags the corners.
-JAW_LINE = {2: 0.05, 3: 0.2, 4: 0.4, 5: 0.65, 6: 0.85, 7: 0.95, 8: 1.0, 9: 0.95, 10: 0.85,
-            11: 0.65, 12: 0.4, 13: 0.2, 14: 0.05}  # fmt: skip
+JAW_LINE = {
+    2: 0.05,
+    3: 0.2,
+    4: 0.4,
+    5: 0.65,
+    6: 0.85,
+    7: 0.95,
+    8: 1.0,
+    9: 0.95,
+    10: 0.85,
+    11: 0.65,
+    12: 0.4,
+    13: 0.2,
+    14: 0.05,
+}
 LOWER_LIP = dict.fromkeys((55, 56, 57, 58, 59, 65, 66, 67), 1.0)
 CORNERS = {48: 0.5, 54: 0.5, 60: 0.5, 64: 0.5}
 JAW_DROP = {**JAW_LINE, **LOWER_LIP, **CORNERS}
@@ -161,9 +174,14 @@ EXPRESSIONS: dict[str, Move] = {
                            _shift({21: 1.0, 20: 0.5}, 0.015, 0.0)),
 }  # fmt: skip
 SEED_EXPRESSIONS = (
-    "jawOpen", "mouthSmileLeft", "mouthSmileRight", "browOuterUpLeft", "browOuterUpRight",
-    "eyeBlinkLeft", "eyeBlinkRight",
-)  # fmt: skip
+    "jawOpen",
+    "mouthSmileLeft",
+    "mouthSmileRight",
+    "browOuterUpLeft",
+    "browOuterUpRight",
+    "eyeBlinkLeft",
+    "eyeBlinkRight",
+)
 
 
 def _toward(pairs: dict[int, tuple[int, float]]) -> Move:
@@ -361,7 +379,7 @@ def script_sampler(seed: int = 0) -> Script:
         s.take(shape, start)
     for axis in ("pitch", "yaw"):
         start = len(s.amounts)
-        s.turn(12, **{axis: 20.0})
+        s.turn(12, None, **{axis: 20.0})
         s.take(axis, start)
     return s
 
@@ -372,11 +390,14 @@ def script_motion(seed: int = 0) -> Script:
     s = Script()
     s.hold(15)
     s.take("neutral", 0)
-    for name, peaks in (("roll", {"roll": 20.0}), ("yaw", {"yaw": 20.0}),
-                        ("pitch", {"pitch": 20.0}),
-                        ("translation", {"tx": 30.0, "ty": 15.0, "scale": 0.12})):  # fmt: skip
+    for name, peaks in (
+        ("roll", {"roll": 20.0}),
+        ("yaw", {"yaw": 20.0}),
+        ("pitch", {"pitch": 20.0}),
+        ("translation", {"tx": 30.0, "ty": 15.0, "scale": 0.12}),
+    ):
         start = len(s.amounts)
-        s.turn(90, **peaks)
+        s.turn(90, None, **peaks)
         s.take(name, start)
     s.takes["motion"] = (15, len(s.amounts))
     return s
@@ -522,9 +543,11 @@ def _placement(lm: np.ndarray, name: str) -> np.ndarray:
     lo, hi = PERSON_JAW_PX
     jaw = lo + _person_seed(name) % (hi - lo + 1)
     c = lm.mean(axis=0)
-    m = cv2.getRotationMatrix2D((float(c[0]), float(c[1])),
-                                math.degrees(math.atan2(eyes[1], eyes[0])),
-                                jaw / float(np.linalg.norm(lm[16] - lm[0])))  # fmt: skip
+    m = cv2.getRotationMatrix2D(
+        (float(c[0]), float(c[1])),
+        math.degrees(math.atan2(eyes[1], eyes[0])),
+        jaw / float(np.linalg.norm(lm[16] - lm[0])),
+    )
     m[:, 2] += np.array(PERSON_CENTRE) - c
     return m
 
@@ -533,8 +556,13 @@ def _place(photo: np.ndarray, m: np.ndarray) -> np.ndarray:
     """The photo moved by `m` into a SIZE frame; beyond its edges, its border smeared outward
     and blurred (no hard streaks, no mirrored faces for a detector to find)."""
     img = cv2.warpAffine(photo, m, SIZE, flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
-    inside = cv2.warpAffine(np.full(photo.shape[:2], 255, np.uint8), m, SIZE,
-                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)  # fmt: skip
+    inside = cv2.warpAffine(
+        np.full(photo.shape[:2], 255, np.uint8),
+        m,
+        SIZE,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=0,
+    )
     inside = cv2.erode(inside, np.ones((9, 9), np.uint8))
     alpha = cv2.GaussianBlur(inside.astype(np.float32) / 255, (0, 0), 3)[..., None]
     blurred = cv2.GaussianBlur(img, (0, 0), 10).astype(np.float32)
@@ -560,8 +588,10 @@ def _photo_pose(
 def _load_person(name: str, folder: Path) -> BaseFace:
     table = _annotations(folder)
     if name not in table:
-        raise KeyError(f"{folder}/landmarks.json has no person {name!r} (names are the photos' "
-                       f"file stems, e.g. {next(iter(sorted(table)))})")  # fmt: skip
+        raise KeyError(
+            f"{folder}/landmarks.json has no person {name!r} (names are the photos' "
+            f"file stems, e.g. {next(iter(sorted(table)))})"
+        )
     file, raw = table[name]
     photo = cv2.imread(str(folder / file), cv2.IMREAD_COLOR)
     if photo is None:
@@ -772,8 +802,9 @@ class Warper:
         self.centre = face.landmarks.mean(axis=0)
         self.ring = _ring(face.landmarks)
         self.border = _border(w, h)
-        self.src = np.vstack([face.landmarks, self.irises(face.landmarks, {}), self.ring,
-                              self.border])  # fmt: skip
+        self.src = np.vstack(
+            [face.landmarks, self.irises(face.landmarks, {}), self.ring, self.border]
+        )
         depths = person_depths() if face.depths is None else face.depths
         # the ring lies around the head at about the depth of the ears
         self.depths = np.concatenate([depths, np.full(len(self.ring), 0.5)])
@@ -798,8 +829,14 @@ class Warper:
     ) -> np.ndarray:
         # the iris points are placed between the lids after the turn: posed on their own, at
         # a depth of their own, they would cross the lids of an eye a few pixels high
-        moving = posed(np.vstack([landmarks, self.ring]), self.depths, self.centre, pose,
-                       self.depth_scale, self.face.photo_pose)  # fmt: skip
+        moving = posed(
+            np.vstack([landmarks, self.ring]),
+            self.depths,
+            self.centre,
+            pose,
+            self.depth_scale,
+            self.face.photo_pose,
+        )
         irises = self.irises(moving[:68], amounts or {})
         return np.vstack([moving[:68], irises, moving[68:], self.border])
 
@@ -815,8 +852,9 @@ class Warper:
         m = mats[index]
         map_x = m[..., 0, 0] * self._xx + m[..., 0, 1] * self._yy + m[..., 0, 2]
         map_y = m[..., 1, 0] * self._xx + m[..., 1, 1] * self._yy + m[..., 1, 2]
-        return cv2.remap(self.face.image, map_x, map_y, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REFLECT)  # fmt: skip
+        return cv2.remap(
+            self.face.image, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT
+        )
 
 
 IRIS_INDEX = (68, 68 + 1 + IRIS_RING)  # mesh rows of the image-left and image-right iris centres
@@ -873,11 +911,11 @@ MJPG_QUALITY = 90
 def _writer(path: Path, lossless: bool) -> tuple[cv2.VideoWriter, str]:
     codec = LOSSLESS_CODEC if lossless else CODECS.get(path.suffix.lower(), LOSSY_CODEC)
     if codec == "MJPG":
-        writer = cv2.VideoWriter(str(path), cv2.CAP_OPENCV_MJPEG, cv2.VideoWriter_fourcc(*codec),
-                                 FPS, SIZE)  # fmt: skip
+        fourcc = cv2.VideoWriter.fourcc(*codec)
+        writer = cv2.VideoWriter(str(path), cv2.CAP_OPENCV_MJPEG, fourcc, FPS, SIZE)
         writer.set(cv2.VIDEOWRITER_PROP_QUALITY, MJPG_QUALITY)
     else:
-        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*codec), FPS, SIZE)
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*codec), FPS, SIZE)
     if not writer.isOpened():
         raise OSError(f"{path}: OpenCV cannot write a {codec} video here")
     return writer, codec
@@ -911,17 +949,25 @@ def write_video(
             progress.update(i + 1)
             writer.write(image)
             pitch, yaw, roll = head_angles(script.poses[i], face.photo_pose)
-            frames.append({
-                "frame": i,
-                "t": round(i / FPS, 6),
-                "amounts": {k: round(v, 6) for k, v in script.amounts[i].items()},
-                "pose": script.poses[i].to_json(),
-                "head": {"pitch": round(pitch, 6), "yaw": round(yaw, 6), "roll": round(roll, 6)},
-                "landmarks": np.round(dst[:68], 3).tolist(),
-                # the subject's left eye is the image's right one
-                "iris": {"left": np.round(dst[IRIS_INDEX[1]], 3).tolist(),
-                         "right": np.round(dst[IRIS_INDEX[0]], 3).tolist()},
-            })  # fmt: skip
+            frames.append(
+                {
+                    "frame": i,
+                    "t": round(i / FPS, 6),
+                    "amounts": {k: round(v, 6) for k, v in script.amounts[i].items()},
+                    "pose": script.poses[i].to_json(),
+                    "head": {
+                        "pitch": round(pitch, 6),
+                        "yaw": round(yaw, 6),
+                        "roll": round(roll, 6),
+                    },
+                    "landmarks": np.round(dst[:68], 3).tolist(),
+                    # the subject's left eye is the image's right one
+                    "iris": {
+                        "left": np.round(dst[IRIS_INDEX[1]], 3).tolist(),
+                        "right": np.round(dst[IRIS_INDEX[0]], 3).tolist(),
+                    },
+                }
+            )
     finally:
         writer.release()
         progress.done()
@@ -1052,6 +1098,5 @@ def cache_people(
     for i, name in enumerate(names, 1):
         for scenario in scenarios:
             label = f"synth: person {i} of {len(names)} ({name}, {scenario})"
-            out.append(cached_video(scenario, folder=folder, person=name, faces=faces,
-                                    label=label))  # fmt: skip
+            out.append(cached_video(scenario, folder=folder, person=name, faces=faces, label=label))
     return out

@@ -20,9 +20,14 @@ from device.core.arkit import SEED_TO_ARKIT
 ANGLES: tuple[str, ...] = ("pitch", "yaw", "roll")
 # The seed's seven shapes by their ARKit names, in the order the summaries list them.
 SEED_ARKIT: tuple[str, ...] = (
-    "jawOpen", "mouthSmileLeft", "mouthSmileRight", "browOuterUpLeft", "browOuterUpRight",
-    "eyeBlinkLeft", "eyeBlinkRight",
-)  # fmt: skip
+    "jawOpen",
+    "mouthSmileLeft",
+    "mouthSmileRight",
+    "browOuterUpLeft",
+    "browOuterUpRight",
+    "eyeBlinkLeft",
+    "eyeBlinkRight",
+)
 assert set(SEED_ARKIT) == set(SEED_TO_ARKIT.values())
 MAX_LAG = 5
 MIN_PAIRS = 3  # fewer paired frames than this: no r
@@ -94,8 +99,9 @@ def median_removed_difference(x: np.ndarray, y: np.ndarray, lag: int) -> float |
     return float(np.mean(np.abs((a - np.median(a)) - (b - np.median(b)))))
 
 
-def series(records: Iterable[dict[str, Any]], name: str, length: int, sign: float = 1.0
-           ) -> np.ndarray:  # fmt: skip
+def series(
+    records: Iterable[dict[str, Any]], name: str, length: int, sign: float = 1.0
+) -> np.ndarray:
     """One signal by frame index (a weight, or an angle of ANGLES times `sign`); NaN where the
     frame is absent, has no face or lacks the value."""
     out = np.full(length, np.nan)
@@ -160,8 +166,11 @@ def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, di
             "undefined": len(rs) - len(defined),
         }
         if group == "angles":
-            known = [c[group][n]["difference"] for c in clips
-                     if n in c[group] and c[group][n]["difference"] is not None]  # fmt: skip
+            known = [
+                c[group][n]["difference"]
+                for c in clips
+                if n in c[group] and c[group][n]["difference"] is not None
+            ]
             out[n]["difference"] = float(np.mean(known)) if known else None
     return out
 
@@ -174,5 +183,5 @@ def summary(clips: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "angles": mean_over_clips(clips, "angles"),
         "seed_shapes": {
             n: shapes.get(n, {"r": None, "clips": 0, "undefined": len(clips)}) for n in SEED_ARKIT
-        },  # fmt: skip
+        },
     }

@@ -33,8 +33,9 @@ BLUR = (5, 5)
 MEDIAN = 3
 
 
-def _sample(gray: np.ndarray, origin: np.ndarray, col: np.ndarray, row: np.ndarray,
-            size: tuple[int, int]) -> np.ndarray:  # fmt: skip
+def _sample(
+    gray: np.ndarray, origin: np.ndarray, col: np.ndarray, row: np.ndarray, size: tuple[int, int]
+) -> np.ndarray:
     """`size` (w, h) samples of `gray`: sample (x, y) at origin + x * col + y * row (pixels).
     The matrix goes straight to warpAffine as its inverse map: building and inverting one
     from three point pairs cost more than the sampling, a dozen times a frame."""
@@ -109,8 +110,9 @@ def dark_line_offset(
         return 0.0
     top = mid - down_axis * up * width
     row = down_axis * (up + down) * width / (BROW_ROWS - 1)
-    strip = _sample(gray, top - along * half, along * 2 * half / BROW_COLS, row,
-                    (BROW_COLS, BROW_ROWS))  # fmt: skip
+    strip = _sample(
+        gray, top - along * half, along * 2 * half / BROW_COLS, row, (BROW_COLS, BROW_ROWS)
+    )
     means = cv2.reduce(strip, 1, cv2.REDUCE_AVG, dtype=cv2.CV_64F).ravel()  # cheaper than numpy
     rows = np.convolve(means, (0.25, 0.5, 0.25), mode="same")[1:-1]
     dips = np.nonzero((rows[1:-1] < rows[:-2]) & (rows[1:-1] <= rows[2:]))[0] + 1
@@ -142,9 +144,12 @@ EDGE_SAMPLES = 33
 
 
 def edge_offset(
-    gray: np.ndarray, axes: FaceAxes, at: np.ndarray, vertical: bool = False,
+    gray: np.ndarray,
+    axes: FaceAxes,
+    at: np.ndarray,
+    vertical: bool = False,
     reach: float = CHEEK_RANGE,
-) -> float:  # fmt: skip
+) -> float:
     """How far (jaw widths, > 0 towards the image's right, or down the face if `vertical`)
     the strongest grey-level step across the face's axis lies from `at` (pixels), within
     `reach` jaw widths, to a fraction of a sample."""
@@ -155,8 +160,13 @@ def edge_offset(
         along, down = down, along
     p = np.asarray(at, np.float64)
     span, half = along * reach * width, down * 0.02 * width
-    strip = _sample(gray, p - span - half, 2 * span / (EDGE_SAMPLES - 1), 2 * half / BROW_COLS,
-                    (EDGE_SAMPLES, BROW_COLS))  # fmt: skip
+    strip = _sample(
+        gray,
+        p - span - half,
+        2 * span / (EDGE_SAMPLES - 1),
+        2 * half / BROW_COLS,
+        (EDGE_SAMPLES, BROW_COLS),
+    )
     means = cv2.reduce(strip, 0, cv2.REDUCE_AVG, dtype=cv2.CV_64F).ravel()
     # the steps of the 3-tap smoothed profile, in one convolution
     step = np.abs(np.convolve(means, (0.25, 0.25, -0.25, -0.25), mode="valid"))

@@ -68,15 +68,19 @@ class Calibration:
         if problem:
             raise CalibrationFileError(f"{where}: {problem}")
         if self.landmarks and self.landmarks != req.landmarks:
-            return [f"{where}: made with the {self.landmarks} landmarks, tracking with "
-                    f"{req.landmarks}: the ranges may be a little off"]  # fmt: skip
+            return [
+                f"{where}: made with the {self.landmarks} landmarks, tracking with "
+                f"{req.landmarks}: the ranges may be a little off"
+            ]
         return []
 
     def _misfit(self, req: Requirements) -> str | None:
         redo = "make a new take (facear calibrate, or track --calibrate-frames N)"
         if self.profile != req.profile:
-            return (f'made with profile "{self.profile}", tracking uses profile '
-                    f'"{req.profile}" (other shapes and scales); {redo}')  # fmt: skip
+            return (
+                f'made with profile "{self.profile}", tracking uses profile '
+                f'"{req.profile}" (other shapes and scales); {redo}'
+            )
         missing = [n for n in req.shapes if n not in self.lo]
         if missing:
             return f"shapes missing for profile {req.profile}: {_names(missing)}; {redo}"
@@ -94,8 +98,10 @@ class Calibration:
             if lo > hi or (n in self.neutral and not lo <= self.neutral[n] <= hi):
                 return f'shape "{n}": needs min <= neutral <= max'
         if self.landmarks and _family(self.landmarks) != _family(req.landmarks):
-            return (f"made with the {self.landmarks} landmark backend, tracking uses "
-                    f"{req.landmarks} (its features have other scales); {redo}")  # fmt: skip
+            return (
+                f"made with the {self.landmarks} landmark backend, tracking uses "
+                f"{req.landmarks} (its features have other scales); {redo}"
+            )
         return None
 
     def to_json(self) -> dict[str, Any]:

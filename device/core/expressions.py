@@ -63,7 +63,7 @@ class Feature:
 # person (the 99.5th-percentile pulls of the all-shapes scenario's calibration take, left and
 # right averaged), not how far the generator moves the points: the fit follows most
 # expressions a third to two thirds of the way. They stand in for a calibration, and decide
-# which sides a calibration take drove (profiles.DRIVEN_FRACTION).
+# which sides a calibration take drove (default_profile.DRIVEN_FRACTION).
 FEATURES: tuple[Feature, ...] = (
     Feature("jaw_drop", lambda f, e: _y(f, 8) - _y(f, 33), "jawOpen", None, 0.14, 0.0,
             "chin (8) below the subnasale (33)"),
@@ -146,8 +146,9 @@ def _linear_form() -> np.ndarray:
     inputs are measured all at once, stacked (a tenth of a second at every start, one by
     one)."""
     units = np.eye(N_INPUTS)
-    return np.array([f.measure(units[:136].reshape(68, 2, N_INPUTS), units[136:])
-                     for f in FEATURES])  # fmt: skip
+    return np.array(
+        [f.measure(units[:136].reshape(68, 2, N_INPUTS), units[136:]) for f in FEATURES]
+    )
 
 
 N_INPUTS = 68 * 2 + 2  # the landmarks' x, y and the two eye contrasts
@@ -156,7 +157,8 @@ _COEFFICIENTS = _linear_form()
 
 def measure(frontal: np.ndarray, eyes: np.ndarray) -> np.ndarray:
     """Every feature of one frontalised face and its eye contrasts, in FEATURES order."""
-    return _COEFFICIENTS @ np.concatenate([np.ravel(frontal), eyes])
+    features: np.ndarray = _COEFFICIENTS @ np.concatenate([np.ravel(frontal), eyes])
+    return features
 
 
 def signed_weights(
@@ -176,7 +178,7 @@ TYPICAL_EYE_CONTRAST = 0.31  # of an open eye on the synthetic person; light cha
 
 def default_neutral() -> np.ndarray:
     """The features of the mean face: the neutral before any calibration, until the face's
-    own rest is known (profiles.AutoNeutral)."""
+    own rest is known (default_profile.AutoNeutral)."""
     from device.core.face3d import MEAN_FACE
 
     return measure(MEAN_FACE[:, :2], np.array([TYPICAL_EYE_CONTRAST] * 2))

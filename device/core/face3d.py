@@ -57,7 +57,7 @@ assert MEAN_FACE.shape == (68, 3)
 # fitted to them is not tilted by expressions (the eye corners, below, move a little with the
 # brows; the default profile adds them for what they fix on a turned head).
 RIGID_POINTS = (0, 1, 15, 16, 27, 28, 29, 30, 31, 32, 33, 34, 35)
-# The default profile solves two poses (profiles.DefaultProfile.measure), both with the eye
+# The default profile solves two poses (default_profile.DefaultProfile.measure), both with the eye
 # corners: on a turned head the eye line fixes roll and pitch better than the jaw alone. The
 # head pose it reports, and the frame its brows and nose bridge are measured in, adds them to
 # the rigid points. The frame of the eyes and the mouth, and of the eye patches, also drops
@@ -103,7 +103,8 @@ def rotation_matrix(pitch: float, yaw: float, roll: float) -> np.ndarray:
     rx = np.array([[1, 0, 0], [0, math.cos(p), -math.sin(p)], [0, math.sin(p), math.cos(p)]])
     ry = np.array([[math.cos(y), 0, math.sin(y)], [0, 1, 0], [-math.sin(y), 0, math.cos(y)]])
     rz = np.array([[math.cos(r), -math.sin(r), 0], [math.sin(r), math.cos(r), 0], [0, 0, 1]])
-    return rz @ ry @ rx
+    rotation: np.ndarray = rz @ ry @ rx
+    return rotation
 
 
 def euler_degrees(rot: np.ndarray) -> tuple[float, float, float]:
@@ -127,7 +128,8 @@ class HeadPose:
 
     def project(self, points: np.ndarray) -> np.ndarray:
         cam = points @ self.rotation.T + self.translation
-        return self.focal * cam[:, :2] / cam[:, 2:3] + np.array(self.centre)
+        pixels: np.ndarray = self.focal * cam[:, :2] / cam[:, 2:3] + np.array(self.centre)
+        return pixels
 
     def frontalise(self, landmarks: np.ndarray, model: np.ndarray = MEAN_FACE) -> np.ndarray:
         """The landmarks in the head's own frame (x, y in head widths, frontal): each point's
@@ -148,9 +150,11 @@ class PoseEstimator:
     `horizontal_fov` degrees across (None: DEFAULT_HORIZONTAL_FOV) centred in the image."""
 
     def __init__(
-        self, model: np.ndarray = MEAN_FACE, points: tuple[int, ...] = RIGID_POINTS,
+        self,
+        model: np.ndarray = MEAN_FACE,
+        points: tuple[int, ...] = RIGID_POINTS,
         horizontal_fov: float | None = None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.model = model
         self.points = list(points)
         self.horizontal_fov = horizontal_fov
@@ -173,12 +177,19 @@ class PoseEstimator:
             self._rvec = np.zeros((3, 1))
             c = img.mean(axis=0)
             z = focal / width
-            self._tvec = np.array([[(c[0] - centre[0]) * z / focal],
-                                   [(c[1] - centre[1]) * z / focal], [z]])  # fmt: skip
+            self._tvec = np.array(
+                [[(c[0] - centre[0]) * z / focal], [(c[1] - centre[1]) * z / focal], [z]]
+            )
         ok, rvec, tvec = cv2.solvePnP(
-            obj, img, cam, None, self._rvec, self._tvec, useExtrinsicGuess=True,
+            obj,
+            img,
+            cam,
+            None,
+            self._rvec,
+            self._tvec,
+            useExtrinsicGuess=True,
             flags=cv2.SOLVEPNP_ITERATIVE,
-        )  # fmt: skip
+        )
         if not ok or tvec[2, 0] <= 0:
             self.reset()
             raise ValueError("head pose did not converge")

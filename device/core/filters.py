@@ -23,7 +23,8 @@ class MovingAverage:
         """Add a sample taken at time `t` (unused: the window counts samples) and return the
         mean of the window so far."""
         self._window.append(np.asarray(x, dtype=np.float64))
-        return np.mean(self._window, axis=0)
+        mean: np.ndarray = np.mean(self._window, axis=0)
+        return mean
 
     def reset(self) -> None:
         self._window.clear()

@@ -86,6 +86,6 @@ _JAW_SCALE = np.asarray(JAW_SCALE, np.float32)[:, None]
 def ibug68(fit: MeshFit) -> np.ndarray:
     """(68, 2) float32 iBUG points in image pixels."""
     xy = refined_points(fit)
-    points = _AVERAGE @ xy
+    points: np.ndarray = _AVERAGE @ xy
     points[:17] += _JAW_SCALE * (points[:17] - xy.mean(axis=0))
     return points

@@ -66,7 +66,8 @@ class MeshPose:
 
     def frontalise(self, points: np.ndarray) -> np.ndarray:
         """(n, 3) image-space points back in the canonical frame."""
-        return ((points - self.translation) @ self.rotation) / self.scale
+        frontal: np.ndarray = ((points - self.translation) @ self.rotation) / self.scale
+        return frontal
 
 
 def _centred(model: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
@@ -407,5 +408,5 @@ def default_extents() -> tuple[np.ndarray, np.ndarray]:
 def default_neutral() -> np.ndarray:
     """The typical face's features (the median over the derive faces, device/mesh_model.py):
     the neutral before any calibration, until the face's own rest is known
-    (profiles.AutoNeutral), and for a still photo."""
+    (default_profile.AutoNeutral), and for a still photo."""
     return np.array([NEUTRAL_FEATURES[name] for name in FEATURE_NAMES])

@@ -62,8 +62,9 @@ class Progress:
         now = self.clock()
         if now - self._last >= self.interval:
             self._last = now
-            self._write(format_line(self.what, self.count, self.total, now - self.started,
-                                    self.unit))  # fmt: skip
+            self._write(
+                format_line(self.what, self.count, self.total, now - self.started, self.unit)
+            )
 
     def done(self) -> None:
         """The closing line (only when a progress line was shown: short runs stay quiet)."""

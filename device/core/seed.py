@@ -41,7 +41,8 @@ def pair_features(lm: np.ndarray) -> np.ndarray:
     its expression (the eye pairs included: closing the eye brings 37 down towards 41)."""
     a = np.array([p[0] for p in FACE_PAIRS])
     b = np.array([p[1] for p in FACE_PAIRS])
-    return (lm[a, 1] - lm[b, 1]) / head_width(lm)
+    features: np.ndarray = (lm[a, 1] - lm[b, 1]) / head_width(lm)
+    return features
 
 
 def range_weights(features: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

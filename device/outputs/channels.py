@@ -78,10 +78,17 @@ def pulse_for(spec: ChannelSpec, value: float | None) -> float:
 # ---- config: a list of tables, validated with messages naming the key and the value ----
 
 _FIELDS: dict[str, type] = {
-    "channel": int, "source": str, "min_us": float, "max_us": float, "neutral_us": float,
-    "invert": bool, "input_min": float, "input_max": float, "deadband_us": float,
+    "channel": int,
+    "source": str,
+    "min_us": float,
+    "max_us": float,
+    "neutral_us": float,
+    "invert": bool,
+    "input_min": float,
+    "input_max": float,
+    "deadband_us": float,
     "slew_us_per_s": float,
-}  # fmt: skip
+}
 
 
 def parse_channels(value: Any, key: str = "serial.channels") -> list[ChannelSpec]:
@@ -126,7 +133,7 @@ def _typed_fields(entry: Mapping[str, Any], where: str) -> dict[str, Any]:
             raise ConfigError(f"{where}.{name}", v, "a channel key: " + ", ".join(_FIELDS))
         if kind is float and isinstance(v, int) and not isinstance(v, bool):
             v = float(v)
-        if type(v) is not kind or (kind is float and not math.isfinite(v)):
+        if type(v) is not kind or (isinstance(v, float) and not math.isfinite(v)):
             accepted = {int: "an integer", float: "a number", bool: "a boolean", str: "a string"}
             raise ConfigError(f"{where}.{name}", v, accepted[kind])
         args[name] = v
@@ -160,7 +167,7 @@ def check_channels(value: Any, key: str) -> list[dict[str, Any]]:
     return [dict(e) for e in value]
 
 
-class InlineTable(dict):  # type: ignore[type-arg]
+class InlineTable(dict[str, Any]):
     """A default channel table that prints as a TOML inline table, one per line, in
     `facear config --print-default` (the config printer writes list items with repr)."""
 

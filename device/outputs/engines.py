@@ -78,7 +78,7 @@ def _qmul(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, flo
     )
 
 
-def _msg(address: str, *args: tuple[object, str]) -> OscMessage:
+def _msg(address: str, *args: tuple[str | float, str]) -> OscMessage:
     b = OscMessageBuilder(address=address)
     for value, kind in args:
         b.add_arg(value, kind)

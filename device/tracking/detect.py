@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from device.core.errors import ModelError
+from device.tracking.mesh import Roi, TfliteModel, crop_tensor, find_model
 
 Box = tuple[int, int, int, int]
 
@@ -174,10 +175,9 @@ class BlazeFaceDetector:
     name = "blazeface"
     takes_color = True
 
-    def __init__(self, model_range: str = "short", folder: str | None = None,
-                 num_threads: int = 1) -> None:  # fmt: skip
-        from device.tracking.mesh import TfliteModel, find_model  # noqa: PLC0415
-
+    def __init__(
+        self, model_range: str = "short", folder: str | None = None, num_threads: int = 1
+    ) -> None:
         if model_range not in BLAZEFACE:
             raise ValueError(f"unknown BlazeFace range {model_range!r}; expected short or full")
         self.spec = BLAZEFACE[model_range]
@@ -190,20 +190,18 @@ class BlazeFaceDetector:
 
     def detections(self, image: np.ndarray) -> list[Detection]:
         """The faces in `image` (BGR or grey: mesh.crop_tensor)."""
-        from device.tracking.mesh import Roi, crop_tensor  # noqa: PLC0415
-
         h, w = image.shape[:2]
         n = self.model.size
         roi = Roi((w - 1) / 2, (h - 1) / 2, float(max(w, h)))  # letterbox: black bars
         out = self.model.run(crop_tensor(image, roi, n, -1.0, 1.0, border=cv2.BORDER_CONSTANT))
-        rows, scores = decode_blazeface(out[self._raw], out[self._logits], self.anchors, n,
-                                        self.spec.min_score)  # fmt: skip
+        rows, scores = decode_blazeface(
+            out[self._raw], out[self._logits], self.anchors, n, self.spec.min_score
+        )
         found = []
         for row, score in weighted_nms(rows, scores):
             cx, cy = roi.to_image(row[None, 0:2] * n, n)[0]
             bw, bh = row[2] * roi.side, row[3] * roi.side
-            box = (int(round(cx - bw / 2)), int(round(cy - bh / 2)), int(round(bw)),
-                   int(round(bh)))  # fmt: skip
+            box = (int(round(cx - bw / 2)), int(round(cy - bh / 2)), int(round(bw)), int(round(bh)))
             keypoints = roi.to_image(row[4:16].reshape(6, 2) * n, n).astype(np.float32)
             found.append(Detection(box, score, keypoints))
         return found
@@ -227,13 +225,16 @@ def find_lbp_cascade(path: str | None = None) -> Path:
 
 
 def make_detector(
-    name: str, cascade_path: str | None = None, scale_factor: float = 1.2,
-    blazeface_range: str = "short", mesh_models: str | None = None,
-) -> FaceDetector:  # fmt: skip
+    name: str,
+    cascade_path: str | None = None,
+    scale_factor: float = 1.2,
+    blazeface_range: str = "short",
+    mesh_models: str | None = None,
+) -> FaceDetector:
     if name == "lbp":
         return CascadeDetector("lbp", find_lbp_cascade(cascade_path), scale_factor)
     if name == "haar":
-        path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / HAAR_CASCADE
+        path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / HAAR_CASCADE  # type: ignore[attr-defined]  # cv2's stubs lack cv2.data
         return CascadeDetector("haar", path, scale_factor)
     if name == "hog":
         return HogDetector()

@@ -15,8 +15,10 @@ import cv2
 import numpy as np
 
 from device.core.errors import ModelError
+from device.core.mesh68 import ibug68
 from device.core.meshfit import MeshFit
 from device.tracking.detect import Box
+from device.tracking.mesh import FACE_ROI_SCALE, MeshModels, Roi, roi_from_points
 
 N_POINTS = 68
 LANDMARKERS = ("dlib", "lbf", "mesh")
@@ -132,28 +134,24 @@ class MeshLandmarker:
     takes_color = True
 
     def __init__(self, folder: str | None = None, num_threads: int = 1) -> None:
-        from device.tracking.mesh import MeshModels  # noqa: PLC0415
-
         self.models = MeshModels(folder, num_threads)
 
     def fit_mesh(self, image: np.ndarray, box: Box, angle: float = 0.0) -> MeshFit:
-        from device.tracking.mesh import FACE_ROI_SCALE, Roi, roi_from_points  # noqa: PLC0415
-
         x, y, w, h = box
         first = Roi(x + w / 2, y + h / 2, FACE_ROI_SCALE * max(w, h, 1), angle)
         points, _ = self.models.mesh.fit(image, first)
         return self.models.fit(image, roi_from_points(points))
 
     def fit(self, image: np.ndarray, box: Box) -> np.ndarray:
-        from device.core.mesh68 import ibug68  # noqa: PLC0415
-
         return ibug68(self.fit_mesh(image, box))
 
 
 def make_landmarker(
-    name: str, dlib_model: str | None = None, lbf_model: str | None = None,
+    name: str,
+    dlib_model: str | None = None,
+    lbf_model: str | None = None,
     mesh_models: str | None = None,
-) -> Landmarker:  # fmt: skip
+) -> Landmarker:
     if name == "dlib":
         return DlibLandmarker(dlib_model)
     if name == "lbf":
@@ -187,9 +185,13 @@ class Supersampled:
         return self.fit_upright(gray, (x + w / 2, y + h / 2), max(w, 1), 0.0, [(0.0, 0.0, 1.0)])[0]
 
     def fit_upright(
-        self, gray: np.ndarray, centre: tuple[float, float], width: float, angle: float,
+        self,
+        gray: np.ndarray,
+        centre: tuple[float, float],
+        width: float,
+        angle: float,
         boxes: list[UprightBox],
-    ) -> list[np.ndarray]:  # fmt: skip
+    ) -> list[np.ndarray]:
         """Fits in each of `boxes` on one crop of `gray`, rotated by -`angle` (radians) about
         `centre` and scaled so `width` is (at least) `face_px` pixels: one resample serves
         every box, the fit sees an upright face whatever the head's roll, and the boxes sit at

@@ -78,6 +78,7 @@ class TfliteModel:
 
     def __init__(self, path: Path, num_threads: int = 1, batch: int = 1) -> None:
         try:
+            # optional, and only for the mesh backend and BlazeFace
             from ai_edge_litert.interpreter import Interpreter  # noqa: PLC0415
         except ImportError:
             raise ModelError(
@@ -146,14 +147,25 @@ class Roi:
 
 
 def crop_tensor(
-    image: np.ndarray, roi: Roi, n: int, lo: float, hi: float, flip: bool = False,
+    image: np.ndarray,
+    roi: Roi,
+    n: int,
+    lo: float,
+    hi: float,
+    flip: bool = False,
     border: int = cv2.BORDER_REPLICATE,
-) -> np.ndarray:  # fmt: skip
+) -> np.ndarray:
     """The (n, n, 3) float32 RGB model input, scaled from 0..255 to lo..hi: the crop of a
     colour frame (`image` BGR, OpenCV's order) with its channels turned to RGB, as the
     models were trained; of a grey frame (`image` 2-D), the grey level in all three."""
-    crop = cv2.warpAffine(image, roi.to_crop(n, flip), (n, n), flags=cv2.INTER_LINEAR,
-                          borderMode=border, borderValue=0)  # fmt: skip
+    crop = cv2.warpAffine(
+        image,
+        roi.to_crop(n, flip),
+        (n, n),
+        flags=cv2.INTER_LINEAR,
+        borderMode=border,
+        borderValue=0,
+    )
     code = cv2.COLOR_GRAY2RGB if crop.ndim == 2 else cv2.COLOR_BGR2RGB
     return cv2.LUT(cv2.cvtColor(crop, code), _levels(lo, hi))
 
@@ -190,8 +202,12 @@ def eye_roi(points: np.ndarray, eye: int) -> Roi:
     a, b = points[EYE_CORNERS[eye][0], :2], points[EYE_CORNERS[eye][1], :2]
     d = b - a
     centre = (a + b) / 2
-    return Roi(float(centre[0]), float(centre[1]), float(EYE_ROI_SCALE * np.hypot(*d)),
-               float(np.arctan2(d[1], d[0])))  # fmt: skip
+    return Roi(
+        float(centre[0]),
+        float(centre[1]),
+        float(EYE_ROI_SCALE * np.hypot(*d)),
+        float(np.arctan2(d[1], d[0])),
+    )
 
 
 class FaceMesh:
@@ -229,14 +245,22 @@ class Iris:
     def fit(self, image: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.model.size
         rois = [eye_roi(points, eye) for eye in (0, 1)]
-        crops = [crop_tensor(image, roi, n, 0.0, 1.0, flip)
-                 for roi, flip in zip(rois, EYE_FLIPPED, strict=True)]  # fmt: skip
+        crops = [
+            crop_tensor(image, roi, n, 0.0, 1.0, flip)
+            for roi, flip in zip(rois, EYE_FLIPPED, strict=True)
+        ]
         out = self.model.run(np.stack(crops))
         # each eye's contour and iris points, back to the image in one go
-        both = np.concatenate([out[self._contour].reshape(2, N_EYE_CONTOUR, 3),
-                               out[self._iris].reshape(2, N_IRIS, 3)], axis=1)  # fmt: skip
-        image = np.stack([roi.to_image(both[e, :, :2], n, EYE_FLIPPED[e])
-                          for e, roi in enumerate(rois)]).astype(np.float32)  # fmt: skip
+        both = np.concatenate(
+            [
+                out[self._contour].reshape(2, N_EYE_CONTOUR, 3),
+                out[self._iris].reshape(2, N_IRIS, 3),
+            ],
+            axis=1,
+        )
+        image = np.stack(
+            [roi.to_image(both[e, :, :2], n, EYE_FLIPPED[e]) for e, roi in enumerate(rois)]
+        ).astype(np.float32)
         return image[:, :N_EYE_CONTOUR], image[:, N_EYE_CONTOUR:]
 
 

@@ -74,8 +74,12 @@ class VideoFile:
         if declared is None or self._warned_short or declared - frames <= max(2, declared // 100):
             return
         self._warned_short = True
-        log.warning("%s: the video ended after %d of the %d frames its container declares "
-                    "(cut short?)", self.path, frames, declared)  # fmt: skip
+        log.warning(
+            "%s: the video ended after %d of the %d frames its container declares (cut short?)",
+            self.path,
+            frames,
+            declared,
+        )
 
     def rewind(self) -> None:
         self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
@@ -93,9 +97,13 @@ class ImageFiles:
     (Pipeline's stills); with `sequence` they are the numbered frames of one video."""
 
     def __init__(
-        self, paths: list[Path], name: str, fps: float = DEFAULT_FPS, folder: bool = True,
+        self,
+        paths: list[Path],
+        name: str,
+        fps: float = DEFAULT_FPS,
+        folder: bool = True,
         sequence: bool = False,
-    ) -> None:  # fmt: skip
+    ) -> None:
         if not paths:
             raise InputError(
                 f"{name}: folder holds no images ({', '.join(sorted(IMAGE_SUFFIXES))})"
@@ -146,8 +154,9 @@ def read_image(path: Path) -> np.ndarray:
         raise InputError(f"{path}: not a readable image ({e})") from None
     if w * h > MAX_IMAGE_PIXELS:
         limit = MAX_IMAGE_PIXELS // 1_000_000
-        raise InputError(f"{path}: declares {w}x{h} pixels, more than the {limit} megapixel "
-                         "limit; not decoded")  # fmt: skip
+        raise InputError(
+            f"{path}: declares {w}x{h} pixels, more than the {limit} megapixel limit; not decoded"
+        )
     # IMREAD_COLOR would copy a grey file's level into three channels; ANYCOLOR keeps it one
     image = cv2.imread(str(path), cv2.IMREAD_ANYCOLOR)
     if image is None:

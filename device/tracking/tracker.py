@@ -149,13 +149,17 @@ class LandmarkTracker:
         detector only finds upright faces (the box comes back axis-aligned, around the same
         centre)."""
         scale = min(1.0, self.detect_width / image.shape[1])
-        small = image if scale == 1.0 else cv2.resize(image, None, fx=scale, fy=scale,
-                                                      interpolation=cv2.INTER_AREA)  # fmt: skip
+        small = (
+            image
+            if scale == 1.0
+            else cv2.resize(image, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        )
         turn = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
         if roll_about is not None:
             centre, _, angle = upright_frame(roll_about)
-            turn = cv2.getRotationMatrix2D((centre[0] * scale, centre[1] * scale),
-                                           float(np.degrees(angle)), 1.0)  # fmt: skip
+            turn = cv2.getRotationMatrix2D(
+                (centre[0] * scale, centre[1] * scale), float(np.degrees(angle)), 1.0
+            )
             small = cv2.warpAffine(small, turn, small.shape[1::-1], flags=cv2.INTER_LINEAR)
         box = largest(self.detector.detect(small))
         self._since_detect = 0
@@ -166,7 +170,7 @@ class LandmarkTracker:
         w, h = w / scale, h / scale
         return (int(round(cx - w / 2)), int(round(cy - h / 2)), int(round(w)), int(round(h)))
 
-    def _fit(self, gray: np.ndarray, box: tuple[float, ...]) -> np.ndarray | None:
+    def _fit(self, gray: np.ndarray, box: Box) -> np.ndarray | None:
         return self._checked(self.landmarker.fit(gray, box))
 
     def _checked(self, lm: np.ndarray) -> np.ndarray | None:
@@ -178,10 +182,11 @@ class LandmarkTracker:
         sit in the face's upright frame (from the previous landmarks), so a rolled head is
         fitted as an upright one."""
         centre, width, angle = upright_frame(previous)
-        boxes = [(BOX_CENTRE_OFFSET[0], BOX_CENTRE_OFFSET[1] + dy, size)
-                 for size, dy in BOX_ENSEMBLE]  # fmt: skip
+        boxes = [
+            (BOX_CENTRE_OFFSET[0], BOX_CENTRE_OFFSET[1] + dy, size) for size, dy in BOX_ENSEMBLE
+        ]
         fits = self.landmarker.fit_upright(gray, centre, width, angle, boxes)
-        return self._checked(np.mean(fits, axis=0, dtype=np.float32))
+        return self._checked(np.asarray(np.mean(fits, axis=0, dtype=np.float32)))
 
     def track(self, gray: np.ndarray, color: np.ndarray | None = None) -> Observation | None:
         self._since_detect += 1
@@ -234,11 +239,11 @@ class MeshTracker(LandmarkTracker):
     ) -> None:
         super().__init__(detector, None, redetect_every, detect_width)  # type: ignore[arg-type]
         self.mesh = landmarker
-        self._fit: MeshFit | None = None
+        self._last_fit: MeshFit | None = None
 
     def reset(self) -> None:
         self._previous = None
-        self._fit = None
+        self._last_fit = None
 
     def _acquire(self, image: np.ndarray, seen: np.ndarray) -> tuple[Box, MeshFit] | None:
         """A face from the detector (on `seen`, image_for's), fitted on `image` (colour
@@ -268,7 +273,7 @@ class MeshTracker(LandmarkTracker):
         checked = False
         image = image_for(self.mesh, gray, color)
         seen = image_for(self.detector, gray, color)
-        if self._fit is not None and self._previous is not None:
+        if self._last_fit is not None and self._previous is not None:
             if self._since_detect >= self.redetect_every:
                 checked = True
                 detected = self._detect(seen, roll_about=self._previous)
@@ -281,8 +286,8 @@ class MeshTracker(LandmarkTracker):
                     or self._missed >= MAX_MISSED_CHECKS
                 ):
                     self.reset()
-            if self._fit is not None:
-                fit = self.mesh.models.fit(image, roi_from_points(self._fit.points))
+            if self._last_fit is not None:
+                fit = self.mesh.models.fit(image, roi_from_points(self._last_fit.points))
                 if fit.score >= MIN_PRESENCE:
                     return self._keep(fit, detected=checked)
         acquired = self._acquire(image, seen)
@@ -295,7 +300,7 @@ class MeshTracker(LandmarkTracker):
 
     def _keep(self, fit: MeshFit, detected: bool) -> Observation:
         lm = ibug68(fit)
-        self._fit, self._previous = fit, lm
+        self._last_fit, self._previous = fit, lm
         return Observation(box_from_landmarks(lm), lm, detected=detected, mesh=fit)
 
 

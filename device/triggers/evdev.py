@@ -155,8 +155,13 @@ class EvdevKey:
         self.state = "stopped"
 
     def describe(self) -> dict[str, object]:
-        return {"name": self.name, "state": self.state, "device": self.device_name,
-                "presses": self.presses, "opens": self.opens}  # fmt: skip
+        return {
+            "name": self.name,
+            "state": self.state,
+            "device": self.device_name,
+            "presses": self.presses,
+            "opens": self.opens,
+        }
 
     def _main(self) -> None:
         backoff = self.backoff
@@ -205,8 +210,10 @@ class EvdevKey:
             if not bits[self.code // 8] >> (self.code % 8) & 1:
                 log.warning(
                     "%s (%s) does not report %s: presses will not be seen",
-                    self.path, self.device_name, key_name(self.code),
-                )  # fmt: skip
+                    self.path,
+                    self.device_name,
+                    key_name(self.code),
+                )
         except OSError:
             pass
         if self.grab:

@@ -91,8 +91,13 @@ class GpioButton:
         self.state = "stopped"
 
     def describe(self) -> dict[str, object]:
-        return {"name": self.name, "state": self.state, "presses": self.presses,
-                "edges": self.edges, "kernel_debounce": self.kernel_debounce}  # fmt: skip
+        return {
+            "name": self.name,
+            "state": self.state,
+            "presses": self.presses,
+            "edges": self.edges,
+            "kernel_debounce": self.kernel_debounce,
+        }
 
     def _settings(self, gpiod: Any, debounce: bool) -> Any:
         Bias, Direction, Edge = gpiod.line.Bias, gpiod.line.Direction, gpiod.line.Edge  # noqa: N806
@@ -143,8 +148,9 @@ class GpioButton:
                 continue
             warned = False
             self.state = "open"
-            log.info("%s: listening (active_low=%s, bias=%s)", self.name, self.active_low,
-                     self.bias)  # fmt: skip
+            log.info(
+                "%s: listening (active_low=%s, bias=%s)", self.name, self.active_low, self.bias
+            )
             try:
                 self._events(gpiod, request)
             except OSError as e:  # the chip went away
@@ -173,9 +179,13 @@ class StatusLed:
     PERIODS = {"blink": 0.125, "slow": 0.5}  # half-periods, seconds
 
     def __init__(
-        self, chip: str, line: int | str, *, active_low: bool = False,
+        self,
+        chip: str,
+        line: int | str,
+        *,
+        active_low: bool = False,
         gpiod_module: Any | None = None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         self.chip = chip_path(chip)
         self.line = line
         self.active_low = active_low

@@ -402,8 +402,15 @@ class V4L2Camera:
                 return None
             f = self.format
             try:
-                gray, color = decode(self.pixel_format, buffers[buf.index], buf.bytesused, f.width,
-                                     f.height, f.bytesperline, self.settings.color)  # fmt: skip
+                gray, color = decode(
+                    self.pixel_format,
+                    buffers[buf.index],
+                    buf.bytesused,
+                    f.width,
+                    f.height,
+                    f.bytesperline,
+                    self.settings.color,
+                )
             except FrameDecodeError as e:
                 self.counters.errors += 1
                 log.debug("%s: frame %d skipped: %s", self.path, buf.sequence, e)
@@ -526,8 +533,14 @@ class V4L2Camera:
         node.close()
         c = self.counters
         if c.delivered:
-            log.info("%s: closed after %d frames (%d dropped, %d skipped as stale, %d bad)",
-                     self.path, c.delivered, c.dropped, c.drained, c.errors)  # fmt: skip
+            log.info(
+                "%s: closed after %d frames (%d dropped, %d skipped as stale, %d bad)",
+                self.path,
+                c.delivered,
+                c.dropped,
+                c.drained,
+                c.errors,
+            )
 
     def _require_node(self) -> VideoNode:
         if self._node is None:

@@ -130,9 +130,14 @@ def _decode_jpeg(buf, bytesused: int, color: bool = False) -> np.ndarray:
 
 
 def decode(
-    fmt: PixelFormat, buf, bytesused: int, width: int, height: int, bytesperline: int,
+    fmt: PixelFormat,
+    buf,
+    bytesused: int,
+    width: int,
+    height: int,
+    bytesperline: int,
     color: bool = False,
-) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
+) -> tuple[np.ndarray, np.ndarray | None]:
     """The grey image of one frame and, with `color`, the frame in colour (BGR; None for a
     format without colour: GREY, Y16), both new arrays."""
     if not color or fmt.fourcc in GREY_ONLY:
@@ -157,7 +162,7 @@ def to_color(
 ) -> np.ndarray | None:
     """The frame in colour as a new (height, width, 3) BGR array; None for GREY and Y16.
     The 4:2:0 and 4:2:2 formats need an even width (and height, 4:2:0), as V4L2's do."""
-    import cv2  # noqa: PLC0415
+    import cv2  # noqa: PLC0415 - colour is asked for by a consumer that has OpenCV anyway
 
     if fmt.fourcc in GREY_ONLY:
         return None
@@ -174,6 +179,14 @@ def to_color(
     need = total - (bpl - int(width * fmt.bytes_per_pixel))  # the last row's padding may lack
     if bytesused and bytesused < need:
         raise FrameDecodeError(f"short frame: {bytesused} bytes, {need} needed for colour")
+    # views into the mmap, each dropped in `finally` (hence Optional)
+    y: np.ndarray | None
+    chroma: np.ndarray | None
+    packed: np.ndarray | None
+    px: np.ndarray | None
+    c: np.ndarray | None
+    frame: np.ndarray | None
+    data: np.ndarray | None
     data = np.frombuffer(buf, np.uint8, count=min(len(buf), total))
     try:
         if data.size < total:
@@ -208,8 +221,9 @@ def to_color(
         else:  # 422P: a U plane, then a V plane, each of h rows of w/2
             c = chroma.reshape(2, h, bpl // 2)[:, :, :cw]
             packed[:, 0::2, 1], packed[:, 1::2, 1] = c[0], c[1]
-        return cv2.cvtColor(packed, cv2.COLOR_YUV2BGR_YVYU if code == "NV61" else
-                            cv2.COLOR_YUV2BGR_YUYV)  # fmt: skip
+        return cv2.cvtColor(
+            packed, cv2.COLOR_YUV2BGR_YVYU if code == "NV61" else cv2.COLOR_YUV2BGR_YUYV
+        )
     finally:
         # views into an mmap pin it (as in to_gray): drop every one before leaving
         y = chroma = packed = px = c = frame = data = None  # noqa: F841

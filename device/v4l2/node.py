@@ -9,6 +9,7 @@ import contextlib
 import ctypes
 import errno
 import fcntl
+import gc
 import glob
 import mmap
 import os
@@ -567,8 +568,6 @@ class MappedBuffers:
             try:
                 m.close()
             except BufferError:  # a view still pins it: collect, then try once more
-                import gc  # noqa: PLC0415
-
                 gc.collect()
                 m.close()
         if not self.node.closed:

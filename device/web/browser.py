@@ -13,7 +13,7 @@ CHROMEDRIVER = shutil.which("chromedriver") or "/usr/bin/chromedriver"
 
 def unavailable_reason() -> str | None:
     try:
-        import selenium  # noqa: F401, PLC0415
+        import selenium  # noqa: F401, PLC0415 - a dev-only package: may be missing
     except ImportError:
         return "selenium is not installed (pip install -e '.[dev]')"
     for path, package in ((CHROMIUM, "chromium"), (CHROMEDRIVER, "chromium-driver")):
@@ -28,12 +28,18 @@ def headless_chromium(width: int = 1280, height: int = 1500) -> Any:
     reason = unavailable_reason()
     if reason:
         raise RuntimeError(reason)
-    from selenium import webdriver  # noqa: PLC0415
+    from selenium import webdriver  # noqa: PLC0415 - dev-only, checked above
     from selenium.webdriver.chrome.service import Service  # noqa: PLC0415
 
     options = webdriver.ChromeOptions()
     options.binary_location = CHROMIUM
-    for arg in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
-                f"--window-size={width},{height}", "--no-first-run"):  # fmt: skip
+    for arg in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        f"--window-size={width},{height}",
+        "--no-first-run",
+    ):
         options.add_argument(arg)
     return webdriver.Chrome(service=Service(executable_path=CHROMEDRIVER), options=options)

@@ -64,8 +64,9 @@ def draw(view: CameraView, max_width: int = 640) -> np.ndarray:
             length = 0.5 * float(np.ptp(pts[:, 0]))
             for offset, colour in zip(pose_axes(view.rotation, length), AXES, strict=True):
                 tip = origin + offset
-                cv2.arrowedLine(rgb, _pt(origin), _pt(tip), colour, thick + 1, cv2.LINE_AA,
-                                tipLength=0.15)  # fmt: skip
+                cv2.arrowedLine(
+                    rgb, _pt(origin), _pt(tip), colour, thick + 1, cv2.LINE_AA, tipLength=0.15
+                )
     return rgb
 
 

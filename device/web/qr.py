@@ -10,7 +10,7 @@ import numpy as np
 
 
 def _code(text: str):  # noqa: ANN202 - segno's QRCode
-    import segno  # noqa: PLC0415
+    import segno  # noqa: PLC0415 - only where a QR code is drawn
 
     return segno.make(text, error="m")
 

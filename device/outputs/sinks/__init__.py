@@ -108,6 +108,7 @@ def build_render_loop(cfg: Any, sinks: list[Any], nice: int = 0) -> Any:
     """A headless_render.loop.RenderLoop for the config's rig, size, rate and backend
     (not started). The service feeds it with loop.submit(result.weights, result.rotation)
     and lowers its priority by `nice`."""
+    # the renderer's package only when rendering is configured
     from headless_render.loop import RenderLoop  # noqa: PLC0415
     from headless_render.names import parse_table  # noqa: PLC0415
     from headless_render.rig import load_rig  # noqa: PLC0415

@@ -3,17 +3,21 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from device.core.atomicio import write_atomic
+
+if TYPE_CHECKING:
+    import cv2
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg")
 VIDEO_FOURCC = {".avi": "MJPG", ".mp4": "mp4v", ".mkv": "MJPG", ".mov": "mp4v"}
 
 
 def encode_image(frame: np.ndarray, suffix: str, jpeg_quality: int = 90) -> bytes:
-    import cv2  # noqa: PLC0415
+    import cv2  # noqa: PLC0415 - OpenCV only where a frame is encoded
 
     suffix = suffix.lower()
     if suffix not in IMAGE_SUFFIXES:
@@ -71,18 +75,18 @@ class VideoSink:
         self.name = f"video:{path}"
         self.fps = fps
         self.fourcc = VIDEO_FOURCC[suffix]
-        self._writer = None
+        self._writer: cv2.VideoWriter | None = None
         self._size: tuple[int, int] | None = None
         self.frames = 0
 
     def write(self, frame: np.ndarray, index: int = 0) -> None:
-        import cv2  # noqa: PLC0415
+        import cv2  # noqa: PLC0415 - OpenCV only where a video is written
 
         h, w = frame.shape[:2]
         if self._writer is None:
             self._size = (w, h)
             self._writer = cv2.VideoWriter(
-                self.path, cv2.VideoWriter_fourcc(*self.fourcc), self.fps, (w, h)
+                self.path, cv2.VideoWriter.fourcc(*self.fourcc), self.fps, (w, h)
             )
             if not self._writer.isOpened():
                 self._writer = None

@@ -34,35 +34,56 @@ class FbBitfield(ctypes.Structure):
 
 class FbVarScreeninfo(ctypes.Structure):
     _fields_ = [
-        ("xres", ctypes.c_uint32), ("yres", ctypes.c_uint32),
-        ("xres_virtual", ctypes.c_uint32), ("yres_virtual", ctypes.c_uint32),
-        ("xoffset", ctypes.c_uint32), ("yoffset", ctypes.c_uint32),
-        ("bits_per_pixel", ctypes.c_uint32), ("grayscale", ctypes.c_uint32),
-        ("red", FbBitfield), ("green", FbBitfield), ("blue", FbBitfield),
+        ("xres", ctypes.c_uint32),
+        ("yres", ctypes.c_uint32),
+        ("xres_virtual", ctypes.c_uint32),
+        ("yres_virtual", ctypes.c_uint32),
+        ("xoffset", ctypes.c_uint32),
+        ("yoffset", ctypes.c_uint32),
+        ("bits_per_pixel", ctypes.c_uint32),
+        ("grayscale", ctypes.c_uint32),
+        ("red", FbBitfield),
+        ("green", FbBitfield),
+        ("blue", FbBitfield),
         ("transp", FbBitfield),
-        ("nonstd", ctypes.c_uint32), ("activate", ctypes.c_uint32),
-        ("height", ctypes.c_uint32), ("width", ctypes.c_uint32),
-        ("accel_flags", ctypes.c_uint32), ("pixclock", ctypes.c_uint32),
-        ("left_margin", ctypes.c_uint32), ("right_margin", ctypes.c_uint32),
-        ("upper_margin", ctypes.c_uint32), ("lower_margin", ctypes.c_uint32),
-        ("hsync_len", ctypes.c_uint32), ("vsync_len", ctypes.c_uint32),
-        ("sync", ctypes.c_uint32), ("vmode", ctypes.c_uint32),
-        ("rotate", ctypes.c_uint32), ("colorspace", ctypes.c_uint32),
+        ("nonstd", ctypes.c_uint32),
+        ("activate", ctypes.c_uint32),
+        ("height", ctypes.c_uint32),
+        ("width", ctypes.c_uint32),
+        ("accel_flags", ctypes.c_uint32),
+        ("pixclock", ctypes.c_uint32),
+        ("left_margin", ctypes.c_uint32),
+        ("right_margin", ctypes.c_uint32),
+        ("upper_margin", ctypes.c_uint32),
+        ("lower_margin", ctypes.c_uint32),
+        ("hsync_len", ctypes.c_uint32),
+        ("vsync_len", ctypes.c_uint32),
+        ("sync", ctypes.c_uint32),
+        ("vmode", ctypes.c_uint32),
+        ("rotate", ctypes.c_uint32),
+        ("colorspace", ctypes.c_uint32),
         ("reserved", ctypes.c_uint32 * 4),
-    ]  # fmt: skip
+    ]
 
 
 class FbFixScreeninfo(ctypes.Structure):
     _fields_ = [
-        ("id", ctypes.c_char * 16), ("smem_start", ctypes.c_ulong),
-        ("smem_len", ctypes.c_uint32), ("type", ctypes.c_uint32),
-        ("type_aux", ctypes.c_uint32), ("visual", ctypes.c_uint32),
-        ("xpanstep", ctypes.c_uint16), ("ypanstep", ctypes.c_uint16),
-        ("ywrapstep", ctypes.c_uint16), ("line_length", ctypes.c_uint32),
-        ("mmio_start", ctypes.c_ulong), ("mmio_len", ctypes.c_uint32),
-        ("accel", ctypes.c_uint32), ("capabilities", ctypes.c_uint16),
+        ("id", ctypes.c_char * 16),
+        ("smem_start", ctypes.c_ulong),
+        ("smem_len", ctypes.c_uint32),
+        ("type", ctypes.c_uint32),
+        ("type_aux", ctypes.c_uint32),
+        ("visual", ctypes.c_uint32),
+        ("xpanstep", ctypes.c_uint16),
+        ("ypanstep", ctypes.c_uint16),
+        ("ywrapstep", ctypes.c_uint16),
+        ("line_length", ctypes.c_uint32),
+        ("mmio_start", ctypes.c_ulong),
+        ("mmio_len", ctypes.c_uint32),
+        ("accel", ctypes.c_uint32),
+        ("capabilities", ctypes.c_uint16),
         ("reserved", ctypes.c_uint16 * 2),
-    ]  # fmt: skip
+    ]
 
 
 @dataclass(frozen=True)
@@ -117,15 +138,21 @@ class FbGeometry:
             if bf.msb_right:
                 raise ValueError("framebuffer with msb_right bit-fields is not supported")
         return cls(
-            xres=var.xres, yres=var.yres, bits_per_pixel=var.bits_per_pixel,
+            xres=var.xres,
+            yres=var.yres,
+            bits_per_pixel=var.bits_per_pixel,
             red=Channel(var.red.offset, var.red.length),
             green=Channel(var.green.offset, var.green.length),
             blue=Channel(var.blue.offset, var.blue.length),
             transp=Channel(var.transp.offset, var.transp.length),
-            line_length=fix.line_length, xres_virtual=var.xres_virtual,
-            yres_virtual=var.yres_virtual, xoffset=var.xoffset, yoffset=var.yoffset,
-            smem_len=fix.smem_len, id=fix.id.decode(errors="replace"),
-        )  # fmt: skip
+            line_length=fix.line_length,
+            xres_virtual=var.xres_virtual,
+            yres_virtual=var.yres_virtual,
+            xoffset=var.xoffset,
+            yoffset=var.yoffset,
+            smem_len=fix.smem_len,
+            id=fix.id.decode(errors="replace"),
+        )
 
 
 RGB565 = dict(bits_per_pixel=16, red=Channel(11, 5), green=Channel(5, 6), blue=Channel(0, 5))
@@ -164,11 +191,11 @@ def pack_pixels(rgb: np.ndarray, geo: FbGeometry) -> np.ndarray:
         out[..., 2] = rgb[..., 0]
         out[..., 3] = 255 if geo.transp.length else 0
         return out.reshape(h, w * 4)
-    px = np.zeros((h, w), np.uint32)
+    px: np.ndarray = np.zeros((h, w), np.uint32)
     for ch, bf in ((0, geo.red), (1, geo.green), (2, geo.blue)):
         if bf.length == 0:
             continue
-        v = rgb[..., ch].astype(np.uint32)
+        v: np.ndarray = rgb[..., ch].astype(np.uint32)
         v = v >> (8 - bf.length) if bf.length <= 8 else v << (bf.length - 8)
         px |= v << bf.offset
     if geo.transp.length:
@@ -186,7 +213,7 @@ def fit(rgb: np.ndarray, width: int, height: int) -> np.ndarray:
     scale = min(width / w, height / h)
     nw, nh = max(1, round(w * scale)), max(1, round(h * scale))
     if (nw, nh) != (w, h):
-        import cv2  # noqa: PLC0415
+        import cv2  # noqa: PLC0415 - OpenCV only for a frame that must be scaled
 
         interp = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
         rgb = cv2.resize(rgb, (nw, nh), interpolation=interp)
@@ -228,7 +255,7 @@ class FramebufferSink:
             if geo.xres == 0 or geo.yres == 0:
                 raise ValueError(f"{device}: framebuffer reports {geo.xres}x{geo.yres}")
             pack_pixels(np.zeros((1, 1, 3), np.uint8), geo)  # unsupported layouts fail here
-            self.map = mmap.mmap(
+            self.map: mmap.mmap | None = mmap.mmap(
                 self.fd, geo.map_size, mmap.MAP_SHARED, mmap.PROT_READ | mmap.PROT_WRITE
             )
         except Exception:
@@ -252,9 +279,10 @@ class FramebufferSink:
         self._rows[:, self._x0 : self._x1] = 0
 
     def close(self) -> None:
-        if getattr(self, "map", None) is not None:
+        mapped = getattr(self, "map", None)  # None too when __init__ failed before mapping
+        if mapped is not None:
             del self._rows
-            self.map.close()
+            mapped.close()
             self.map = None
         if self.fd >= 0:
             os.close(self.fd)
@@ -269,7 +297,7 @@ def read_back(path: str, geo: FbGeometry) -> np.ndarray:
     bpp = geo.bytes_per_pixel
     row = raw[:, geo.xoffset * bpp : (geo.xoffset + geo.xres) * bpp]
     if bpp == 2:
-        px = row.copy().view("<u2").astype(np.uint32)
+        px: np.ndarray = row.copy().view("<u2").astype(np.uint32)
     elif bpp == 4:
         px = row.copy().view("<u4").astype(np.uint32)
     else:

@@ -25,8 +25,13 @@ from device.outputs.sinks.framebuffer import fit
 from device.v4l2 import abi
 
 FORMATS = ("YUYV", "RGB3", "BGR3", "XR24", "RGBP")  # fourccs, in order of preference
-FORMAT_NAMES = {"YUYV": "YUYV", "RGB24": "RGB3", "BGR24": "BGR3", "XBGR32": "XR24",
-                "RGB565": "RGBP"}  # fmt: skip
+FORMAT_NAMES = {
+    "YUYV": "YUYV",
+    "RGB24": "RGB3",
+    "BGR24": "BGR3",
+    "XBGR32": "XR24",
+    "RGB565": "RGBP",
+}
 V4L2_COLORSPACE_SRGB = 8
 
 
@@ -43,7 +48,7 @@ def convert(rgb: np.ndarray, fmt: OutputFormat) -> bytes:
     """An RGB frame of the format's size as the bytes of one image in that format."""
     h, w = rgb.shape[:2]
     if fmt.fourcc == "YUYV":
-        import cv2  # noqa: PLC0415
+        import cv2  # noqa: PLC0415 - OpenCV only for a YUYV output
 
         data = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2YUV_YUY2).reshape(h, w * 2)
         bpp = 2
