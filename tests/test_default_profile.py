@@ -80,11 +80,27 @@ def test_calibration_file_has_a_neutral(calib_test_video, tmp_path):
 
     cal = tmp_path / "cal.json"
     r = subprocess.run(
-        [sys.executable, "-m", "device", "track", str(calib_test_video), "--max-frames", "200",
-         "--calibrate-frames", "198", "--save-calibration", str(cal), "--out", "/dev/null",
-         "--landmarks", "dlib"],
-        capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "device",
+            "track",
+            str(calib_test_video),
+            "--max-frames",
+            "200",
+            "--calibrate-frames",
+            "198",
+            "--save-calibration",
+            str(cal),
+            "--out",
+            "/dev/null",
+            "--landmarks",
+            "dlib",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     doc = json.loads(cal.read_text())
     assert doc["profile"] == "default"
@@ -103,8 +119,9 @@ def test_eye_patch_keeps_its_height_when_the_head_turns():
     def sides(yaw: float) -> np.ndarray:
         pose = HeadPose(rotation_matrix(0, yaw, 0), np.array([0, 0, 2.5]), 640.0, (320, 240))
         c = pose.project(patches).reshape(2, 3, 2)
-        return np.stack([np.linalg.norm(c[:, 1] - c[:, 0], axis=1),
-                         np.linalg.norm(c[:, 2] - c[:, 0], axis=1)])  # fmt: skip
+        return np.stack(
+            [np.linalg.norm(c[:, 1] - c[:, 0], axis=1), np.linalg.norm(c[:, 2] - c[:, 0], axis=1)]
+        )
 
     front = sides(0.0)
     for yaw in (-20.0, 20.0):
@@ -131,8 +148,10 @@ def test_eye_contrast_shrugs_off_resampling(monkeypatch):
     corners = np.array([[50, 45], [110, 45], [50, 75]] * 2, dtype=np.float64)
 
     def change() -> float:
-        a, b = appearance.eye_contrasts(gray, corners)[0], appearance.eye_contrasts(
-            shifted, corners - 0.5)[0]  # fmt: skip
+        a, b = (
+            appearance.eye_contrasts(gray, corners)[0],
+            appearance.eye_contrasts(shifted, corners - 0.5)[0],
+        )
         return abs(a - b) / a
 
     filtered = change()
@@ -236,7 +255,9 @@ def test_accuracy_refuses_an_uncalibrated_seed_profile():
 
     r = subprocess.run(
         [sys.executable, "-m", "device", "accuracy", "--uncalibrated", "--profile", "seed"],
-        capture_output=True, text=True, timeout=60,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 2
     assert "--uncalibrated" in r.stderr and "seed profile has no weights" in r.stderr

@@ -59,8 +59,10 @@ def test_every_scripted_expression_drives_its_own_feature():
         sides.update({f.positive: (i, 1), f.negative: (i, -1)})
     shapes = [s for s in synth.EXPRESSIONS if not s.startswith("eyeBlink")]  # from the eyes'
     # appearance, not the landmarks
-    moves = {s: expressions.measure(base + synth.EXPRESSIONS[s](base, 1.0, 1.0), eyes) - neutral
-             for s in shapes}  # fmt: skip
+    moves = {
+        s: expressions.measure(base + synth.EXPRESSIONS[s](base, 1.0, 1.0), eyes) - neutral
+        for s in shapes
+    }
     own = {s: sides[s][1] * moves[s][sides[s][0]] for s in shapes}
     for shape in shapes:
         assert own[shape] > 0.005, shape  # jaw widths, in its own direction

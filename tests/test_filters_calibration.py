@@ -39,10 +39,13 @@ def test_seed_names_map_to_the_subjects_side():
 
 def calibration() -> Calibration:
     return Calibration(
-        profile="seed", landmarks="dlib",
-        lo={s: 0.1 for s in SEED_SHAPES}, hi={s: 0.3 for s in SEED_SHAPES},
-        rotation_reference={"pitch": 0.08, "yaw": 0.47, "roll": 91.0}, samples=500,
-    )  # fmt: skip
+        profile="seed",
+        landmarks="dlib",
+        lo={s: 0.1 for s in SEED_SHAPES},
+        hi={s: 0.3 for s in SEED_SHAPES},
+        rotation_reference={"pitch": 0.08, "yaw": 0.47, "roll": 91.0},
+        samples=500,
+    )
 
 
 def test_calibration_round_trip(tmp_path):

@@ -59,7 +59,7 @@ _obj_lines = st.one_of(
     st.lists(_floats, min_size=0, max_size=5).map(lambda xs: "v " + " ".join(xs)),
     st.lists(
         st.one_of(_ints, _ints.map(lambda i: f"{i}/1/1"), st.text(max_size=3)), max_size=6
-    ).map(lambda xs: "f " + " ".join(xs)),  # fmt: skip
+    ).map(lambda xs: "f " + " ".join(xs)),
     st.text(max_size=10).map(lambda t: "usemtl " + t),
     st.sampled_from(["mtllib m.mtl", "mtllib ../x.mtl", "mtllib /dev/zero", "# c", "vn 0 0 1"]),
     st.text(max_size=20),
@@ -98,17 +98,26 @@ def _base() -> tuple[dict, bytes]:
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"mesh": 0, "children": [1]}, {"mesh": 0, "translation": [1, 0, 0]}],
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 2,
-                                    "targets": [{"POSITION": 1}]}],
-                    "extras": {"targetNames": ["jawOpen"]}}],
+        "meshes": [
+            {
+                "primitives": [
+                    {"attributes": {"POSITION": 0}, "indices": 2, "targets": [{"POSITION": 1}]}
+                ],
+                "extras": {"targetNames": ["jawOpen"]},
+            }
+        ],
         "buffers": [{"byteLength": len(blob)}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 48, "byteLength": 48},
-                        {"buffer": 0, "byteOffset": 96, "byteLength": 12}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
-                      {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
-                      {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"}],
-    }  # fmt: skip
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 48, "byteLength": 48},
+            {"buffer": 0, "byteOffset": 96, "byteLength": 12},
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC3"},
+            {"bufferView": 2, "componentType": 5123, "count": 6, "type": "SCALAR"},
+        ],
+    }
     return doc, blob
 
 
@@ -152,9 +161,14 @@ def _replace(doc: dict, path: tuple, value) -> None:
         obj[path[-1]] = value
 
 
-@given(st.lists(st.tuples(st.sampled_from(PATHS), st.one_of(_json_values, st.just("<delete>"))),
-                min_size=1, max_size=4),
-       st.sampled_from(["embedded", "bin file", "glb"]))  # fmt: skip
+@given(
+    st.lists(
+        st.tuples(st.sampled_from(PATHS), st.one_of(_json_values, st.just("<delete>"))),
+        min_size=1,
+        max_size=4,
+    ),
+    st.sampled_from(["embedded", "bin file", "glb"]),
+)
 def test_gltf_documents(changes, where):
     doc = copy.deepcopy(BASE)
     for path, value in changes:
@@ -192,9 +206,11 @@ GOOD_GLB = glb(BASE, BLOB)
 _u32 = st.sampled_from([0, 1, 3, 2**31, 2**32 - 1, 0x4E4F534A])
 
 
-@given(st.lists(st.tuples(st.integers(0, len(GOOD_GLB) - 1), st.integers(0, 255)), max_size=8),
-       st.one_of(st.none(), st.integers(0, len(GOOD_GLB))),
-       st.lists(st.tuples(st.sampled_from([0, 4, 8, 12, 16]), _u32), max_size=2))  # fmt: skip
+@given(
+    st.lists(st.tuples(st.integers(0, len(GOOD_GLB) - 1), st.integers(0, 255)), max_size=8),
+    st.one_of(st.none(), st.integers(0, len(GOOD_GLB))),
+    st.lists(st.tuples(st.sampled_from([0, 4, 8, 12, 16]), _u32), max_size=2),
+)
 def test_glb_containers(flips, cut, fields):
     data = bytearray(GOOD_GLB)
     for pos, byte in flips:

@@ -32,8 +32,9 @@ def canonical_eyes(mesh: np.ndarray, aperture: float = 0.3) -> tuple[np.ndarray,
     return eyes, irises
 
 
-def posed(mesh, eyes, irises, pitch=0.0, yaw=0.0, roll=0.0, scale=300.0, at=(320, 240, 0),
-          level=True):  # fmt: skip
+def posed(
+    mesh, eyes, irises, pitch=0.0, yaw=0.0, roll=0.0, scale=300.0, at=(320, 240, 0), level=True
+):
     """The mesh, its eye contours and irises as a camera would see the head turned from level
     (mesh_model.LEVEL_PITCH; `level=False`: from the mesh's own upright), in weak perspective
     (MediaPipe's x, y, z in image pixels)."""
@@ -240,17 +241,22 @@ def test_a_speech_take_rests_the_jaw_at_the_lips_shut_not_half_open():
     read = {}
     for start, (name, fit) in enumerate((("shut", shut), ("talking", talking))):
         for k in range(60):  # let the smoothing settle on this face
-            m = profile.measure(10 * (start + 1) + k / 30, np.zeros((68, 2)),
-                                np.zeros((4, 4), np.uint8), fit)  # fmt: skip
+            m = profile.measure(
+                10 * (start + 1) + k / 30, np.zeros((68, 2)), np.zeros((4, 4), np.uint8), fit
+            )
         read[name] = profile.solve(m, cal).weights["jawOpen"]
     assert read["shut"] == pytest.approx(0.0, abs=0.05), read
     assert read["talking"] > 0.3, read
 
 
-@pytest.mark.parametrize("smiling_at", [
-    lambda k: k < 40 or 150 <= k < 160,  # from the first frame, then let go (lp_d14)
-    lambda k: k >= 80,  # at rest, then smiling for most of the take (lp_d0)
-], ids=["starts-on-a-smile", "smiles-most-of-the-take"])  # fmt: skip
+@pytest.mark.parametrize(
+    "smiling_at",
+    [
+        lambda k: k < 40 or 150 <= k < 160,  # from the first frame, then let go (lp_d14)
+        lambda k: k >= 80,  # at rest, then smiling for most of the take (lp_d0)
+    ],
+    ids=["starts-on-a-smile", "smiles-most-of-the-take"],
+)
 def test_a_take_that_is_not_mostly_at_rest_does_not_make_a_smile_neutral(smiling_at):
     """Real takes rarely follow the protocol: neither a smile held over the first samples nor
     one held for most of the take may become the neutral. The smile must still read as a

@@ -29,8 +29,13 @@ def test_the_mesh_follows_the_jaw_the_blinks_and_the_brows_of_the_warp(mesh_resu
     """The warp's smile is not followed: the astronaut already smiles in her photo, and the
     warp lifts one corner a little more, which the mesh (trained on real faces) barely moves
     with (docs/mesh-features.md); the real clips are where smiles are measured."""
-    for shape, least in (("jawOpen", 0.9), ("eyeBlinkLeft", 0.9), ("eyeBlinkRight", 0.9),
-                         ("browOuterUpLeft", 0.7), ("browOuterUpRight", 0.7)):  # fmt: skip
+    for shape, least in (
+        ("jawOpen", 0.9),
+        ("eyeBlinkLeft", 0.9),
+        ("eyeBlinkRight", 0.9),
+        ("browOuterUpLeft", 0.7),
+        ("browOuterUpRight", 0.7),
+    ):
         s = mesh_result[shape]
         assert s["spearman_driven"] >= least, s
         assert s["crosstalk"] <= 0.1, s
@@ -61,8 +66,10 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
     from hw_sim.faces import default_faces_dir, load_faces
 
     folder = default_faces_dir()
-    require(folder is not None and (folder / "landmarks.json").is_file(),
-            "no faces folder (../shared/devdata/faces; or set FACEAR_FACES)")  # fmt: skip
+    require(
+        folder is not None and (folder / "landmarks.json").is_file(),
+        "no faces folder (../shared/devdata/faces; or set FACEAR_FACES)",
+    )
     tracker = build_pipeline(config.load(None)).tracker
     pitches = []
     for _, image, _ in load_faces(folder)[1::2]:  # the report half

@@ -66,9 +66,11 @@ def test_nan_none_and_missing_keys_give_neutral():
 
 def test_random_inputs_never_produce_an_out_of_range_pulse():
     rng = np.random.default_rng(1)
-    specs = [ChannelSpec(0, "jawOpen", 1000, 2000, slew_us_per_s=3000, deadband_us=3),
-             ChannelSpec(1, "yaw", 900, 2100, invert=True, slew_us_per_s=0),
-             ChannelSpec(2, "eyeBlinkLeft", 1400, 1600, neutral_us=1450)]  # fmt: skip
+    specs = [
+        ChannelSpec(0, "jawOpen", 1000, 2000, slew_us_per_s=3000, deadband_us=3),
+        ChannelSpec(1, "yaw", 900, 2100, invert=True, slew_us_per_s=0),
+        ChannelSpec(2, "eyeBlinkLeft", 1400, 1600, neutral_us=1450),
+    ]
     mixer = ChannelMixer(specs, hold_s=0.1, ease_s=0.2)
     t = 0.0
     junk = [math.nan, math.inf, -1e9, 1e9, None, "x", True]
@@ -214,8 +216,10 @@ def test_bad_channel_tables_name_the_key(tmp_path, table, key, expected):
 
 def test_duplicate_channel_numbers_are_refused():
     with pytest.raises(ConfigError, match=r"serial.channels\[1\].channel"):
-        check_channels([{"channel": 2, "source": "jawOpen"}, {"channel": 2, "source": "yaw"}],
-                       "serial.channels")  # fmt: skip
+        check_channels(
+            [{"channel": 2, "source": "jawOpen"}, {"channel": 2, "source": "yaw"}],
+            "serial.channels",
+        )
 
 
 def test_default_config_prints_valid_channel_tables():

@@ -229,20 +229,25 @@ def test_the_golden_comparison_sees_a_wrong_face(rig):
     is wrong; the right face passes."""
     turn, rot = TURN_POSE
     wrong = {  # name: (golden, weights, rotation, the regions that must be flagged)
-        "left blink dropped": ("jaw-smile-turn", _without(turn, "eyeBlinkLeft"), rot,
-                               {"left eye"}),
-        "blink on the other eye": ("jaw-smile-turn",
-                                   {**_without(turn, "eyeBlinkLeft"), "eyeBlinkRight": 1}, rot,
-                                   {"left eye", "right eye"}),
-        "smile dropped": ("jaw-smile-turn",
-                          _without(turn, "mouthSmileLeft", "mouthSmileRight"), rot, {"mouth"}),
-        "left smile dropped": ("jaw-smile-turn", _without(turn, "mouthSmileLeft"), rot,
-                               {"mouth"}),
+        "left blink dropped": ("jaw-smile-turn", _without(turn, "eyeBlinkLeft"), rot, {"left eye"}),
+        "blink on the other eye": (
+            "jaw-smile-turn",
+            {**_without(turn, "eyeBlinkLeft"), "eyeBlinkRight": 1},
+            rot,
+            {"left eye", "right eye"},
+        ),
+        "smile dropped": (
+            "jaw-smile-turn",
+            _without(turn, "mouthSmileLeft", "mouthSmileRight"),
+            rot,
+            {"mouth"},
+        ),
+        "left smile dropped": ("jaw-smile-turn", _without(turn, "mouthSmileLeft"), rot, {"mouth"}),
         "a brow raised": ("jaw-smile-turn", {**turn, "browOuterUpLeft": 1}, rot, {"left brow"}),
         "neutral, one blink": ("neutral", {"eyeBlinkLeft": 1}, (0, 0, 0), {"left eye"}),
         "neutral, one smile": ("neutral", {"mouthSmileRight": 1}, (0, 0, 0), {"mouth"}),
         "neutral, a brow down": ("neutral", {"browDownRight": 1}, (0, 0, 0), {"right brow"}),
-    }  # fmt: skip
+    }
     r = Renderer(rig, (192, 192), "auto")
     try:
         print()

@@ -218,8 +218,14 @@ def test_renderer_in_a_child_process_draws_what_the_thread_draws():
     frames = {}
     for process in (False, True):
         sink = Keep("s")
-        loop = RenderLoop(partial(load_rig, "builtin"), [sink], size=(96, 96), fps=20,
-                          backend="osmesa", process=process)  # fmt: skip
+        loop = RenderLoop(
+            partial(load_rig, "builtin"),
+            [sink],
+            size=(96, 96),
+            fps=20,
+            backend="osmesa",
+            process=process,
+        )
         loop.start()
         try:
             loop.submit({"jawOpen": 1.0}, (0, 10, 0))
@@ -252,8 +258,9 @@ def test_render_process_runs_at_the_render_threads_priority_once():
 
     from headless_render.rig import load_rig
 
-    loop = RenderLoop(partial(load_rig, "builtin"), [], size=(32, 32), backend="osmesa",
-                      process=True, nice=5)  # fmt: skip
+    loop = RenderLoop(
+        partial(load_rig, "builtin"), [], size=(32, 32), backend="osmesa", process=True, nice=5
+    )
     loop.start()
     try:
         children = mp.active_children()

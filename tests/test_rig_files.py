@@ -32,14 +32,22 @@ def triangle(uri: str | None = None) -> tuple[dict, bytes]:
         uri = "data:application/octet-stream;base64," + base64.b64encode(blob).decode()
     doc = {
         "asset": {"version": "2.0"},
-        "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "targets": [{"POSITION": 1}]}],
-                    "extras": {"targetNames": ["jawOpen"]}}],
+        "meshes": [
+            {
+                "primitives": [{"attributes": {"POSITION": 0}, "targets": [{"POSITION": 1}]}],
+                "extras": {"targetNames": ["jawOpen"]},
+            }
+        ],
         "buffers": [{"byteLength": len(blob), "uri": uri}],
-        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": 36},
-                        {"buffer": 0, "byteOffset": 36, "byteLength": 36}],
-        "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
-                      {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"}],
-    }  # fmt: skip
+        "bufferViews": [
+            {"buffer": 0, "byteOffset": 0, "byteLength": 36},
+            {"buffer": 0, "byteOffset": 36, "byteLength": 36},
+        ],
+        "accessors": [
+            {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"},
+            {"bufferView": 1, "componentType": 5126, "count": 3, "type": "VEC3"},
+        ],
+    }
     return doc, blob
 
 
@@ -62,10 +70,23 @@ def glb(doc: dict, blob: bytes = b"", js: bytes | None = None) -> bytes:
 def render(rig: Path, timeout: float = 120) -> subprocess.CompletedProcess:
     """`facear render --rig RIG` as a process: a hang is a failed test, not a stuck run."""
     return subprocess.run(
-        [sys.executable, "-m", "device", "render", "--rig", str(rig), "--size", "32x32",
-         "--out", str(rig.parent / "out.png")],
-        cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "device",
+            "render",
+            "--rig",
+            str(rig),
+            "--size",
+            "32x32",
+            "--out",
+            str(rig.parent / "out.png"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def test_a_good_rig_with_a_bin_beside_it_loads(tmp_path):
@@ -77,9 +98,19 @@ def test_a_good_rig_with_a_bin_beside_it_loads(tmp_path):
 
 @pytest.mark.parametrize(
     "uri",
-    ["/dev/zero", "/etc/passwd", "../t.bin", "sub/../../t.bin", "%2e%2e/t.bin", "%2Fdev%2Fzero",
-     "file:///dev/zero", "http://example.com/t.bin", "C:\\t.bin", "a\\..\\t.bin"],
-)  # fmt: skip
+    [
+        "/dev/zero",
+        "/etc/passwd",
+        "../t.bin",
+        "sub/../../t.bin",
+        "%2e%2e/t.bin",
+        "%2Fdev%2Fzero",
+        "file:///dev/zero",
+        "http://example.com/t.bin",
+        "C:\\t.bin",
+        "a\\..\\t.bin",
+    ],
+)
 def test_uris_outside_the_rig_folder_are_refused(tmp_path, uri):
     folder = tmp_path / "rig"
     folder.mkdir()
@@ -174,11 +205,13 @@ def test_malformed_glb_containers(tmp_path):
         "not UTF-8": (glb(doc, blob, js=b"\xff\xfe{}"), "bad GLB JSON chunk"),
         "deep JSON": (glb(doc, blob, js=b"[" * 100000 + b"]" * 100000), "nested too deeply"),
         "truncated": (glb(doc, blob)[:-10], "truncated GLB"),
-        "chunk past the end": (glb(doc, blob)[:12] + b"\xff\xff\xff\x0f" + glb(doc, blob)[16:],
-                               "truncated GLB"),
+        "chunk past the end": (
+            glb(doc, blob)[:12] + b"\xff\xff\xff\x0f" + glb(doc, blob)[16:],
+            "truncated GLB",
+        ),
         "no BIN": (glb(doc), r"buffers\[0\] has no data"),
         "a list": (glb([1, 2]), "the top level must be an object"),
-    }  # fmt: skip
+    }
     for name, (data, message) in cases.items():
         path = tmp_path / f"{name}.glb"
         path.write_bytes(data)

@@ -152,10 +152,13 @@ def test_structs_match_linux_fb_h(tmp_path):
     )
     sizes = [int(v) for v in lines[0].split()]
     assert sizes == [
-        ctypes.sizeof(FbVarScreeninfo), ctypes.sizeof(FbFixScreeninfo),
-        FbVarScreeninfo.red.offset, FbVarScreeninfo.transp.offset,
-        FbFixScreeninfo.line_length.offset, FbFixScreeninfo.smem_len.offset,
-    ]  # fmt: skip
+        ctypes.sizeof(FbVarScreeninfo),
+        ctypes.sizeof(FbFixScreeninfo),
+        FbVarScreeninfo.red.offset,
+        FbVarScreeninfo.transp.offset,
+        FbFixScreeninfo.line_length.offset,
+        FbFixScreeninfo.smem_len.offset,
+    ]
     assert [int(v) for v in lines[1].split()] == [FBIOGET_VSCREENINFO, FBIOGET_FSCREENINFO]
 
 

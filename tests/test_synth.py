@@ -82,10 +82,13 @@ def test_the_cache_drops_stale_then_least_recently_used_videos(tmp_path):
     keep = tmp_path / f"synth-v{v}-calib-test-s0-n0-vp8.mkv"
     _fake_video(tmp_path, keep.name, 400, 0)  # just written (its mtime does not matter)
     removed = synth.prune_cache(tmp_path, keep=keep, limit=1000)
-    assert sorted(p.name for p in removed) == sorted([
-        f"synth-v{v - 1}-still-s0-n2-vp8.mkv", f"synth-v{v}-still-s0-n2.mkv",
-        f"synth-v{v}-step-s0-n0-vp8.mkv",
-    ])  # fmt: skip
+    assert sorted(p.name for p in removed) == sorted(
+        [
+            f"synth-v{v - 1}-still-s0-n2-vp8.mkv",
+            f"synth-v{v}-still-s0-n2.mkv",
+            f"synth-v{v}-step-s0-n0-vp8.mkv",
+        ]
+    )
     assert sorted(p.name for p in tmp_path.glob("*.mkv")) == sorted(
         [keep.name, f"synth-v{v}-motion-s0-n0-vp8.mkv"]
     )
@@ -105,11 +108,13 @@ def test_facear_cache_lists_and_cleans(tmp_path):
     _fake_video(folder, "synth-v5-still-s0-n2-vp8.mkv", 1000, 0)
     env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path)}
     cmd = [sys.executable, "-m", "device", "cache", "--json"]
-    doc = json.loads(subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True,
-                                    check=True).stdout)  # fmt: skip
+    doc = json.loads(
+        subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, check=True).stdout
+    )
     assert doc["folder"] == str(folder) and doc["bytes"] == 1002 and len(doc["files"]) == 2
-    out = subprocess.run([*cmd[:-1], "--clean"], cwd=root, env=env, capture_output=True,
-                         text=True, check=True).stdout  # fmt: skip
+    out = subprocess.run(
+        [*cmd[:-1], "--clean"], cwd=root, env=env, capture_output=True, text=True, check=True
+    ).stdout
     assert "removed 2 files" in out and not any(folder.iterdir())
 
 
@@ -139,8 +144,10 @@ def test_head_leakage_leaves_out_the_records_of_the_next_takes_first_frames():
 
     truth = {"takes": {"neutral": [0, 10], "pitch": [10, 20], "jaw": [20, 30]}}
     lag = 2
-    records = [{"frame": i, "face": True, "weights": {"jawOpen": 0.6 if i >= 20 else 0.1}}
-               for i in range(30)]  # fmt: skip
+    records = [
+        {"frame": i, "face": True, "weights": {"jawOpen": 0.6 if i >= 20 else 0.1}}
+        for i in range(30)
+    ]
     assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == 0.0
     records[17]["weights"] = {"jawOpen": 0.4}  # truth frame 15, in the sweep: a real leak
     assert evaluate.head_leakage(records, truth, lag)["pitch"]["jawOpen"] == pytest.approx(0.3)

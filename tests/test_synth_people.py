@@ -43,8 +43,9 @@ def people_clips(synth_dir: Path) -> dict[str, Path]:
     """A few people (two of derive, one of report) in the short sampler scenario, cached;
     lossless, as the iris and patch checks measure tenths of a pixel."""
     names = [*synth.people("derive")[:2], synth.people("report")[0]]
-    return {n: synth.cached_video("sampler", person=n, folder=synth_dir, lossless=True)
-            for n in names}  # fmt: skip
+    return {
+        n: synth.cached_video("sampler", person=n, folder=synth_dir, lossless=True) for n in names
+    }
 
 
 def _frames(video: Path) -> list[np.ndarray]:
@@ -237,8 +238,9 @@ def test_synth_cli_writes_one_person_and_names_an_unknown_one(tmp_path):
     import sys
 
     def facear(*args: str) -> subprocess.CompletedProcess:
-        return subprocess.run([sys.executable, "-m", "device", *args], capture_output=True,
-                              text=True, timeout=300)  # fmt: skip
+        return subprocess.run(
+            [sys.executable, "-m", "device", *args], capture_output=True, text=True, timeout=300
+        )
 
     name = synth.people("report")[2]
     done = facear("synth", str(tmp_path / "p.avi"), "--person", name, "--scenario", "sampler")

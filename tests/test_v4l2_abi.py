@@ -54,10 +54,10 @@ def cross_probe(triplet: str, *flags: str) -> dict[str, dict]:
     `.ascii "probe ..."` lines. A missing cross compiler is a missing part (helpers)."""
     gcc = need_tool(f"{triplet}-gcc", f"gcc-{triplet}")
     build = subprocess.run(
-        [gcc, "-std=gnu11", "-Wall", "-Werror", "-S", "-DPROBE_ASM", *flags, str(PROBE),
-         "-o", "-"],
-        capture_output=True, text=True,
-    )  # fmt: skip
+        [gcc, "-std=gnu11", "-Wall", "-Werror", "-S", "-DPROBE_ASM", *flags, str(PROBE), "-o", "-"],
+        capture_output=True,
+        text=True,
+    )
     assert build.returncode == 0, f"{triplet}-gcc: the probe does not compile:\n{build.stderr}"
     values: dict[tuple[str, ...], int] = {}
     for words, number in re.findall(r'\.ascii\s+"probe ([^"]*?) [$#]?(-?\d+)\\n"', build.stdout):

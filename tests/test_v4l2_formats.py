@@ -225,17 +225,30 @@ def colour_layout(fourcc: str, pad: int) -> tuple[bytes, int]:
         return rows(packed, pad), 2 * W + pad
     y = rows(CY, pad)
     chroma = {
-        "NV12": rows(pairs(CU, CV), pad), "NV21": rows(pairs(CV, CU), pad),
+        "NV12": rows(pairs(CU, CV), pad),
+        "NV21": rows(pairs(CV, CU), pad),
         "YU12": rows(CU, pad // 2) + rows(CV, pad // 2),
         "YV12": rows(CV, pad // 2) + rows(CU, pad // 2),
-        "NV16": rows(pairs(u422, v422), pad), "NV61": rows(pairs(v422, u422), pad),
+        "NV16": rows(pairs(u422, v422), pad),
+        "NV61": rows(pairs(v422, u422), pad),
         "422P": rows(u422, pad // 2) + rows(v422, pad // 2),
-    }[fourcc]  # fmt: skip
+    }[fourcc]
     return y + chroma, W + pad
 
 
-COLOUR_FORMATS = ["YUYV", "YVYU", "UYVY", "VYUY", "NV12", "NV21", "YU12", "YV12", "NV16",
-                  "NV61", "422P"]  # fmt: skip
+COLOUR_FORMATS = [
+    "YUYV",
+    "YVYU",
+    "UYVY",
+    "VYUY",
+    "NV12",
+    "NV21",
+    "YU12",
+    "YV12",
+    "NV16",
+    "NV61",
+    "422P",
+]
 
 
 @pytest.mark.parametrize("fourcc", COLOUR_FORMATS)
