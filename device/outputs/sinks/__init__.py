@@ -16,7 +16,10 @@ from functools import partial
 from typing import Any
 
 from device.core.errors import ConfigError, InputError
+from device.outputs.sinks.files import FileSink, VideoSink
+from device.outputs.sinks.framebuffer import FramebufferSink
 from device.outputs.sinks.settings import SINK_NAMES, parse_size
+from device.outputs.sinks.v4l2out import V4L2OutputSink
 
 __all__ = ["SINK_NAMES", "MjpegSink", "build_render_loop", "build_sinks", "parse_size"]
 
@@ -61,8 +64,6 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
     try:
         for name in names:
             if name == "file":
-                from device.outputs.sinks.files import FileSink  # noqa: PLC0415
-
                 try:
                     sinks.append(FileSink(r["file"], r["jpeg_quality"]))
                 except (ValueError, FileNotFoundError) as e:
@@ -70,22 +71,16 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
                         "render.file", r["file"], f"a writable image path ({e})"
                     ) from None
             elif name == "video":
-                from device.outputs.sinks.files import VideoSink  # noqa: PLC0415
-
                 try:
                     sinks.append(VideoSink(r["video"], r["fps"]))
                 except ValueError as e:
                     raise ConfigError("render.video", r["video"], str(e)) from None
             elif name == "framebuffer":
-                from device.outputs.sinks.framebuffer import FramebufferSink  # noqa: PLC0415
-
                 try:
                     sinks.append(FramebufferSink(r["framebuffer"]))
                 except (OSError, ValueError) as e:
                     raise InputError(f"render.framebuffer {r['framebuffer']}: {e}") from None
             elif name == "v4l2":
-                from device.outputs.sinks.v4l2out import V4L2OutputSink  # noqa: PLC0415
-
                 try:
                     sinks.append(V4L2OutputSink(r["v4l2_device"], size, r["v4l2_format"]))
                 except OSError as e:
