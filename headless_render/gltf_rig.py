@@ -119,14 +119,15 @@ class _Doc:
     # -- checked access -------------------------------------------------------------------
     def item(self, kind: str, index: Any, where: str) -> dict[str, Any]:
         """self.json[kind][index], an object, or RigError naming the reference."""
-        items = self.json.get(kind)
-        n = len(items) if isinstance(items, list) else 0
+        found = self.json.get(kind)
+        items = found if isinstance(found, list) else []
+        n = len(items)
         if not _is_int(index) or not 0 <= index < n:
             raise RigError(
                 f"{self.path}: {where} refers to {kind}[{index!r}], which does not "
                 f"exist (the file has {n})"
             )
-        entry = items[index]  # type: ignore[index]
+        entry = items[index]
         if not isinstance(entry, dict):
             raise RigError(f"{self.path}: {kind}[{index}] is not an object")
         return entry

@@ -237,7 +237,8 @@ class MaestroDecoder:
     def _needed(self) -> int | None:
         if self.cmd == 0x9F:
             return None if len(self.data) < 1 else 2 + 2 * self.data[0]
-        return self.DATA_LEN[self.cmd]  # type: ignore[index]
+        assert self.cmd is not None  # a command byte has been read
+        return self.DATA_LEN[self.cmd]
 
     def feed(self, data: bytes) -> list[Decoded]:
         out: list[Decoded] = []

@@ -601,8 +601,9 @@ def _load_person(name: str, folder: Path) -> BaseFace:
     lm = raw @ m[:, :2].T + m[:, 2]
     angles, depths, scale = _photo_pose(lm, region_depths(_person_seed(name)))
     gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    pose = tuple(round(float(a), 3) for a in angles)
-    return BaseFace(image, lm, name, depths, scale, pose, iris_centres(gray, lm))  # type: ignore[arg-type]
+    pitch, yaw, roll = (round(float(a), 3) for a in angles)
+    pose = (pitch, yaw, roll)
+    return BaseFace(image, lm, name, depths, scale, pose, iris_centres(gray, lm))
 
 
 def load_person(name: str, folder: str | Path | None = None) -> BaseFace:

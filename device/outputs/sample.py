@@ -42,12 +42,13 @@ class Sample:
 
     def value(self, source: str) -> float | None:
         """The weight or rotation named `source`; None when absent or not finite."""
+        v: float | None
         if source in ROTATIONS:
             if self.rotation is None:
                 return None
             v = self.rotation[ROTATIONS.index(source)]
         else:
-            v = self.weights.get(source)  # type: ignore[assignment]
+            v = self.weights.get(source)
         if v is None or isinstance(v, bool):
             return None
         try:

@@ -64,7 +64,7 @@ class CascadeDetector:
             minNeighbors=self.min_neighbors,
             minSize=(self.min_size, self.min_size),
         )
-        return [tuple(int(v) for v in box) for box in found]  # type: ignore[misc]
+        return [(int(x), int(y), int(w), int(h)) for x, y, w, h in found]
 
 
 class HogDetector:
@@ -224,6 +224,11 @@ def find_lbp_cascade(path: str | None = None) -> Path:
     )
 
 
+def _shipped_cascades() -> Path:
+    """The cascades the OpenCV wheel ships (cv2.data, which cv2's stubs lack)."""
+    return Path(cv2.data.haarcascades)  # type: ignore[attr-defined]
+
+
 def make_detector(
     name: str,
     cascade_path: str | None = None,
@@ -234,7 +239,7 @@ def make_detector(
     if name == "lbp":
         return CascadeDetector("lbp", find_lbp_cascade(cascade_path), scale_factor)
     if name == "haar":
-        path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / HAAR_CASCADE  # type: ignore[attr-defined]  # cv2's stubs lack cv2.data
+        path = Path(cascade_path) if cascade_path else _shipped_cascades() / HAAR_CASCADE
         return CascadeDetector("haar", path, scale_factor)
     if name == "hog":
         return HogDetector()
