@@ -13,8 +13,9 @@ import cv2
 import numpy as np
 import pytest
 
+from device.core.errors import InputError
 from device.tracking.imagesize import HeaderError, declared_size
-from device.tracking.sources import MAX_IMAGE_PIXELS
+from device.tracking.sources import MAX_IMAGE_PIXELS, read_image
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -68,6 +69,17 @@ def test_an_image_declaring_too_many_pixels_is_refused_before_decoding(tmp_path)
     assert r.returncode == 2, r.stderr
     assert f"{bomb}: declares 30000x30000 pixels, more than the 50 megapixel limit" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+def test_an_image_opencv_refuses_to_decode_is_an_input_error(tmp_path):
+    # within the pixel limit, but wider than OpenCV decodes (2^20): cv2.error, caught
+    wide = tmp_path / "wide.bmp"
+    header = struct.pack(
+        "<2sIHHIIiiHHIIiiII", b"BM", 0, 0, 0, 54, 40, 2**20 + 34, 21, 1, 24, 0, 0, 0, 0, 0, 0
+    )
+    wide.write_bytes(header + bytes(64))
+    with pytest.raises(InputError, match="not a readable image"):
+        read_image(wide)
 
 
 def test_a_folder_goes_on_past_unreadable_images_and_counts_them(tmp_path):

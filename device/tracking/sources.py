@@ -158,7 +158,10 @@ def read_image(path: Path) -> np.ndarray:
             f"{path}: declares {w}x{h} pixels, more than the {limit} megapixel limit; not decoded"
         )
     # IMREAD_COLOR would copy a grey file's level into three channels; ANYCOLOR keeps it one
-    image = cv2.imread(str(path), cv2.IMREAD_ANYCOLOR)
+    try:
+        image = cv2.imread(str(path), cv2.IMREAD_ANYCOLOR)
+    except cv2.error:  # a header OpenCV's own checks refuse (a side over 2^20 pixels)
+        image = None
     if image is None:
         raise InputError(f"{path}: not a readable image")
     return image
