@@ -119,23 +119,14 @@ def shape_residual(lm: np.ndarray, reference: np.ndarray) -> float:
     return float(np.sqrt(residual / len(b)) / abs(b[16] - b[0]))
 
 
-class LandmarkTracker:
-    """Tracking mode: detect once, then fit each frame in a box derived from the previous
-    frame's landmarks. The detector runs again only when the fit is lost (the shape check)
-    or every `redetect_every` frames, and always on a frame downscaled to `detect_width`."""
+class _Redetecting:
+    """What both tracking modes share: the detector, run on a frame downscaled to
+    `detect_width`, again every `redetect_every` frames while a face is followed."""
 
-    def __init__(
-        self,
-        detector: FaceDetector,
-        landmarker: Supersampled,
-        redetect_every: int = 30,
-        detect_width: int = 320,
-    ) -> None:
+    def __init__(self, detector: FaceDetector, redetect_every: int, detect_width: int) -> None:
         self.detector = detector
-        self.landmarker = landmarker
         self.redetect_every = redetect_every
         self.detect_width = detect_width
-        self._reference = MEAN_FACE[:, :2]
         self._previous: np.ndarray | None = None
         self._since_detect = 0
         self._missed = 0
@@ -169,6 +160,23 @@ class LandmarkTracker:
         cx, cy = cv2.invertAffineTransform(turn) @ (x + w / 2, y + h / 2, 1.0) / scale
         w, h = w / scale, h / scale
         return (int(round(cx - w / 2)), int(round(cy - h / 2)), int(round(w)), int(round(h)))
+
+
+class LandmarkTracker(_Redetecting):
+    """Tracking mode: detect once, then fit each frame in a box derived from the previous
+    frame's landmarks. The detector runs again only when the fit is lost (the shape check)
+    or every `redetect_every` frames, and always on a frame downscaled to `detect_width`."""
+
+    def __init__(
+        self,
+        detector: FaceDetector,
+        landmarker: Supersampled,
+        redetect_every: int = 30,
+        detect_width: int = 320,
+    ) -> None:
+        super().__init__(detector, redetect_every, detect_width)
+        self.landmarker = landmarker
+        self._reference = MEAN_FACE[:, :2]
 
     def _fit(self, gray: np.ndarray, box: Box) -> np.ndarray | None:
         return self._checked(self.landmarker.fit(gray, box))
@@ -222,7 +230,7 @@ class LandmarkTracker:
         return Observation(detected, self._previous, detected=True)
 
 
-class MeshTracker(LandmarkTracker):
+class MeshTracker(_Redetecting):
     """Tracking mode for the `mesh` backend: detect once, then fit each frame's mesh on the
     crop the previous frame's points give (turned to their roll, 1.5x their extent, as
     MediaPipe tracks). The face is lost when the mesh's presence score drops below
@@ -237,7 +245,7 @@ class MeshTracker(LandmarkTracker):
         redetect_every: int = 30,
         detect_width: int = 320,
     ) -> None:
-        super().__init__(detector, None, redetect_every, detect_width)  # type: ignore[arg-type]
+        super().__init__(detector, redetect_every, detect_width)
         self.mesh = landmarker
         self._last_fit: MeshFit | None = None
 
