@@ -25,7 +25,7 @@ from urllib.parse import unquote, unquote_to_bytes
 
 import numpy as np
 
-from .rig import RigError
+from .blendshapes import RigError
 
 MAX_FILE = 256 << 20  # bytes of any one rig file (.glb, .bin, .obj)
 MAX_JSON = 32 << 20  # bytes of glTF JSON (a .gltf file, or a GLB's JSON chunk)
@@ -138,8 +138,10 @@ def check_finite(label: str, positions: np.ndarray, deltas: np.ndarray, names: l
     for name, d in zip(names, deltas, strict=False):
         bad = ~np.isfinite(d).all(axis=1)
         if bad.any():
-            raise RigError(f"{label}: target {name}: vertex {int(np.argmax(bad))} moves by "
-                           "a non-finite amount (NaN or Inf)")  # fmt: skip
+            raise RigError(
+                f"{label}: target {name}: vertex {int(np.argmax(bad))} moves by "
+                "a non-finite amount (NaN or Inf)"
+            )
 
 
 def finite_number(value: object) -> bool:
