@@ -32,10 +32,20 @@ MAX_HEADERS = 100
 MAX_LENGTH_DIGITS = 15
 
 # headers whose second copy would make the request ambiguous
-SINGLETONS = frozenset({
-    "host", "content-length", "content-type", "origin", "authorization", "cookie",
-    "x-facear-token", "sec-fetch-site", "expect", "connection",
-})  # fmt: skip
+SINGLETONS = frozenset(
+    {
+        "host",
+        "content-length",
+        "content-type",
+        "origin",
+        "authorization",
+        "cookie",
+        "x-facear-token",
+        "sec-fetch-site",
+        "expect",
+        "connection",
+    }
+)
 
 _TOKEN = re.compile(rb"[!#$%&'*+\-.^_`|~0-9A-Za-z]+")
 _TARGET = re.compile(rb"[\x21-\x7e]+")
@@ -124,8 +134,15 @@ def parse_head(data: bytes) -> Head:
         raise HttpError(400, "empty request")
     method, target, version = _request_line(lines[0])
     headers = _header_lines(lines[1:])
-    return Head(method, target, version, headers, _content_length(headers),
-                _keep_alive(headers, version), _expect(headers))  # fmt: skip
+    return Head(
+        method,
+        target,
+        version,
+        headers,
+        _content_length(headers),
+        _keep_alive(headers, version),
+        _expect(headers),
+    )
 
 
 def _request_line(line: bytes) -> tuple[str, str, tuple[int, int]]:
