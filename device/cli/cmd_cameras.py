@@ -5,6 +5,7 @@ import json
 import sys
 
 from device.core.errors import InputError
+from device.v4l2.listing import format_device, list_devices
 
 EXIT_CODES = """exit status:
   0   listed (also when there is no V4L2 device: the list is then empty)
@@ -28,8 +29,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.v4l2.listing import list_devices  # noqa: PLC0415
-
     infos = list_devices(args.devices or None, with_controls=args.controls)
     if args.json:
         json.dump([i.to_json() for i in infos], sys.stdout, indent=2)
@@ -44,27 +43,3 @@ def run(args: argparse.Namespace) -> int:
     if failed:
         raise InputError("; ".join(f"{i.path}: {i.error}" for i in failed))
     return 0
-
-
-def format_device(info, controls: bool = False) -> str:
-    if info.error:
-        return f"{info.path}: {info.error}"
-    head = (
-        f"{info.path}: {info.card} (driver {info.driver}, {info.bus_info}): {', '.join(info.kinds)}"
-    )
-    lines = [head]
-    if info.capture and not info.formats:
-        lines.append("    no pixel formats listed")
-    for f in info.formats:
-        mark = "*" if f.readable else " "
-        extra = " (compressed)" if f.desc.compressed else ""
-        lines.append(f"  {mark} {f.desc.fourcc.strip():4} {f.desc.description}{extra}")
-        for size, intervals in f.sizes:
-            rates = ", ".join(str(i) for i in intervals)
-            lines.append(f"        {size}" + (f": {rates} fps" if rates else ""))
-    if controls:
-        if info.controls:
-            lines.append("    controls:")
-        for c in info.controls:
-            lines.append(f"      {c.key:28} {c.describe()}")
-    return "\n".join(lines)

@@ -114,3 +114,29 @@ def query_device(path: str, with_controls: bool = False) -> DeviceInfo:
 def list_devices(paths: list[str] | None = None, with_controls: bool = False) -> list[DeviceInfo]:
     """Every /dev/video* node (or the given ones), queried."""
     return [query_device(p, with_controls) for p in (paths or node_names())]
+
+
+def format_device(info: DeviceInfo, controls: bool = False) -> str:
+    """`info` as `facear cameras` lists it: the node, then each format with its sizes and
+    rates (readable ones marked *), then its controls if asked."""
+    if info.error:
+        return f"{info.path}: {info.error}"
+    head = (
+        f"{info.path}: {info.card} (driver {info.driver}, {info.bus_info}): {', '.join(info.kinds)}"
+    )
+    lines = [head]
+    if info.capture and not info.formats:
+        lines.append("    no pixel formats listed")
+    for f in info.formats:
+        mark = "*" if f.readable else " "
+        extra = " (compressed)" if f.desc.compressed else ""
+        lines.append(f"  {mark} {f.desc.fourcc.strip():4} {f.desc.description}{extra}")
+        for size, intervals in f.sizes:
+            rates = ", ".join(str(i) for i in intervals)
+            lines.append(f"        {size}" + (f": {rates} fps" if rates else ""))
+    if controls:
+        if info.controls:
+            lines.append("    controls:")
+        for c in info.controls:
+            lines.append(f"      {c.key:28} {c.describe()}")
+    return "\n".join(lines)

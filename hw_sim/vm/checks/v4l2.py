@@ -38,9 +38,8 @@ def formats(ctx) -> dict:
     """Negotiate several pixel formats; capture from each; list the nodes like `facear cameras`."""
     import time
 
-    from device.cli.cmd_cameras import format_device
     from device.v4l2 import CaptureSettings, V4L2Camera
-    from device.v4l2.listing import list_devices
+    from device.v4l2.listing import format_device, list_devices
 
     infos = list_devices()
     listing = "\n".join(format_device(i) for i in infos)
