@@ -48,8 +48,14 @@ def calib_test_truth(calib_test_video: Path) -> dict:
 _vm_runs: list = []
 
 
+def _vm_progress(config: pytest.Config):
+    """The VM's phases as they happen, past pytest's capture: a boot takes minutes."""
+    reporter = config.pluginmanager.get_plugin("terminalreporter")
+    return lambda line: reporter.write_line(f"vm: {line}")
+
+
 @pytest.fixture(scope="session")
-def vm(tmp_path_factory: pytest.TempPathFactory):
+def vm(tmp_path_factory: pytest.TempPathFactory, pytestconfig: pytest.Config):
     """The VM run with every guest check's result (missing, helpers.require, only where qemu
     cannot run: a failure in CI, a skip elsewhere)."""
     from hw_sim import vm as harness
@@ -58,7 +64,9 @@ def vm(tmp_path_factory: pytest.TempPathFactory):
     require(reason is None, f"VM harness cannot run here: {reason}")
     checks = list(harness.discover().values())
     try:
-        run = harness.run_checks(checks, tmp_path_factory.mktemp("vm"))
+        run = harness.run_checks(
+            checks, tmp_path_factory.mktemp("vm"), progress=_vm_progress(pytestconfig)
+        )
     except harness.VMFailed as e:
         pytest.fail(str(e), pytrace=False)
     _vm_runs.append(run)
@@ -66,7 +74,7 @@ def vm(tmp_path_factory: pytest.TempPathFactory):
 
 
 @pytest.fixture(scope="session")
-def vm_systemd(tmp_path_factory: pytest.TempPathFactory):
+def vm_systemd(tmp_path_factory: pytest.TempPathFactory, pytestconfig: pytest.Config):
     """The second boot, with systemd as PID 1 on what `facear install-service --root` made
     (hw_sim/vm/systemd_boot.py): its "systemd" guest checks' results, one boot per session."""
     from hw_sim import vm as harness
@@ -75,7 +83,9 @@ def vm_systemd(tmp_path_factory: pytest.TempPathFactory):
     reason = harness.unavailable_reason()
     require(reason is None, f"VM harness cannot run here: {reason}")
     try:
-        run = run_systemd_checks(tmp_path_factory.mktemp("vm-systemd"))
+        run = run_systemd_checks(
+            tmp_path_factory.mktemp("vm-systemd"), progress=_vm_progress(pytestconfig)
+        )
     except harness.VMFailed as e:
         pytest.fail(str(e), pytrace=False)
     _vm_runs.append(run)

@@ -59,8 +59,19 @@ _targets = st.one_of(
 _versions = st.sampled_from(
     ["HTTP/1.1"] * 6 + ["HTTP/1.0", "HTTP/2.0", "HTTP/1.9", "HTTP/1", "http/1.1", "HTTP/11.1"]
 )
-_good_names = ["Host", "Content-Length", "Transfer-Encoding", "Expect", "Connection", "Origin",
-               "Authorization", "Cookie", "X-Any", "content-length", "host"]  # fmt: skip
+_good_names = [
+    "Host",
+    "Content-Length",
+    "Transfer-Encoding",
+    "Expect",
+    "Connection",
+    "Origin",
+    "Authorization",
+    "Cookie",
+    "X-Any",
+    "content-length",
+    "host",
+]
 _names = st.one_of(st.sampled_from(_good_names), st.text(max_size=12))
 _lengths = st.one_of(
     st.integers(-(10**20), 10**20).map(str),
@@ -141,8 +152,11 @@ def server():
     s.add_check(Guard.build(TOKEN).check)
     s.route("/", lambda req: req.send(200, "page"))
     s.route("/api/status", lambda req: req.send_json({"ok": True}))
-    s.route("/api/post", lambda req: req.send_json(parse_json_body(req.body(64 * 1024))),
-            methods=("POST",))  # fmt: skip
+    s.route(
+        "/api/post",
+        lambda req: req.send_json(parse_json_body(req.body(64 * 1024))),
+        methods=("POST",),
+    )
     yield s
     s.stop()
 
@@ -174,8 +188,13 @@ def requests(draw) -> bytes:
     lines = [f"{method} {path} HTTP/1.1", draw(st.sampled_from(hosts))]
     if draw(st.booleans()):
         lines.append(f"Authorization: Bearer {draw(st.sampled_from([TOKEN, 'wrong']))}")
-    lines.append(draw(st.sampled_from(["Content-Type: application/json", "", "Origin: null",
-                                       "Origin: http://127.0.0.1"])))  # fmt: skip
+    lines.append(
+        draw(
+            st.sampled_from(
+                ["Content-Type: application/json", "", "Origin: null", "Origin: http://127.0.0.1"]
+            )
+        )
+    )
     if declared is not None:
         lines.append(f"Content-Length: {declared}")
     lines += [f"{n}: {v}" for n, v in extra]

@@ -357,14 +357,17 @@ def test_malformed_requests_are_4xx_never_500(server, head, status):
 
 def test_keep_alive_pipelining_and_expect_continue(server):
     server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
-    two = (b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 3\r\n\r\nabc"
-           b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 2\r\nConnection: close"
-           b"\r\n\r\nde")  # fmt: skip
+    two = (
+        b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 3\r\n\r\nabc"
+        b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 2\r\nConnection: close"
+        b"\r\n\r\nde"
+    )
     reply = exchange(server, two)
     assert reply.count(b"HTTP/1.1 200") == 2 and reply.endswith(b"de"), reply
     with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
-        s.sendall(b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 4\r\n"
-                  b"Expect: 100-continue\r\n\r\n")  # fmt: skip
+        s.sendall(
+            b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 4\r\nExpect: 100-continue\r\n\r\n"
+        )
         assert s.recv(100) == b"HTTP/1.1 100 Continue\r\n\r\n"
         s.sendall(b"wxyz")
         assert s.recv(1000).endswith(b"wxyz")
@@ -376,9 +379,10 @@ def test_the_deadline_covers_the_whole_request_not_each_read():
     server = HttpServer("127.0.0.1", 0, request_timeout=1.0).start()
     server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
     try:
-        for text in (b"GET /echo HTTP/1.1\r\nHost: x\r\nX-Pad: " + b"a" * 400,
-                     b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 400\r\n\r\n"
-                     + b"a" * 400):  # fmt: skip
+        for text in (
+            b"GET /echo HTTP/1.1\r\nHost: x\r\nX-Pad: " + b"a" * 400,
+            b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 400\r\n\r\n" + b"a" * 400,
+        ):
             with socket.create_connection(("127.0.0.1", server.port), timeout=10) as s:
                 got = b""
                 for i in range(len(text)):  # one byte every 20 ms: 8 s for all of it
@@ -402,9 +406,11 @@ def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
     server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
     stream.publish(np.zeros((480, 640, 3), np.uint8))
     caplog.set_level(logging.DEBUG, logger="device.web.http_server")
-    for text in (b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n",
-                 b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nab",
-                 b"GET /stre"):  # fmt: skip
+    for text in (
+        b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n",
+        b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nab",
+        b"GET /stre",
+    ):
         s = socket.create_connection(("127.0.0.1", server.port), timeout=10)
         s.sendall(text)
         time.sleep(0.1)
@@ -445,11 +451,13 @@ def test_host_and_origin_are_parsed_exactly():
     assert same_origin("http://127.0.0.1:8080", "127.0.0.1:8080")
     assert same_origin("http://localhost", "localhost:80")
     assert same_origin("https://dev.local", "dev.local:443")
-    for origin, host in (("http://127.0.0.1:8081", "127.0.0.1:8080"),
-                         ("http://127.0.0.1", "127.0.0.1:8080"),
-                         ("http://127.0.0.1:8080/x", "127.0.0.1:8080"),
-                         ("ftp://127.0.0.1:8080", "127.0.0.1:8080"),
-                         ("null", "127.0.0.1:8080"),
-                         ("http://evil@127.0.0.1:8080", "127.0.0.1:8080"),
-                         ("http://127.0.0.1:8080", "127.0.0.1:8080:1")):  # fmt: skip
+    for origin, host in (
+        ("http://127.0.0.1:8081", "127.0.0.1:8080"),
+        ("http://127.0.0.1", "127.0.0.1:8080"),
+        ("http://127.0.0.1:8080/x", "127.0.0.1:8080"),
+        ("ftp://127.0.0.1:8080", "127.0.0.1:8080"),
+        ("null", "127.0.0.1:8080"),
+        ("http://evil@127.0.0.1:8080", "127.0.0.1:8080"),
+        ("http://127.0.0.1:8080", "127.0.0.1:8080:1"),
+    ):
         assert not same_origin(origin, host), (origin, host)

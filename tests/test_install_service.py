@@ -23,10 +23,23 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def install(root: Path, *extra: str) -> dict:
     proc = subprocess.run(
-        [str(ROOT / ".venv/bin/python"), "-m", "device", "install-service", "--root", str(root),
-         "--deps", "copy", "--json", *extra],
-        cwd=ROOT, capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        [
+            str(ROOT / ".venv/bin/python"),
+            "-m",
+            "device",
+            "install-service",
+            "--root",
+            str(root),
+            "--deps",
+            "copy",
+            "--json",
+            *extra,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return {s["what"]: s for s in json.loads(proc.stdout)["steps"]}
 
@@ -69,8 +82,11 @@ def test_the_user_has_only_its_device_groups(image):
     passwd = (root / "etc/passwd").read_text()
     entry = re.search(r"(?m)^facear:x:(\d+):(\d+):[^:]*:/var/lib/facear:/usr/sbin/nologin$", passwd)
     assert entry and int(entry.group(1)) < 1000  # a system user, no login shell
-    members = {ln.split(":")[0] for ln in (root / "etc/group").read_text().splitlines()
-               if "facear" in ln.split(":")[3].split(",")}  # fmt: skip
+    members = {
+        ln.split(":")[0]
+        for ln in (root / "etc/group").read_text().splitlines()
+        if "facear" in ln.split(":")[3].split(",")
+    }
     assert members == {"video", "dialout", "input", "render", "gpio"}
 
 
@@ -78,22 +94,40 @@ def test_unit_verifies_and_scores_ok(image, systemd_analyze, tmp_path):
     root, _, _ = image
     unit = (root / "etc/systemd/system/facear.service").read_text()
     assert "ExecStart=/opt/facear/venv/bin/facear run --config /etc/facear/config.toml" in unit
-    for key in ("Type=notify", "WatchdogSec=", "Restart=on-failure",
-                "RestartPreventExitStatus=78", "User=facear", "StateDirectory=facear",
-                "ConfigurationDirectory=facear", "ProtectSystem=strict", "ProtectHome=yes",
-                "PrivateTmp=yes", "NoNewPrivileges=yes", "DevicePolicy=closed",
-                "DeviceAllow=char-video4linux rw", "DeviceAllow=char-gpiochip rw",
-                "DeviceAllow=char-input r", "DeviceAllow=char-drm rw", "DeviceAllow=char-fb rw",
-                "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6"):  # fmt: skip
+    for key in (
+        "Type=notify",
+        "WatchdogSec=",
+        "Restart=on-failure",
+        "RestartPreventExitStatus=78",
+        "User=facear",
+        "StateDirectory=facear",
+        "ConfigurationDirectory=facear",
+        "ProtectSystem=strict",
+        "ProtectHome=yes",
+        "PrivateTmp=yes",
+        "NoNewPrivileges=yes",
+        "DevicePolicy=closed",
+        "DeviceAllow=char-video4linux rw",
+        "DeviceAllow=char-gpiochip rw",
+        "DeviceAllow=char-input r",
+        "DeviceAllow=char-drm rw",
+        "DeviceAllow=char-fb rw",
+        "RestrictAddressFamilies=AF_UNIX AF_INET AF_INET6",
+    ):
         assert key in unit, key
     # verify the installed unit with its paths resolved on this host (the image's venv)
     local = tmp_path / "facear.service"
     local.write_text(unit.replace("/opt/facear", str(root / "opt/facear")))
-    proc = subprocess.run([systemd_analyze, "verify", str(local)], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [systemd_analyze, "verify", str(local)], capture_output=True, text=True, timeout=120
+    )
     assert proc.returncode == 0 and not proc.stderr.strip(), proc.stderr
-    proc = subprocess.run([systemd_analyze, "security", "--offline=yes", str(local)],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [systemd_analyze, "security", "--offline=yes", str(local)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     line = next(x for x in (proc.stdout + proc.stderr).splitlines() if "Overall exposure" in x)
     m = re.search(r"exposure level for \S+: ([\d.]+) (\w+)", line)
     assert m, line
@@ -111,13 +145,23 @@ def test_the_installed_program_runs_from_its_venv(image):
     assert script.startswith("#!/opt/facear/venv/bin/python\n")  # paths as the system sees them
     proc = subprocess.run(
         [str(python), "-m", "device", "config", "--check", str(root / "etc/facear/config.toml")],
-        cwd="/", capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        cwd="/",
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0 and "OK" in proc.stdout, proc.stderr
     proc = subprocess.run(
-        [str(python), "-c", "import device, cv2, dlib, gpiod, face_recognition_models;"
-         "print(device.__file__)"], cwd="/", capture_output=True, text=True, timeout=120,
-    )  # fmt: skip
+        [
+            str(python),
+            "-c",
+            "import device, cv2, dlib, gpiod, face_recognition_models;print(device.__file__)",
+        ],
+        cwd="/",
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.stdout.strip().startswith(str(root / "opt/facear/venv/lib/")), proc.stderr
     assert (root / "opt/facear/docs/service.md").exists()
     # the installed default config: the udev names, a Maestro, and channels it can carry
@@ -155,8 +199,13 @@ def test_udev_rules_give_stable_names():
     camera = next(x for x in rules.splitlines() if 'SYMLINK+="facear/camera"' in x)
     assert 'ENV{ID_BUS}=="usb"' in camera and ":capture:" in camera and 'ATTR{index}=="0"' in camera
     assert "facear/button" not in rules
-    rules = render_rules(template, camera_id=("046d", "0825"), servo_id=("2341", "0043"),
-                         servo_serial="00012345", button_name="USB Foot Switch")  # fmt: skip
+    rules = render_rules(
+        template,
+        camera_id=("046d", "0825"),
+        servo_id=("2341", "0043"),
+        servo_serial="00012345",
+        button_name="USB Foot Switch",
+    )
     assert 'ENV{ID_VENDOR_ID}=="046d", ENV{ID_MODEL_ID}=="0825"' in rules
     assert 'ENV{ID_SERIAL_SHORT}=="00012345"' in rules and "2341" in rules
     assert 'ATTRS{name}=="USB Foot Switch", SYMLINK+="facear/button"' in rules

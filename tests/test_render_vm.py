@@ -45,8 +45,9 @@ def test_v4l2_output_sink_on_vivid(vm):
         assert m["fourcc"] in ("YUYV", "RGB3", "BGR3", "XR24", "RGBP")
         assert m["width"] > 0 and m["height"] > 0
         assert m["sizeimage"] >= m["bytesperline"] * m["height"]
-        # 3 buffers: 8 frames queued means the driver took at least 5 back (DQBUF)
-        assert m["frames"] + m["dropped"] == 8 and m["frames"] >= 4, m
+        # 3 buffers: 8 frames queued (the check writes until then, however long the driver
+        # takes) means the driver took at least 5 back (DQBUF)
+        assert m["frames"] == 8, m
     # vivid (6.1) refuses write() on its interlaced S-Video output with EINVAL although it
     # reports V4L2_CAP_READWRITE: why "auto" streams; the write() path is v4l2loopback's
     w = v["write"]

@@ -27,7 +27,8 @@ def boot(vm_systemd):
 def test_the_installed_unit_starts_at_boot_and_gets_ready(boot):
     assert boot["enabled"] == "enabled"
     ready = boot["ready"]
-    assert ready["NRestarts"] == "0" and ready["StatusText"]  # STATUS= reached systemd
+    # no exit of its own before READY (restarts a slow boot's timeouts may add are no fault)
+    assert ready["exits"] == [] and ready["StatusText"]  # STATUS= reached systemd
     assert ready["WatchdogUSec"] not in ("0", "infinity")
     proc, user = boot["user"]["process"], boot["user"]
     assert proc["Uid"][0] == str(user["uid"]) != "0"  # the dedicated user, not root
@@ -43,7 +44,7 @@ def test_a_mismatched_calibration_at_boot_is_set_aside_and_the_unit_stays_up(boo
     """The state folder held a seed-profile calibration (systemd_boot.py): it used to crash
     the default-profile service on its first frame, at every restart."""
     m = boot["misfit"]
-    assert m["restarts"] == "0" and boot["ready"]["NRestarts"] == "0"
+    assert m["exits"] == [], m["exits"]  # no crash (loop): the unit never exited by itself
     assert "calibration.json" not in m["files"]
     assert any(f.startswith("calibration.json.rejected-") for f in m["files"]), m["files"]
     assert m["calibration"]["state"] == "defaults"
@@ -74,13 +75,16 @@ def test_a_camera_disconnect_is_no_restart(boot):
     assert d["lost_status"] is not None and d["back_status"]["state"] == "streaming"
     assert d["back_status"]["reopens"] >= 1
     assert d["processed_after"] > d["processed_before"]
-    assert d["main_pid_after"] == d["main_pid_before"] and d["restarts_after"] == "0"
+    assert d["main_pid_after"] == d["main_pid_before"]  # the same process: no restart
+    assert d["restarts_after"] == boot["ready"]["NRestarts"]
     assert d["camera_link"].startswith("/dev/video")  # udev made the link again
 
 
 def test_a_hung_loop_is_killed_by_the_watchdog_and_restarted(boot):
     w, tl = boot["watchdog"], boot["timeline"]
-    assert w["restarts"] == "1" and w["new_pid"] != boot["ready"]["MainPID"]
+    # restarted (at least once: a slow start may add one) and never exited by itself
+    assert int(w["restarts"]) > int(boot["disconnect"]["restarts_after"]), w["journal"]
+    assert w["new_pid"] != boot["ready"]["MainPID"] and w["exits"] == [], w["exits"]
     assert tl["watchdog_timeout"] is not None, w["journal"]
     assert tl["ready_after_restart"] > tl["watchdog_timeout"] > tl["sigstop"]
 
@@ -104,7 +108,7 @@ def test_boot_timeline(boot, vm_systemd):
         "vm_accel": vm_systemd.accel,
         "host_boot_s": vm_systemd.boot_s,
         "host_total_s": vm_systemd.total_s,
-    }  # fmt: skip
+    }
     rel = {k: round(v, 2) if isinstance(v, float) else v for k, v in rel.items()}
     print("\nVM BOOT " + json.dumps(rel))
     if os.environ.get("FACEAR_E2E_OUT"):

@@ -21,9 +21,12 @@ from hw_sim.faces import NO_FACES, default_faces_dir, load_faces
 # backend -> the detector it is measured with (each with the one it is meant for)
 PAIRS = (("dlib", "hog"), ("mesh", "blazeface"))
 REGIONS = {
-    "jaw": range(0, 17), "brows": range(17, 27), "nose": range(27, 36),
-    "eyes": range(36, 48), "mouth": range(48, 68),
-}  # fmt: skip
+    "jaw": range(0, 17),
+    "brows": range(17, 27),
+    "nose": range(27, 36),
+    "eyes": range(36, 48),
+    "mouth": range(48, 68),
+}
 TUNE_FACES = 60  # the first 60 faces by name: where the mapping was tuned
 ROUNDS = 10  # timing rounds; the best counts
 
@@ -73,8 +76,9 @@ def summarise(faces: list, fits: list) -> dict[str, Any]:
             "mean_pct_iod": round(float(np.mean(found)), 2) if found else None,
             "shape_pct_iod": round(float(np.mean(shaped)), 2) if shaped else None,
             "median_face_pct_iod": round(float(np.median([e.mean() for e in found])), 2)
-            if found else None,
-        }  # fmt: skip
+            if found
+            else None,
+        }
     found = [e for e in errs if e is not None]
     out["regions"] = {
         r: round(float(np.mean([e[list(idx)].mean() for e in found])), 2) if found else None
@@ -99,10 +103,11 @@ def time_models(repeats: int = 20) -> dict[str, float]:
     x, y, w, h = det.box
     points, _ = models.mesh.fit(gray, Roi(x + w / 2, y + h / 2, 1.5 * max(w, h)))
     roi = roi_from_points(points)
-    assert models.iris is not None
+    iris = models.iris
+    assert iris is not None
     calls = {
         "mesh": lambda: models.mesh.fit(gray, roi),
-        "iris_both_eyes": lambda: models.iris.fit(gray, points),
+        "iris_both_eyes": lambda: iris.fit(gray, points),
         "blazeface_short": lambda: short.detections(gray),
         "blazeface_full": lambda: full.detections(gray),
     }
@@ -134,7 +139,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the BlazeFace model the mesh is measured with (default short)",
     )
     p.add_argument("--no-timing", action="store_true", help="skip the per-call model timing")
-    # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,33 +155,43 @@ def run(args: argparse.Namespace) -> int:
     for backend, detector in PAIRS:
         fits = fit_all(faces, backend, detector, args.blazeface_range)
         name = f"{detector} ({args.blazeface_range})" if detector == "blazeface" else detector
-        report["results"].append({"landmarks": backend, "detector": name,
-                                  **summarise(faces, fits)})  # fmt: skip
+        report["results"].append({"landmarks": backend, "detector": name, **summarise(faces, fits)})
     if not args.no_timing:
         report["ms_per_call"] = time_models()
     return print_report(report, args.json, _table)
 
 
 def _table(report: dict[str, Any]) -> str:
-    lines = [f"landmark error on {report['faces_dir']}: mean distance, % of the outer-eye "
-             f"distance; tune = the first {TUNE_FACES} faces by name, test = the rest",
-             "(shape: after removing each face's mean offset; regions: all faces)",
-             f"{'landmarks':<9} {'detector':<17} {'tune':>6} {'test':>6} {'all':>6} "
-             f"{'shape':>6} {'found':>7}  " + " ".join(f"{r:>6}" for r in REGIONS)]  # fmt: skip
+    lines = [
+        f"landmark error on {report['faces_dir']}: mean distance, % of the outer-eye "
+        f"distance; tune = the first {TUNE_FACES} faces by name, test = the rest",
+        "(shape: after removing each face's mean offset; regions: all faces)",
+        f"{'landmarks':<9} {'detector':<17} {'tune':>6} {'test':>6} {'all':>6} "
+        f"{'shape':>6} {'found':>7}  " + " ".join(f"{r:>6}" for r in REGIONS),
+    ]
     for r in report["results"]:
-        cells = [f"{r[h]['mean_pct_iod']:>6.2f}" if r[h]["mean_pct_iod"] is not None
-                 else f"{'-':>6}" for h in ("tune", "test", "all")]  # fmt: skip
-        cells.append(f"{r['all']['shape_pct_iod']:>6.2f}" if r["all"]["shape_pct_iod"]
-                     is not None else f"{'-':>6}")  # fmt: skip
+        cells = [
+            f"{r[h]['mean_pct_iod']:>6.2f}" if r[h]["mean_pct_iod"] is not None else f"{'-':>6}"
+            for h in ("tune", "test", "all")
+        ]
+        cells.append(
+            f"{r['all']['shape_pct_iod']:>6.2f}"
+            if r["all"]["shape_pct_iod"] is not None
+            else f"{'-':>6}"
+        )
         found = f"{r['all']['found']}/{r['all']['faces']}"
-        regions = " ".join(f"{r['regions'][k]:>6.2f}" if r["regions"][k] is not None
-                           else f"{'-':>6}" for k in REGIONS)  # fmt: skip
+        regions = " ".join(
+            f"{r['regions'][k]:>6.2f}" if r["regions"][k] is not None else f"{'-':>6}"
+            for k in REGIONS
+        )
         lines.append(
             f"{r['landmarks']:<9} {r['detector']:<17} {' '.join(cells)} {found:>7}  " + regions
         )
     if "ms_per_call" in report:
-        lines.append("ms per call, one thread: " + ", ".join(
-            f"{k} {v:.2f}" for k, v in report["ms_per_call"].items()))  # fmt: skip
+        lines.append(
+            "ms per call, one thread: "
+            + ", ".join(f"{k} {v:.2f}" for k, v in report["ms_per_call"].items())
+        )
     return "\n".join(lines)
 
 

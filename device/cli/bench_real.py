@@ -45,16 +45,20 @@ def _choices(spec: str, known: tuple[str, ...], what: str, flag: str) -> list[st
     names = [s.strip() for s in spec.split(",") if s.strip()]
     for n in names or [spec]:
         if n not in known:
-            raise UnknownChoice(f"{flag}: unknown {what} {n!r}; expected one or more of "
-                                f"{', '.join(known)}, comma-separated")  # fmt: skip
+            raise UnknownChoice(
+                f"{flag}: unknown {what} {n!r}; expected one or more of "
+                f"{', '.join(known)}, comma-separated"
+            )
     return names
 
 
 def find_clips(folder: Path) -> list[tuple[str, Path, Path]]:
     """(name, video, reference) for every NAME_mediapipe.jsonl with a NAME.* video beside it."""
     if not folder.is_dir():
-        raise InputError(f"{folder}: no such folder (--clips: a folder of NAME.mp4 with "
-                         f"NAME{REF_SUFFIX} beside each)")  # fmt: skip
+        raise InputError(
+            f"{folder}: no such folder (--clips: a folder of NAME.mp4 with "
+            f"NAME{REF_SUFFIX} beside each)"
+        )
     clips = []
     for ref in sorted(folder.glob("*" + REF_SUFFIX)):
         name = ref.name[: -len(REF_SUFFIX)]
@@ -69,12 +73,19 @@ def find_clips(folder: Path) -> list[tuple[str, Path, Path]]:
 def _cfg(profile: str, landmarks: str, detector: str | None) -> Any:
     from device import config
 
-    return config.load(None, {"tracking.profile": profile, "tracking.landmarks": landmarks,
-                              "tracking.detector": detector})  # fmt: skip
+    return config.load(
+        None,
+        {
+            "tracking.profile": profile,
+            "tracking.landmarks": landmarks,
+            "tracking.detector": detector,
+        },
+    )
 
 
-def _play(cfg: Any, video: Path, calibration: Any = None, take: bool = False
-          ) -> tuple[list[dict[str, Any]], Any, float]:  # fmt: skip
+def _play(
+    cfg: Any, video: Path, calibration: Any = None, take: bool = False
+) -> tuple[list[dict[str, Any]], Any, float]:
     """One run over `video`: its records, the calibration it ends with and frames/s.
     `take`: every frame is the calibration take."""
     from device.tracking.factory import build_pipeline
@@ -126,26 +137,41 @@ def run_bench(
     return {"clips_folder": str(clips[0][1].parent), "max_lag": max_lag, "configs": configs}
 
 
-def _run_config(cfg: Any, mode: str, clips: list[tuple[str, Path, Path]],
-                refs: dict[str, list[dict[str, Any]]], max_lag: int) -> dict[str, Any]:  # fmt: skip
+def _run_config(
+    cfg: Any,
+    mode: str,
+    clips: list[tuple[str, Path, Path]],
+    refs: dict[str, list[dict[str, Any]]],
+    max_lag: int,
+) -> dict[str, Any]:
     t = cfg["tracking"]
     label = f"{t['profile']}/{t['landmarks']}/{t['detector']} {mode}"
     per_clip = []
     for i, (name, video, _) in enumerate(clips, 1):
         records, fps = run_clip(cfg, video, mode)
         if records is None:
-            print(f"bench real: {label}: clip {i} of {len(clips)} {name}: no weights",
-                  file=sys.stderr, flush=True)  # fmt: skip
+            print(
+                f"bench real: {label}: clip {i} of {len(clips)} {name}: no weights",
+                file=sys.stderr,
+                flush=True,
+            )
             continue
         c = agreement.compare_clip(records, refs[name], max_lag=max_lag)
         per_clip.append({"name": name, "video": str(video), "fps": round(fps, 1), **c})
-        print(f"bench real: {label}: clip {i} of {len(clips)} {name}, {len(records)} frames, "
-              f"{fps:.1f} frames/s", file=sys.stderr, flush=True)  # fmt: skip
+        print(
+            f"bench real: {label}: clip {i} of {len(clips)} {name}, {len(records)} frames, "
+            f"{fps:.1f} frames/s",
+            file=sys.stderr,
+            flush=True,
+        )
     return {
-        "profile": t["profile"], "landmarks": t["landmarks"], "detector": t["detector"],
-        "mode": mode, "clips": per_clip,
+        "profile": t["profile"],
+        "landmarks": t["landmarks"],
+        "detector": t["detector"],
+        "mode": mode,
+        "clips": per_clip,
         "mean": agreement.summary(per_clip) if per_clip else None,
-    }  # fmt: skip
+    }
 
 
 def _mean_r(config: dict[str, Any], name: str) -> str:
@@ -164,8 +190,10 @@ def _mean_difference(config: dict[str, Any], angle: str) -> str:
 
 def format_table(report: dict[str, Any]) -> str:
     configs = report["configs"]
-    heads = [(f"{c['profile']}/{c['landmarks']}", "cal" if c["mode"] == "calibrated" else "uncal")
-             for c in configs]  # fmt: skip
+    heads = [
+        (f"{c['profile']}/{c['landmarks']}", "cal" if c["mode"] == "calibrated" else "uncal")
+        for c in configs
+    ]
     colw = max(8, *(len(h[0]) for h in heads))
     width = max(len(n) for n in ROWS)
     n_clips = max((len(c["clips"]) for c in configs), default=0)
@@ -176,13 +204,21 @@ def format_table(report: dict[str, Any]) -> str:
         f"{'':<{width}}  " + "  ".join(f"{h[0]:>{colw}}" for h in heads),
         f"{'':<{width}}  " + "  ".join(f"{h[1]:>{colw}}" for h in heads),
     ]
-    lines += [f"{n:<{width}}  " + "  ".join(f"{_mean_r(c, n):>{colw}}" for c in configs)
-              for n in ROWS]  # fmt: skip
-    lines += [f"{a + '_diff':<{width}}  " + "  ".join(f"{_mean_difference(c, a):>{colw}}"
-                                                    for c in configs)
-              for a in agreement.ANGLES]  # fmt: skip
-    undefined = sum(m["undefined"] for c in configs if c["mean"]
-                    for g in ("seed_shapes", "angles") for m in c["mean"][g].values())  # fmt: skip
+    lines += [
+        f"{n:<{width}}  " + "  ".join(f"{_mean_r(c, n):>{colw}}" for c in configs) for n in ROWS
+    ]
+    lines += [
+        f"{a + '_diff':<{width}}  "
+        + "  ".join(f"{_mean_difference(c, a):>{colw}}" for c in configs)
+        for a in agreement.ANGLES
+    ]
+    undefined = sum(
+        m["undefined"]
+        for c in configs
+        if c["mean"]
+        for g in ("seed_shapes", "angles")
+        for m in c["mean"][g].values()
+    )
     if undefined:
         lines.append(f"({undefined} clip figures undefined, a side constant: left out of means)")
     return "\n".join(lines)

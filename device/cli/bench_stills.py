@@ -57,9 +57,13 @@ def compare(run: list[dict[str, Any]], alone: list[dict[str, Any]]) -> dict[str,
             pose = max(pose, *(abs(x - y) for x, y in zip(ra, aa, strict=True)))
         for k in set(r["weights"]) | set(a["weights"]):
             weight = max(weight, abs(r["weights"].get(k, 0.0) - a["weights"].get(k, 0.0)))
-    return {"faces": sum(r["face"] for r in run), "face_differs": differ,
-            "max_pose_diff_deg": round(pose, 3), "max_weight_diff": round(weight, 5),
-            "same_record": same}  # fmt: skip
+    return {
+        "faces": sum(r["face"] for r in run),
+        "face_differs": differ,
+        "max_pose_diff_deg": round(pose, 3),
+        "max_weight_diff": round(weight, 5),
+        "same_record": same,
+    }
 
 
 def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
@@ -75,8 +79,11 @@ def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
         alone += _records(cfg, ImageFiles([path], str(path), folder=False), calibration)
         progress.update()
     progress.done()
-    out: dict[str, Any] = {"profile": profile, "calibrated": calibration is not None,
-                           "alone": {"faces": sum(r["face"] for r in alone)}}  # fmt: skip
+    out: dict[str, Any] = {
+        "profile": profile,
+        "calibrated": calibration is not None,
+        "alone": {"faces": sum(r["face"] for r in alone)},
+    }
     for run in RUNS:
         camera = ImageFiles(photos, "bench", sequence=run == "sequence")
         out[run] = compare(_records(cfg, camera, calibration), alone)
@@ -84,12 +91,19 @@ def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--faces", metavar="DIR", type=Path,
-                   help="folder of photos (default: $FACEAR_FACES, else "
-                        "../shared/devdata/faces)")  # fmt: skip
+    p.add_argument(
+        "--faces",
+        metavar="DIR",
+        type=Path,
+        help="folder of photos (default: $FACEAR_FACES, else ../shared/devdata/faces)",
+    )
     p.add_argument("--count", metavar="N", type=int, help="the first N photos by name")
-    p.add_argument("--profile", choices=PROFILES, action="append",
-                   help="a profile to bench (repeatable; default both)")  # fmt: skip
+    p.add_argument(
+        "--profile",
+        choices=PROFILES,
+        action="append",
+        help="a profile to bench (repeatable; default both)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -107,27 +121,35 @@ def run(args: argparse.Namespace) -> int:
     photos = folder_images(Path(folder))[: args.count]
     if not photos:
         raise InputError(f"--faces {folder}: no images ({', '.join(sorted(IMAGE_SUFFIXES))})")
-    report = {"bench": "stills", "faces_dir": str(folder), "photos": len(photos),
-              "results": [bench_profile(p, photos) for p in args.profile or PROFILES]}  # fmt: skip
+    report = {
+        "bench": "stills",
+        "faces_dir": str(folder),
+        "photos": len(photos),
+        "results": [bench_profile(p, photos) for p in args.profile or PROFILES],
+    }
     return print_report(report, args.json, _table)
 
 
 def _table(report: dict[str, Any]) -> str:
-    lines = [f"{report['photos']} photos of {report['faces_dir']}: each alone, in one folder "
-             "(unrelated photos), and the folder as a video (--sequence)",
-             "(differ: a face found in one and not the other; pose (degrees) and weight diffs: "
-             "the largest against alone, over photos with a face in both; the seed is "
-             "calibrated by one take over the photos)",
-             f"{'profile':<8} {'run':<10} {'faces':>5} {'differ':>6} {'pose diff':>10} "
-             f"{'weight diff':>11} {'same record':>12}"]  # fmt: skip
+    lines = [
+        f"{report['photos']} photos of {report['faces_dir']}: each alone, in one folder "
+        "(unrelated photos), and the folder as a video (--sequence)",
+        "(differ: a face found in one and not the other; pose (degrees) and weight diffs: "
+        "the largest against alone, over photos with a face in both; the seed is "
+        "calibrated by one take over the photos)",
+        f"{'profile':<8} {'run':<10} {'faces':>5} {'differ':>6} {'pose diff':>10} "
+        f"{'weight diff':>11} {'same record':>12}",
+    ]
     for r in report["results"]:
         lines.append(f"{r['profile']:<8} {'alone':<10} {r['alone']['faces']:>5}")
         for run in RUNS:
             c = r[run]
             label = "folder" if run == "folder" else "--sequence"
-            lines.append(f"{r['profile']:<8} {label:<10} {c['faces']:>5} {c['face_differs']:>6} "
-                         f"{c['max_pose_diff_deg']:>10.3f} {c['max_weight_diff']:>11.5f} "
-                         f"{c['same_record']:>6}/{report['photos']:<5}")  # fmt: skip
+            lines.append(
+                f"{r['profile']:<8} {label:<10} {c['faces']:>5} {c['face_differs']:>6} "
+                f"{c['max_pose_diff_deg']:>10.3f} {c['max_weight_diff']:>11.5f} "
+                f"{c['same_record']:>6}/{report['photos']:<5}"
+            )
     return "\n".join(lines)
 
 

@@ -62,9 +62,13 @@ def _frames(path: Path, profile: str) -> list[Any]:
         camera.close()
 
 
-def _run(profile: str, frames: list[Any], calibrate_frames: int | None = None,
-         calibration: Any = None,
-         what: str = "") -> tuple[list[Any], list[float], Any]:  # fmt: skip
+def _run(
+    profile: str,
+    frames: list[Any],
+    calibrate_frames: int | None = None,
+    calibration: Any = None,
+    what: str = "",
+) -> tuple[list[Any], list[float], Any]:
     from device import config
     from device.core.progress import Progress
     from device.tracking.factory import build_pipeline
@@ -156,9 +160,9 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
     else:
         main = synth.cached_video("calib-test", folder=synth_dir)
         truth = synth.load_truth(synth.truth_path(main))
-        results, latency, calibration = _run(profile, frames_of(main),
-                                             truth["takes"]["calibration"][1],
-                                             what="calib-test")  # fmt: skip
+        results, latency, calibration = _run(
+            profile, frames_of(main), truth["takes"]["calibration"][1], what="calib-test"
+        )
         out.update(_speed(results, latency), frames=len(results))
         records = [r.to_json() for r in results]
         lag = evaluate.estimate_lag(records, truth)
@@ -191,8 +195,9 @@ def _child(profile: str, video: Path | None, synth_dir: Path | None) -> dict[str
     # stderr passes through: the child's progress lines and, on failure, its traceback
     done = subprocess.run(cmd, stdout=subprocess.PIPE, text=True, env=env, check=False)
     if done.returncode != 0:
-        raise RuntimeError(f"bench child for {profile} failed (exit {done.returncode}; its "
-                           "error is above)")  # fmt: skip
+        raise RuntimeError(
+            f"bench child for {profile} failed (exit {done.returncode}; its error is above)"
+        )
     return json.loads(done.stdout)
 
 
@@ -202,8 +207,20 @@ def _whole_track(profile: str, video: Path) -> dict[str, float]:
     the decoder (the bench children hold every decoded frame in memory, which their RSS
     counts)."""
     cpu = min(os.sched_getaffinity(0))
-    cmd = ["taskset", "-c", str(cpu), sys.executable, "-m", "device", "track", str(video),
-           "--profile", profile, "--out", os.devnull]  # fmt: skip
+    cmd = [
+        "taskset",
+        "-c",
+        str(cpu),
+        sys.executable,
+        "-m",
+        "device",
+        "track",
+        str(video),
+        "--profile",
+        profile,
+        "--out",
+        os.devnull,
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -220,8 +237,12 @@ def run_bench(video: Path | None, synth_dir: Path | None = None) -> dict[str, An
     if video is None:
         from hw_sim import synth
 
-        for scenario, noise in (("calib-test", 0.0), ("still", STILL_NOISE), ("step", 0.0),
-                                ("motion", 0.0)):  # fmt: skip
+        for scenario, noise in (
+            ("calib-test", 0.0),
+            ("still", STILL_NOISE),
+            ("step", 0.0),
+            ("motion", 0.0),
+        ):
             print(f"bench: preparing synthetic video {scenario}", file=sys.stderr, flush=True)
             synth.cached_video(scenario, noise=noise, folder=synth_dir)
     results = {}
@@ -250,35 +271,74 @@ def format_table(report: dict[str, Any]) -> str:
     row("frames per second", seed["fps"], default["fps"], "{:.1f}")
     for p in ("p50", "p95", "p99"):
         row(f"latency {p} (ms)", seed[f"latency_ms_{p}"], default[f"latency_ms_{p}"])
-    row("frames that ran detection", seed["detection_share"], default["detection_share"],
-        "{:.1%}", ratio=False)  # fmt: skip
+    row(
+        "frames that ran detection",
+        seed["detection_share"],
+        default["detection_share"],
+        "{:.1%}",
+        ratio=False,
+    )
     row("peak RSS (MB)", seed["peak_rss_mb"], default["peak_rss_mb"], "{:.0f}")
-    row("  of it, the decoded frames held (MB)", seed["held_frames_mb"],
-        default["held_frames_mb"], "{:.0f}")  # fmt: skip
-    row("  facear track, whole process (s)", seed["track_process_s"],
-        default["track_process_s"], "{:.1f}")  # fmt: skip
-    row("  facear track, peak RSS (MB)", seed["track_peak_rss_mb"],
-        default["track_peak_rss_mb"], "{:.0f}")  # fmt: skip
+    row(
+        "  of it, the decoded frames held (MB)",
+        seed["held_frames_mb"],
+        default["held_frames_mb"],
+        "{:.0f}",
+    )
+    row(
+        "  facear track, whole process (s)",
+        seed["track_process_s"],
+        default["track_process_s"],
+        "{:.1f}",
+    )
+    row(
+        "  facear track, peak RSS (MB)",
+        seed["track_peak_rss_mb"],
+        default["track_peak_rss_mb"],
+        "{:.0f}",
+    )
     if "jitter" in seed:
-        row("landmark error (% IOD)", seed["landmark_error_pct_iod"],
-            default["landmark_error_pct_iod"])  # fmt: skip
+        row(
+            "landmark error (% IOD)",
+            seed["landmark_error_pct_iod"],
+            default["landmark_error_pct_iod"],
+        )
         row("jitter, still noisy face", seed["jitter"], default["jitter"], "{:.4f}")
-        row("lag to a step (frames)", seed["step_lag_frames"], default["step_lag_frames"],
-            "{:.0f}", ratio=False)  # fmt: skip
+        row(
+            "lag to a step (frames)",
+            seed["step_lag_frames"],
+            default["step_lag_frames"],
+            "{:.0f}",
+            ratio=False,
+        )
         seven = _seed_shape_names()
         for take in ("roll", "yaw", "pitch", "translation"):
             s_leak, d_leak = seed["rotation_leakage"][take], default["rotation_leakage"][take]
-            row(f"max change of the 7 seed shapes, {take}", max(s_leak[k] for k in seven),
-                max(d_leak[k] for k in seven), "{:.3f}", ratio=False)  # fmt: skip
+            row(
+                f"max change of the 7 seed shapes, {take}",
+                max(s_leak[k] for k in seven),
+                max(d_leak[k] for k in seven),
+                "{:.3f}",
+                ratio=False,
+            )
             others = [v for k, v in d_leak.items() if k not in seven]
             if others:
-                rows.append((f"  max change of the other {len(others)} shapes, {take}", "",
-                             f"{max(others):.3f}", ""))  # fmt: skip
+                rows.append(
+                    (
+                        f"  max change of the other {len(others)} shapes, {take}",
+                        "",
+                        f"{max(others):.3f}",
+                        "",
+                    )
+                )
         d_shapes = {s["shape"]: s for s in default["shapes"]}
         for s in seed["shapes"]:
             d = d_shapes[s["shape"]]
-            for key, label in (("spearman_driven", "spearman"), ("pearson_all", "pearson"),
-                               ("crosstalk", "cross-talk")):  # fmt: skip
+            for key, label in (
+                ("spearman_driven", "spearman"),
+                ("pearson_all", "pearson"),
+                ("crosstalk", "cross-talk"),
+            ):
                 row(f"{s['shape']} {label}", s[key], d[key], "{:.3f}", ratio=False)
     width = max(len(r[0]) for r in rows)
     lines = [f"{'':<{width}}  {'seed':>10}  {'default':>10}  {'default/seed':>12}"]
@@ -287,9 +347,13 @@ def format_table(report: dict[str, Any]) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("input", nargs="?", metavar="INPUT",
-                   help="a video to time both profiles on (default: the synthetic videos, "
-                   "which add the accuracy, jitter, lag and rotation figures)")  # fmt: skip
+    p.add_argument(
+        "input",
+        nargs="?",
+        metavar="INPUT",
+        help="a video to time both profiles on (default: the synthetic videos, "
+        "which add the accuracy, jitter, lag and rotation figures)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -306,8 +370,9 @@ def _child_main() -> None:
     import logging
 
     logging.basicConfig(level=logging.WARNING)
-    result = measure_profile(a.child, Path(a.video) if a.video else None,
-                             Path(a.synth_dir) if a.synth_dir else None)  # fmt: skip
+    result = measure_profile(
+        a.child, Path(a.video) if a.video else None, Path(a.synth_dir) if a.synth_dir else None
+    )
     json.dump(result, sys.stdout)
 
 

@@ -171,8 +171,9 @@ class StatusPoller(threading.Thread):
 
 
 class _Service:
-    def __init__(self, folder: Path, video: Path, port: int, speed: float,
-                 token: bool = False) -> None:  # fmt: skip
+    def __init__(
+        self, folder: Path, video: Path, port: int, speed: float, token: bool = False
+    ) -> None:
         self.socket = folder / "control.sock"
         self.state = folder / "state"
         cfg = folder / "config.toml"
@@ -180,8 +181,21 @@ class _Service:
             f'[service]\ncalibrate_at_start = "never"\ncontrol_socket = "{self.socket}"\n'
             f'state_dir = "{self.state}"\n' + ('[web]\ntoken = "always"\n' if token else "")
         )
-        cmd = [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera", str(video),
-               "--loop", "--video-speed", str(speed), "--web", f"127.0.0.1:{port}"]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "device",
+            "run",
+            "--config",
+            str(cfg),
+            "--camera",
+            str(video),
+            "--loop",
+            "--video-speed",
+            str(speed),
+            "--web",
+            f"127.0.0.1:{port}",
+        ]
         self.log = open(folder / "service.log", "w")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
 
@@ -279,8 +293,13 @@ def _with_slow_clients(svc: _Service, port: int, count: int, seconds: float) -> 
     window["http"] = svc.status()["web"].get("http")
     slow.stop.set()
     slow.join(10)
-    window["slow_clients"] = {"count": count, "open": slow.open, "reconnects": slow.reconnects,
-                              "answered_408": slow.answers, "bytes_sent": slow.sent}  # fmt: skip
+    window["slow_clients"] = {
+        "count": count,
+        "open": slow.open,
+        "reconnects": slow.reconnects,
+        "answered_408": slow.answers,
+        "bytes_sent": slow.sent,
+    }
     window["status_poll"] = poller.summary()
     return window
 
@@ -308,9 +327,12 @@ def run_bench(seconds: float, speed: float, video: Path | None = None) -> dict[s
 
 
 def _bench(
-    seconds: float, speed: float, video: Path | None,
-    middle: Callable[[_Service, int], dict[str, Any]], token: bool = False,
-) -> dict[str, Any]:  # fmt: skip
+    seconds: float,
+    speed: float,
+    video: Path | None,
+    middle: Callable[[_Service, int], dict[str, Any]],
+    token: bool = False,
+) -> dict[str, Any]:
     """The service on `video` with no client, then `middle`'s windows, then no client again."""
     from hw_sim.synth import cached_video  # noqa: PLC0415
 
@@ -332,8 +354,13 @@ def _bench(
             windows["no client (again)"] = _window(svc, seconds)
         finally:
             svc.stop()
-    return {"video": str(video), "video_speed": speed, "window_s": seconds,
-            "cpus": os.cpu_count(), "windows": windows}  # fmt: skip
+    return {
+        "video": str(video),
+        "video_speed": speed,
+        "window_s": seconds,
+        "cpus": os.cpu_count(),
+        "windows": windows,
+    }
 
 
 def _progress(what: str) -> None:
@@ -342,17 +369,21 @@ def _progress(what: str) -> None:
 
 def format_table(report: dict[str, Any]) -> str:
     base = report["windows"]["no client"]["fps"]
-    lines = [f"service on {Path(report['video']).name} at {report['video_speed']:g}x real time, "
-             f"{report['window_s']:g} s windows, {report['cpus']} CPUs",
-             f"{'window':<20} {'fps':>7} {'vs none':>8} {'dropped':>8} {'latency ms':>11} "
-             f"{'CPU %':>7} {'rendered':>9}"]  # fmt: skip
+    lines = [
+        f"service on {Path(report['video']).name} at {report['video_speed']:g}x real time, "
+        f"{report['window_s']:g} s windows, {report['cpus']} CPUs",
+        f"{'window':<20} {'fps':>7} {'vs none':>8} {'dropped':>8} {'latency ms':>11} "
+        f"{'CPU %':>7} {'rendered':>9}",
+    ]
     for name, w in report["windows"].items():
         if "skipped" in w:
             lines.append(f"{name:<20} skipped: {w['skipped']}")
             continue
         lat = f"{w['latency_ms_recent']:.1f}" if w["latency_ms_recent"] is not None else "-"
-        lines.append(f"{name:<20} {w['fps']:>7.1f} {w['fps'] / base:>8.2f} {w['dropped']:>8} "
-                     f"{lat:>11} {w['cpu_percent']:>7.0f} {w['rendered']:>9}")  # fmt: skip
+        lines.append(
+            f"{name:<20} {w['fps']:>7.1f} {w['fps'] / base:>8.2f} {w['dropped']:>8} "
+            f"{lat:>11} {w['cpu_percent']:>7.0f} {w['rendered']:>9}"
+        )
         if "status_poll" in w:
             p, sc = w["status_poll"], w["slow_clients"]
             worst = f"{p['worst_ms']:.0f}" if p["worst_ms"] is not None else "-"
@@ -361,20 +392,32 @@ def format_table(report: dict[str, Any]) -> str:
                 f"  authenticated GET /api/status: {p['ok']}/{p['answers']} answered "
                 f"200, worst {worst} ms, median {median} ms"
             )
-            lines.append(f"  slow sockets: {sc['open']} open at the end, {sc['reconnects']} "
-                         f"closed by the server ({sc['answered_408']} with 408), "
-                         f"{sc['bytes_sent']} bytes trickled")  # fmt: skip
+            lines.append(
+                f"  slow sockets: {sc['open']} open at the end, {sc['reconnects']} "
+                f"closed by the server ({sc['answered_408']} with 408), "
+                f"{sc['bytes_sent']} bytes trickled"
+            )
     return "\n".join(lines)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=10.0, help="length of each window (10)")
-    p.add_argument("--video-speed", type=float, default=1.0, metavar="FACTOR",
-                   help="play the video at FACTOR x real time (1 = a 30 fps camera; higher "
-                   "saturates the loop, so fps shows the cost directly)")  # fmt: skip
-    p.add_argument("--slow-clients", type=int, default=0, metavar="N",
-                   help="instead: N sockets trickling request heads a byte a second while an "
-                   "authenticated client polls /api/status (its answer times)")  # fmt: skip
+    p.add_argument(
+        "--video-speed",
+        type=float,
+        default=1.0,
+        metavar="FACTOR",
+        help="play the video at FACTOR x real time (1 = a 30 fps camera; higher "
+        "saturates the loop, so fps shows the cost directly)",
+    )
+    p.add_argument(
+        "--slow-clients",
+        type=int,
+        default=0,
+        metavar="N",
+        help="instead: N sockets trickling request heads a byte a second while an "
+        "authenticated client polls /api/status (its answer times)",
+    )
     p.add_argument("input", nargs="?", metavar="VIDEO", help="default: the synthetic face")
 
 

@@ -54,9 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         "pitch (the head scenario, calibrated on the scenario's take) and the head-angle error",
     )
     p.add_argument("--limit", type=int, metavar="N", help="with --people: the first N only")
-    p.add_argument("--faces", metavar="DIR",
-                   help="the faces folder (default: $FACEAR_FACES, else ../shared/devdata/faces "
-                   "beside the repository)")  # fmt: skip
+    p.add_argument(
+        "--faces",
+        metavar="DIR",
+        help="the faces folder (default: $FACEAR_FACES, else ../shared/devdata/faces "
+        "beside the repository)",
+    )
     p.add_argument(
         "--uncalibrated",
         action="store_true",
@@ -66,7 +69,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     add_tracking_args(p)
     p.set_defaults(func=run)
-    # fmt: skip
 
 
 def _track(
@@ -146,8 +148,9 @@ def run_people(cfg: config.Config, args: argparse.Namespace) -> int:
     results, samples = [], []
     for i, name in enumerate(names, 1):
         label = f"accuracy: person {i} of {len(names)} ({name})"
-        video = synth.cached_video(args.scenario, person=name, faces=args.faces,
-                                   label=f"{label}, {args.scenario}")  # fmt: skip
+        video = synth.cached_video(
+            args.scenario, person=name, faces=args.faces, label=f"{label}, {args.scenario}"
+        )
         head = synth.cached_video("head", person=name, faces=args.faces, label=f"{label}, head")
         print(f"{label}: tracking", file=sys.stderr, flush=True)
         result, shape_samples = measure_person(cfg, video, head, not args.uncalibrated)
@@ -176,23 +179,36 @@ def format_people(doc: dict[str, Any]) -> str:
     shapes = [s["shape"] for s in doc["pooled"]]
     shown = [s for s in synth.SEED_EXPRESSIONS if s in shapes] or shapes
     short = {s: s.replace("mouth", "m").replace("brow", "b").replace("eye", "e") for s in shapes}
-    lines = [f"profile {doc['profile']} ({doc['detector']} + {doc['landmarks']}), scenario "
-             f"{doc['scenario']}, {len(doc['persons'])} people of {doc['people']}, "
-             f"{'calibrated on each take' if doc['calibrated'] else 'uncalibrated'}",
-             "Spearman on driven frames, per person (photo pose pitch/yaw/roll):",
-             f"{'person':<28}" + "".join(f"{short[s]:>15}" for s in shown)]  # fmt: skip
+    lines = [
+        f"profile {doc['profile']} ({doc['detector']} + {doc['landmarks']}), scenario "
+        f"{doc['scenario']}, {len(doc['persons'])} people of {doc['people']}, "
+        f"{'calibrated on each take' if doc['calibrated'] else 'uncalibrated'}",
+        "Spearman on driven frames, per person (photo pose pitch/yaw/roll):",
+        f"{'person':<28}" + "".join(f"{short[s]:>15}" for s in shown),
+    ]
     for r in doc["persons"]:
         by = {s["shape"]: s for s in r["shapes"]}
         pose = "/".join(f"{r['photo_pose'][k]:.0f}" for k in ("pitch", "yaw", "roll"))
-        lines.append(f"{r['person'][:18]:<18}{pose:>10}"
-                     + "".join(f"{by[s]['spearman_driven']:>15.3f}" for s in shown))  # fmt: skip
-    mean = {s: np.nanmean([{x["shape"]: x for x in r["shapes"]}[s]["spearman_driven"]
-                           for r in doc["persons"]]) for s in shapes}  # fmt: skip
+        lines.append(
+            f"{r['person'][:18]:<18}{pose:>10}"
+            + "".join(f"{by[s]['spearman_driven']:>15.3f}" for s in shown)
+        )
+    mean = {
+        s: np.nanmean(
+            [{x["shape"]: x for x in r["shapes"]}[s]["spearman_driven"] for r in doc["persons"]]
+        )
+        for s in shapes
+    }
     lines.append("")
-    lines.append(evaluate.format_scores([evaluate.ShapeScore(**s) for s in doc["pooled"]],
-                                        "pooled over the people (pearson(all): n/a)"))  # fmt: skip
-    lines.append("mean of the per-person Spearman: "
-                 + ", ".join(f"{short[s]} {mean[s]:.3f}" for s in shapes))  # fmt: skip
+    lines.append(
+        evaluate.format_scores(
+            [evaluate.ShapeScore(**s) for s in doc["pooled"]],
+            "pooled over the people (pearson(all): n/a)",
+        )
+    )
+    lines.append(
+        "mean of the per-person Spearman: " + ", ".join(f"{short[s]} {mean[s]:.3f}" for s in shapes)
+    )
     lines.append("")
     lines.append(
         "largest change of each seed shape under +/-20 degrees of pure head motion, "
@@ -204,14 +220,20 @@ def format_people(doc: dict[str, Any]) -> str:
         for axis in evaluate.HEAD_AXES:
             n = [_largest(r["head_leakage"], s, axis, False) for r in doc["persons"]]
             h = [_largest(r["head_leakage"], s, axis, True) for r in doc["persons"]]
-            cells.append(f"{np.nanmedian(n):.3f} | {np.nanmax(n):.3f} "
-                         f"({np.nanmedian(h):.2f} | {np.nanmax(h):.2f})")  # fmt: skip
+            cells.append(
+                f"{np.nanmedian(n):.3f} | {np.nanmax(n):.3f} "
+                f"({np.nanmedian(h):.2f} | {np.nanmax(h):.2f})"
+            )
         lines.append(f"{s:<18}" + "".join(f"{c:>31}" for c in cells))
-    lost = [f"{r['person']} {1 - r['head_face_share']:.0%}" for r in doc["persons"]
-            if r.get("head_face_share", 1.0) < 1.0]  # fmt: skip
+    lost = [
+        f"{r['person']} {1 - r['head_face_share']:.0%}"
+        for r in doc["persons"]
+        if r.get("head_face_share", 1.0) < 1.0
+    ]
     if lost:
-        lines.append("head video frames without a face (each counts as a change of 1): "
-                     + ", ".join(lost))  # fmt: skip
+        lines.append(
+            "head video frames without a face (each counts as a change of 1): " + ", ".join(lost)
+        )
     lines.append("")
     lines.append(
         "head angles on the neutral sweeps, degrees (mean over the people): relative "
@@ -223,16 +245,21 @@ def format_people(doc: dict[str, Any]) -> str:
             k: np.nanmean([e[k] for e in errs])
             for k in ("mae_relative", "bias_relative", "mae", "bias")
         }
-        lines.append(f"  {axis:<6} {m['mae_relative']:6.2f} / {m['bias_relative']:+6.2f} | "
-                     f"{m['mae']:6.2f} / {m['bias']:+6.2f}")  # fmt: skip
+        lines.append(
+            f"  {axis:<6} {m['mae_relative']:6.2f} / {m['bias_relative']:+6.2f} | "
+            f"{m['mae']:6.2f} / {m['bias']:+6.2f}"
+        )
     return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     cfg = config.load(args.config, tracking_overrides(args))
     if args.uncalibrated and cfg["tracking"]["profile"] == "seed":
-        print("facear accuracy: --uncalibrated: the seed profile has no weights before its "
-              "calibration take; use --profile default", file=sys.stderr)  # fmt: skip
+        print(
+            "facear accuracy: --uncalibrated: the seed profile has no weights before its "
+            "calibration take; use --profile default",
+            file=sys.stderr,
+        )
         return 2
     if args.people:
         if args.video:
@@ -241,8 +268,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             return run_people(cfg, args)
         except (FileNotFoundError, KeyError, ValueError) as e:
-            print(f"facear accuracy: {e.args[0] if isinstance(e, KeyError) else e}",
-                  file=sys.stderr)  # fmt: skip
+            print(
+                f"facear accuracy: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr
+            )
             return 2
     video = Path(args.video) if args.video else synth.cached_video(args.scenario)
     result = measure(cfg, video, calibrate=not args.uncalibrated)
@@ -261,10 +289,14 @@ def run(args: argparse.Namespace) -> int:
     if undriven:
         worst = ", ".join(f"{k} {v:.2f}" for k, v in list(undriven.items())[:3])
         mean = sum(undriven.values()) / len(undriven)
-        print(f"shapes the video never drives ({len(undriven)}): 95th-percentile weight "
-              f"{mean:.3f} on average; largest {worst}")  # fmt: skip
+        print(
+            f"shapes the video never drives ({len(undriven)}): 95th-percentile weight "
+            f"{mean:.3f} on average; largest {worst}"
+        )
     le = result["landmark_error"]
-    print(f"landmark error: mean {le['mean_pct_iod']:.2f}% of inter-ocular distance, "
-          f"95th-percentile frame {le['p95_frame_pct_iod']:.2f}%, face found in "
-          f"{le['face_share']:.1%} of frames")  # fmt: skip
+    print(
+        f"landmark error: mean {le['mean_pct_iod']:.2f}% of inter-ocular distance, "
+        f"95th-percentile frame {le['p95_frame_pct_iod']:.2f}%, face found in "
+        f"{le['face_share']:.1%} of frames"
+    )
     return 0

@@ -179,14 +179,22 @@ def _bench_one(
                 elapsed = time.perf_counter() - start
                 if elapsed >= seconds and n >= 5:
                     break
-            results.append({
-                "rig": label, "backend": backend, "size": f"{w}x{h}",
-                "fps": round(n / elapsed, 2), "ms_per_frame": round(1000 * elapsed / n, 2),
-                "frames": n, "antialias": r.antialias,
-                "samples": r.samples if r.antialias == "msaa" else 0,
-                "vertices": rig.vertex_count, "triangles": int(len(rig.faces)),
-                "targets": len(rig.shape_names), "renderer": gl.renderer,
-            })  # fmt: skip
+            results.append(
+                {
+                    "rig": label,
+                    "backend": backend,
+                    "size": f"{w}x{h}",
+                    "fps": round(n / elapsed, 2),
+                    "ms_per_frame": round(1000 * elapsed / n, 2),
+                    "frames": n,
+                    "antialias": r.antialias,
+                    "samples": r.samples if r.antialias == "msaa" else 0,
+                    "vertices": rig.vertex_count,
+                    "triangles": int(len(rig.faces)),
+                    "targets": len(rig.shape_names),
+                    "renderer": gl.renderer,
+                }
+            )
     finally:
         r.release()
     return results

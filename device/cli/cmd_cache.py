@@ -31,8 +31,12 @@ def run(args: argparse.Namespace) -> int:
         for p in files:
             p.unlink(missing_ok=True)
     if args.json:
-        doc = {"folder": str(folder), "files": [p.name for p in files], "bytes": size,
-               "removed": bool(args.clean)}  # fmt: skip
+        doc = {
+            "folder": str(folder),
+            "files": [p.name for p in files],
+            "bytes": size,
+            "removed": bool(args.clean),
+        }
         json.dump(doc, sys.stdout)
         print()
         return 0

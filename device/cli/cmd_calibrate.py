@@ -79,11 +79,16 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(reply))
     elif reply.get("accepted"):
-        print(f"calibration take started: {cal['needed']} samples; look at the camera and pull "
-              "faces (jaw, smile, brows, blink), then hold still", flush=True)  # fmt: skip
+        print(
+            f"calibration take started: {cal['needed']} samples; look at the camera and pull "
+            "faces (jaw, smile, brows, blink), then hold still",
+            flush=True,
+        )
     else:
-        print(f"a calibration take is already running ({cal['collected']}/{cal['needed']})",
-              flush=True)  # fmt: skip
+        print(
+            f"a calibration take is already running ({cal['collected']}/{cal['needed']})",
+            flush=True,
+        )
     if not args.wait:
         return 0
     return _follow(path, before["takes"], args)

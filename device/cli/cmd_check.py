@@ -235,18 +235,20 @@ def _check_mesh_models(t: dict[str, Any], found: dict[str, str], problems: list[
     kinds = ["mesh", "iris"] if t.get("landmarks") == "mesh" else []
     if t.get("detector") == "blazeface":
         kinds.append(f"blazeface_{t.get('blazeface_range', 'short')}")
-    missing = []
+    missing: list[str] = []
     for kind in MODEL_FILES:
         try:
             found[f"{kind}_model"] = str(find_model(kind, t.get("mesh_models")))
         except (FaceARError, OSError) as e:
             (problems if kind in kinds else missing).append(str(e))
     if importlib.util.find_spec("ai_edge_litert") is None:
-        e = "LiteRT's interpreter is not installed (pip install ai-edge-litert)"
-        (problems if kinds else missing).append(e)
+        absent = "LiteRT's interpreter is not installed (pip install ai-edge-litert)"
+        (problems if kinds else missing).append(absent)
     if missing and not kinds:
-        return ["mesh models unavailable (needed only for --landmarks mesh or --detector "
-                "blazeface): " + missing[0]]  # fmt: skip
+        return [
+            "mesh models unavailable (needed only for --landmarks mesh or --detector "
+            "blazeface): " + missing[0]
+        ]
     return []
 
 
@@ -323,8 +325,11 @@ def check_web(cfg: config.Config) -> CheckResult:
         return CheckResult("ok", f"console on {where} (loopback: no token)")
     folder = resolve_state_dir(cfg, os.environ)
     if folder is None:
-        return CheckResult("warn", f"console on {where}: no state_dir, so the token changes at "
-                           "every start (set service.state_dir)")  # fmt: skip
+        return CheckResult(
+            "warn",
+            f"console on {where}: no state_dir, so the token changes at "
+            "every start (set service.state_dir)",
+        )
     try:
         token = read_token(folder)
     except (OSError, ValueError) as e:

@@ -115,8 +115,10 @@ def read_records(path: Path) -> list[dict[str, Any]]:
         if problem is None and doc["frame"] in seen:
             problem = f"frame {doc['frame']} appears twice"
         if problem:
-            raise InputError(f"{path}:{no}: {problem} (expected one record a line: "
-                             '{"frame", "face", "weights", "rotation"})')  # fmt: skip
+            raise InputError(
+                f"{path}:{no}: {problem} (expected one record a line: "
+                '{"frame", "face", "weights", "rotation"})'
+            )
         seen.add(doc["frame"])
         records.append(doc)
     if not records:
@@ -142,8 +144,10 @@ def pair_inputs(track: Path, ref: Path) -> list[tuple[str, Path, Path]]:
         else:
             print(f"facear compare: {r.name}: no {t} beside it, skipped", file=sys.stderr)
     if not pairs:
-        raise InputError(f"{track}, {ref}: no pair (expected NAME.jsonl in {track} for "
-                         f"NAME{REF_SUFFIX} in {ref})")  # fmt: skip
+        raise InputError(
+            f"{track}, {ref}: no pair (expected NAME.jsonl in {track} for "
+            f"NAME{REF_SUFFIX} in {ref})"
+        )
     return pairs
 
 
@@ -181,26 +185,35 @@ def format_table(report: dict[str, Any]) -> str:
     clips = report["clips"]
     mean = report["mean"]
     heads = [c["name"][:12] for c in clips]
-    rows = [(n, [cell(c["shapes"].get(n)) for c in clips], mean["shapes"][n])
-            for n in mean["shapes"]]  # fmt: skip
-    rows += [(a, [cell(c["angles"].get(a)) for c in clips], mean["angles"][a])
-             for a in agreement.ANGLES]  # fmt: skip
+    rows = [
+        (n, [cell(c["shapes"].get(n)) for c in clips], mean["shapes"][n]) for n in mean["shapes"]
+    ]
+    rows += [
+        (a, [cell(c["angles"].get(a)) for c in clips], mean["angles"][a]) for a in agreement.ANGLES
+    ]
     width = max([5, *(len(n) for n, _, _ in rows)])
     colw = max([8, *(len(h) for h in heads)])
     lines = [
         f"best-lag Pearson r (r@lag in frames, lag > 0: ours late) over frames where both have "
         f"a face; lag search +/-{report['max_lag']}; reference pitch negated",
-        f"{'shape':<{width}}  " + "  ".join(f"{h:>{colw}}" for h in heads)
+        f"{'shape':<{width}}  "
+        + "  ".join(f"{h:>{colw}}" for h in heads)
         + f"  {'mean':>6}  {'undef':>5}",
-    ]  # fmt: skip
+    ]
     for n, cells, m in rows:
-        lines.append(f"{n:<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
-                     + f"  {figure(m['r']):>6}  {m['undefined']:>5}")  # fmt: skip
+        lines.append(
+            f"{n:<{width}}  "
+            + "  ".join(f"{c:>{colw}}" for c in cells)
+            + f"  {figure(m['r']):>6}  {m['undefined']:>5}"
+        )
     lines.append("head angles, mean absolute difference in degrees, each less its median:")
     for a in agreement.ANGLES:
         cells = [figure(c["angles"].get(a, {}).get("difference")) for c in clips]
-        lines.append(f"{a + '_diff':<{width}}  " + "  ".join(f"{c:>{colw}}" for c in cells)
-                     + f"  {figure(mean['angles'][a].get('difference')):>6}")  # fmt: skip
+        lines.append(
+            f"{a + '_diff':<{width}}  "
+            + "  ".join(f"{c:>{colw}}" for c in cells)
+            + f"  {figure(mean['angles'][a].get('difference')):>6}"
+        )
     lines.append(seed_line(mean))
     return "\n".join(lines)
 

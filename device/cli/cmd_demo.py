@@ -34,8 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config.load(args.config, tracking_overrides(args))
-    print("demo: preparing the synthetic face camera (generated once, then cached)...",
-          flush=True)  # fmt: skip
+    print("demo: preparing the synthetic face camera (generated once, then cached)...", flush=True)
     video = synth.cached_video(args.scenario)
     truth = synth.load_truth(synth.truth_path(video))
     calib_end = truth["takes"].get("calibration", (0, 0))[1]

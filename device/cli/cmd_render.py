@@ -170,8 +170,9 @@ def _names(rig: Any) -> int:
     )
     width = max((len(s) for s in rig.source_names), default=4)
     for src, name in zip(rig.source_names, rig.shape_names, strict=True):
-        mark = "  (unknown: not an ARKit name; map it with --map)" if src in rig.unknown_names \
-            else ""  # fmt: skip
+        mark = (
+            "  (unknown: not an ARKit name; map it with --map)" if src in rig.unknown_names else ""
+        )
         print(f"  {src:<{width}}  -> {name}{mark}")
     for note in rig.notes:
         print(f"note: {note}")
@@ -247,12 +248,15 @@ def demo_pose(t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
     blink = 1.0 if (t % 3.7) < 0.15 else 0.0
     w = {
         "jawOpen": 0.8 * bump(0.5, 2.5),
-        "mouthSmileLeft": bump(3.0, 5.5), "mouthSmileRight": bump(3.0, 5.5),
-        "browOuterUpLeft": bump(6.0, 7.5), "browOuterUpRight": bump(6.0, 7.5),
+        "mouthSmileLeft": bump(3.0, 5.5),
+        "mouthSmileRight": bump(3.0, 5.5),
+        "browOuterUpLeft": bump(6.0, 7.5),
+        "browOuterUpRight": bump(6.0, 7.5),
         "browInnerUp": 0.6 * bump(6.0, 7.5),
         "mouthPucker": bump(8.0, 9.5),
-        "eyeBlinkLeft": max(blink, bump(10.0, 11.5)), "eyeBlinkRight": blink,
-    }  # fmt: skip
+        "eyeBlinkLeft": max(blink, bump(10.0, 11.5)),
+        "eyeBlinkRight": blink,
+    }
     rot = (4.0 * math.sin(t * 0.7), 14.0 * math.sin(t * 0.45), 3.0 * math.sin(t * 0.3))
     return w, rot
 
@@ -278,8 +282,7 @@ def _play(
                     if r.get("pitch") is not None:
                         rot = (float(r["pitch"]), float(r["yaw"]), float(r["roll"]))
                 except (ValueError, TypeError, AttributeError) as e:
-                    raise InputError(f"--play {path}:{lineno}: not a track record ({e})") \
-                        from None  # fmt: skip
+                    raise InputError(f"--play {path}:{lineno}: not a track record ({e})") from None
                 yield t, weights, rot
         if not loop or path == "-":
             return

@@ -42,18 +42,23 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=synth.ASTRONAUT,
         help="a photo's file stem in the faces folder (default: astronaut)",
     )
-    who.add_argument("--people", choices=("derive", "report", "all"),
-                     help="every person of that half (or all): OUT is a folder")  # fmt: skip
-    p.add_argument("--faces", metavar="DIR",
-                   help="the faces folder (default: $FACEAR_FACES, else ../shared/devdata/faces "
-                   "beside the repository)")  # fmt: skip
+    who.add_argument(
+        "--people",
+        choices=("derive", "report", "all"),
+        help="every person of that half (or all): OUT is a folder",
+    )
+    p.add_argument(
+        "--faces",
+        metavar="DIR",
+        help="the faces folder (default: $FACEAR_FACES, else ../shared/devdata/faces "
+        "beside the repository)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (the output is deterministic)")
     p.add_argument("--noise", type=float, default=0.0, help="camera noise std in grey levels")
     p.add_argument(
         "--lossless", action="store_true", help="FFV1 instead of VP8: exact pixels, 50x larger"
     )
     p.set_defaults(func=run)
-    # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,21 +70,35 @@ def run(args: argparse.Namespace) -> int:
             Path(args.out).mkdir(parents=True, exist_ok=True)
         else:
             if len(scenarios) > 1:
-                print("facear synth: one --scenario per video (several need --people)",
-                      file=sys.stderr)  # fmt: skip
+                print(
+                    "facear synth: one --scenario per video (several need --people)",
+                    file=sys.stderr,
+                )
                 return 2
             jobs = [(args.person, scenarios[0], Path(args.out))]
         for k, (name, scenario, out) in enumerate(jobs, 1):
             label = f"synth: person {k} of {len(jobs)} ({name}, {scenario})"
-            truth = synth.write_video(out, scenario, args.seed, args.noise, name, args.faces,
-                                      args.lossless, label if args.people else None)  # fmt: skip
+            truth = synth.write_video(
+                out,
+                scenario,
+                args.seed,
+                args.noise,
+                name,
+                args.faces,
+                args.lossless,
+                label if args.people else None,
+            )
             takes = ", ".join(f"{k} {a}-{b}" for k, (a, b) in truth["takes"].items())
-            print(f"{out}: {len(truth['frames'])} frames at {truth['fps']:g} fps ({takes}); "
-                  f"truth in {synth.truth_path(out)}")  # fmt: skip
+            print(
+                f"{out}: {len(truth['frames'])} frames at {truth['fps']:g} fps ({takes}); "
+                f"truth in {synth.truth_path(out)}"
+            )
     except (FileNotFoundError, KeyError, ValueError, OSError) as e:
         print(f"facear synth: {e.args[0] if isinstance(e, KeyError) else e}", file=sys.stderr)
         return 2
     if args.people:
-        print(f"{args.out}: {len(jobs)} videos ({len(jobs) // len(scenarios)} people of "
-              f"{args.people}, scenarios {', '.join(scenarios)})")  # fmt: skip
+        print(
+            f"{args.out}: {len(jobs)} videos ({len(jobs) // len(scenarios)} people of "
+            f"{args.people}, scenarios {', '.join(scenarios)})"
+        )
     return 0

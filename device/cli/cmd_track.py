@@ -76,7 +76,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     add_tracking_args(p)
     p.set_defaults(func=run)
-    # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -89,8 +88,11 @@ def run(args: argparse.Namespace) -> int:
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
     camera = open_input(args.input, color=wants_color(cfg["tracking"]), sequence=args.sequence)
     if args.sequence and not isinstance(camera, ImageFiles):
-        log.warning("%s: --sequence is for a folder of images; a video or a camera is "
-                    "tracked as one sequence anyway", args.input)  # fmt: skip
+        log.warning(
+            "%s: --sequence is for a folder of images; a video or a camera is "
+            "tracked as one sequence anyway",
+            args.input,
+        )
     pipeline = track_pipeline(cfg, camera, calibration, args.calibrate_frames)
     try:
         out = sys.stdout if args.out == "-" else open(args.out, "w")  # noqa: SIM115
@@ -104,8 +106,9 @@ def run(args: argparse.Namespace) -> int:
             out.close()
     skipped = getattr(camera, "skipped", 0)
     if skipped:  # each named in a warning as it went by; the exit status stays 0
-        log.warning("%s: skipped %d unreadable image(s) of %d", args.input, skipped,
-                    skipped + stats.frames)  # fmt: skip
+        log.warning(
+            "%s: skipped %d unreadable image(s) of %d", args.input, skipped, skipped + stats.frames
+        )
     if stats.faces == 0:
         log.warning("%s: no face found in any of %d frames", args.input, stats.frames)
     if args.save_calibration:
@@ -117,9 +120,11 @@ def run(args: argparse.Namespace) -> int:
 
 
 def track_pipeline(
-    cfg: config.Config, camera: Camera, calibration: Calibration | None = None,
+    cfg: config.Config,
+    camera: Camera,
+    calibration: Calibration | None = None,
     calibrate_frames: int | None = None,
-) -> Pipeline:  # fmt: skip
+) -> Pipeline:
     """The pipeline `facear track` runs over `camera`: over unrelated photos (the camera's
     `stills`) each frame on its own; over a stream, without a calibration or a take of the
     first frames, a take of the first calibration.samples samples (the live procedure)."""

@@ -18,12 +18,13 @@ def choose_python() -> str:
     """The venv's interpreter: the running Python version (the copied packages are built
     for its ABI), from a system location the service can see."""
     v = f"{sys.version_info.major}.{sys.version_info.minor}"
-    candidates = [f"/usr/bin/python{v}", f"/usr/local/bin/python{v}", sys._base_executable]
+    base = getattr(sys, "_base_executable", sys.executable)  # CPython's, under a venv
+    candidates = [f"/usr/bin/python{v}", f"/usr/local/bin/python{v}", base]
     for c in candidates:
         if c and os.access(c, os.X_OK) and not c.startswith(HIDDEN):
             return c
     raise InputError(
-        f"no python{v} outside home folders (found {sys._base_executable}, which systemd's "
+        f"no python{v} outside home folders (found {base}, which systemd's "
         f"ProtectHome would hide from the service): install python{v} (apt-get install "
         "python3 python3-venv) or give --python"
     )
@@ -45,7 +46,9 @@ def requirement_closure(
     try:
         from packaging.requirements import Requirement  # noqa: PLC0415
     except ImportError:  # pip always carries it
-        from pip._vendor.packaging.requirements import Requirement  # noqa: PLC0415
+        from pip._vendor.packaging.requirements import (  # type: ignore[assignment]  # noqa: PLC0415
+            Requirement,  # the same class, vendored
+        )
 
     seen: dict[str, metadata.Distribution] = {}
     for dist_name in alone:

@@ -179,10 +179,10 @@ def _header_lines(lines: list[bytes]) -> Headers:
             raise HttpError(400, f"control characters in header {name.decode('ascii')}")
         items.append((name.decode("ascii"), value.decode("latin-1")))
     seen: set[str] = set()
-    for name, _ in items:
-        key = name.lower()
+    for field_name, _ in items:
+        key = field_name.lower()
         if key in SINGLETONS and key in seen:
-            raise HttpError(400, f"{name} header repeated")
+            raise HttpError(400, f"{field_name} header repeated")
         seen.add(key)
     return Headers(items)
 
@@ -229,8 +229,8 @@ def parse_authority(text: str) -> tuple[str, int | None]:
             raise ValueError("unclosed [")
         host = str(ipaddress.IPv6Address(inner))  # ValueError when not an IPv6 address
     else:
-        host, colon, port = text.partition(":")
-        rest = colon + port
+        host, colon, after = text.partition(":")
+        rest = colon + after
         if not _host_name(host):
             raise ValueError(f"not a host name: {host!r}")
     if not rest:

@@ -194,9 +194,10 @@ class Guard:
         token = self.presented(req)
         if token is None:
             raise HttpError(
-                401, "token required: open the address `facear web-token` shows",
+                401,
+                "token required: open the address `facear web-token` shows",
                 {"WWW-Authenticate": 'Bearer realm="facear"'},
-            )  # fmt: skip
+            )
         if not self.valid(token):
             log.warning("refused a bad web token from %s for %s", req.client[0], req.path)
             raise HttpError(403, "wrong token")

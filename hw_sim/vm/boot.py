@@ -22,6 +22,7 @@ import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +36,16 @@ QEMU = "qemu-system-x86_64"
 INITRAMFS_MODULES = ("9p", "9pnet", "9pnet_virtio", "virtio_pci")
 DONE = "FACEAR-VM-DONE"
 UP = "FACEAR-GUEST-UP"
+# the console lines that tell how far a run got: the guest up, a check started or ended (with
+# its result), a line a check logged ("[NAME] ..."), the runner done
+PHASE_LINE = re.compile(rf"^({UP}|FACEAR-CHECK |{DONE}|\[\w+\] )")
+
+Progress = Callable[[str], None]
+
+
+def print_progress(line: str) -> None:
+    """The default progress: a line on stderr (shown by pytest -s, or on a failure)."""
+    print(f"vm: {line}", file=sys.stderr, flush=True)
 
 
 class VMUnavailable(Exception):
@@ -139,7 +150,7 @@ def platform_machine() -> str:
     return os.uname().machine
 
 
-def build_initramfs(version: str) -> Path:
+def build_initramfs(version: str, progress: Progress = print_progress) -> Path:
     """An initramfs that can mount a 9p root, built once per kernel into build/vm/ with a
     private copy of the initramfs-tools config (nothing in /etc or /boot is touched)."""
     conf_src = Path("/etc/initramfs-tools")
@@ -148,6 +159,7 @@ def build_initramfs(version: str) -> Path:
     out = BUILD / f"initrd-{version}-{tag}.img"
     if out.exists():
         return out
+    progress(f"building an initramfs for {version} (once per kernel)")
     BUILD.mkdir(parents=True, exist_ok=True)
     conf = BUILD / f"initramfs-conf-{tag}-{os.getpid()}"  # private: sessions may overlap
     shutil.rmtree(conf, ignore_errors=True)
@@ -187,6 +199,7 @@ def run_checks(
     cpus: int = 2,
     init: Path = GUEST_INIT,
     shares: dict[str, Path] | None = None,
+    progress: Progress = print_progress,
 ) -> VMRun:
     """Boot once, run `checks` in order inside the guest, return every result.
 
@@ -194,12 +207,13 @@ def run_checks(
     init: the guest's PID 1 (another init, e.g. one that starts systemd, must in the end run
     `python -m hw_sim.vm.guest RESULTS/plan.json` and print the FACEAR-VM-DONE marker).
     shares: more host folders for the guest, read-only 9p shares by mount tag (an image tree
-    the systemd boot overlays on the root, say)."""
+    the systemd boot overlays on the root, say).
+    progress: gets a line per phase as it happens (a run takes minutes)."""
     reason = unavailable_reason()
     if reason:
         raise VMUnavailable(reason)
     kernel, version = find_kernel()
-    initrd = build_initramfs(version)
+    initrd = build_initramfs(version, progress)
     if not os.access(init, os.X_OK):  # a checkout that lost the mode bit
         init.chmod(init.stat().st_mode | 0o111)
     results_dir = results_dir.resolve()
@@ -231,19 +245,31 @@ def run_checks(
             )
         else:
             run = _boot(
-                kernel, initrd, results_dir, "kvm", budget, memory_mb, cpus, KVM_PROBE_S, init,
+                kernel,
+                initrd,
+                results_dir,
+                "kvm",
+                budget,
+                memory_mb,
+                cpus,
+                KVM_PROBE_S,
+                init,
                 shares,
-            )  # fmt: skip
+                progress,
+            )
             if run is not None:
                 return _collect(run, checks, version, notes)
             _record_kvm_hang()
+            progress(f"KVM: no console output within {KVM_PROBE_S:g} s: booting with TCG")
             notes.append(
                 f"KVM: no console output within {KVM_PROBE_S:g} s (the guest hung): "
                 "fell back to TCG"
             )
     elif mode == "kvm":
         notes.append("KVM: /dev/kvm not usable: fell back to TCG")
-    run = _boot(kernel, initrd, results_dir, "tcg", budget, memory_mb, cpus, None, init, shares)
+    run = _boot(
+        kernel, initrd, results_dir, "tcg", budget, memory_mb, cpus, None, init, shares, progress
+    )
     assert run is not None
     return _collect(run, checks, version, notes)
 
@@ -304,8 +330,10 @@ def _boot(
     probe_s: float | None,
     init: Path,
     shares: dict[str, Path] | None = None,
+    progress: Progress = print_progress,
 ) -> _Boot | None:
-    """One qemu run; None if `probe_s` passed with no console output (KVM hang)."""
+    """One qemu run; None if `probe_s` passed with no console output (KVM hang). The
+    console's phase lines go to `progress` as they come."""
     console_path = results_dir / f"console-{accel}.log"
     console_path.unlink(missing_ok=True)
     cmdline = " ".join(
@@ -369,16 +397,19 @@ def _boot(
             f"virtio-9p-pci,fsdev={tag},mount_tag={tag}",
         ]
     (results_dir / f"qemu-{accel}.cmd").write_text(" ".join(cmd) + "\n")
+    progress(f"booting {kernel.name} ({accel}), at most {budget_s:.0f} s")
     started = time.monotonic()
     stderr_path = results_dir / f"qemu-{accel}.stderr"
     with open(stderr_path, "w") as err:
         proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=err, stderr=err)
     boot_s: float | None = None
+    shown = 0  # console lines passed to `progress` (or skipped)
     try:
         while True:
             time.sleep(0.25)
             elapsed = time.monotonic() - started
             text = _read(console_path)
+            shown = _show_phases(text, shown, elapsed, progress)
             if probe_s is not None and not text.strip() and elapsed > probe_s:
                 return None
             if boot_s is None and UP in text:
@@ -405,6 +436,17 @@ def _boot(
             f"{text[-4000:]}"
         )
     return _Boot(accel, boot_s if boot_s is not None else total, total, text, results_dir)
+
+
+def _show_phases(text: str, shown: int, elapsed: float, progress: Progress) -> int:
+    """Pass the phase lines among the console's complete lines after the first `shown`;
+    returns how many lines are done."""
+    lines = text.split("\n")[:-1]  # the last one may still be being written
+    for line in lines[shown:]:
+        line = line.strip()
+        if PHASE_LINE.match(line):
+            progress(f"{elapsed:6.1f} s  {line}")
+    return max(shown, len(lines))
 
 
 def _read(path: Path) -> str:

@@ -5,7 +5,8 @@
 
 Each check's output goes to RESULTS/NAME.log and its result to RESULTS/NAME.json:
 {"name", "ok", "value" (the dict it returned), "error" (traceback), "seconds"}.
-Standard library only: this is imported before any check's own imports.
+Standard library only (and device.core.atomicio, which is): this is imported before any
+check's own imports.
 """
 
 import importlib
@@ -15,6 +16,8 @@ import sys
 import time
 import traceback
 from pathlib import Path
+
+from device.core.atomicio import write_atomic
 
 from . import guestlib
 
@@ -26,6 +29,7 @@ def run_all(plan_path: Path) -> int:
     for check in plan["checks"]:
         name = check["name"]
         started = time.monotonic()
+        guestlib.console(f"FACEAR-CHECK {name} started (at most {check['timeout_s']:g} s)")
         try:
             for module in check["modules"]:
                 guestlib.load_module(module, plan["modules"].get(module, ""))
@@ -91,14 +95,8 @@ def run_one(name: str, plan_path: Path) -> int:
 
 
 def _write(path: Path, name: str, ok: bool, value: dict, error: str | None, seconds: float):
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(
-        json.dumps(
-            {"name": name, "ok": ok, "value": value, "error": error, "seconds": round(seconds, 3)},
-            indent=2,
-        )
-    )
-    tmp.rename(path)
+    doc = {"name": name, "ok": ok, "value": value, "error": error, "seconds": round(seconds, 3)}
+    write_atomic(path, json.dumps(doc, indent=2).encode())
 
 
 def main(argv: list[str]) -> int:

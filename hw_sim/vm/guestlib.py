@@ -61,7 +61,7 @@ def reload_module(module: str, params: str = "") -> None:
     load_module(module, params)
 
 
-def wait_for(path: str, timeout_s: float = 10.0) -> None:
+def wait_for(path: str, timeout_s: float = 60.0) -> None:  # the timeout guards against a hang
     deadline = time.monotonic() + timeout_s
     while not os.path.exists(path):
         if time.monotonic() > deadline:

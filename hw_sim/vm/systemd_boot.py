@@ -27,7 +27,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .boot import REPO, VMRun, run_checks
+from .boot import REPO, Progress, VMRun, print_progress, run_checks
 from .registry import KERNEL_MODULES, discover
 
 SYSTEMD_INIT = Path(__file__).resolve().with_name("systemd_init.sh")
@@ -64,26 +64,58 @@ port = 8080
 
 # units that start on a stock Debian but play no part in the test
 MASK = (
-    "systemd-logind.service", "dbus.service", "dbus.socket", "getty.target",
-    "getty@.service", "serial-getty@.service", "console-getty.service",
-    "systemd-ask-password-wall.path", "systemd-ask-password-console.path",
-    "systemd-update-utmp.service", "systemd-update-utmp-runlevel.service",
-    "systemd-user-sessions.service", "dev-hugepages.mount", "dev-mqueue.mount",
-    "proc-sys-fs-binfmt_misc.automount", "sys-fs-fuse-connections.mount",
-    "sys-kernel-config.mount", "sys-kernel-debug.mount", "sys-kernel-tracing.mount",
-    "systemd-binfmt.service", "systemd-firstboot.service", "systemd-machine-id-commit.service",
-    "systemd-pcrphase-sysinit.service", "systemd-pcrphase.service", "systemd-repart.service",
-    "systemd-random-seed.service", "systemd-remount-fs.service", "systemd-fsck-root.service",
-    "systemd-hwdb-update.service", "ldconfig.service", "systemd-journal-catalog-update.service",
-    "systemd-journal-flush.service", "systemd-update-done.service", "timers.target",
-    "remote-fs.target", "cryptsetup.target", "integritysetup.target", "veritysetup.target",
-    "systemd-networkd.service", "systemd-resolved.service", "systemd-timesyncd.service",
-    "networking.service", "ssh.service", "cron.service", "rsyslog.service",
-    "systemd-networkd-wait-online.service", "NetworkManager-wait-online.service",
+    "systemd-logind.service",
+    "dbus.service",
+    "dbus.socket",
+    "getty.target",
+    "getty@.service",
+    "serial-getty@.service",
+    "console-getty.service",
+    "systemd-ask-password-wall.path",
+    "systemd-ask-password-console.path",
+    "systemd-update-utmp.service",
+    "systemd-update-utmp-runlevel.service",
+    "systemd-user-sessions.service",
+    "dev-hugepages.mount",
+    "dev-mqueue.mount",
+    "proc-sys-fs-binfmt_misc.automount",
+    "sys-fs-fuse-connections.mount",
+    "sys-kernel-config.mount",
+    "sys-kernel-debug.mount",
+    "sys-kernel-tracing.mount",
+    "systemd-binfmt.service",
+    "systemd-firstboot.service",
+    "systemd-machine-id-commit.service",
+    "systemd-pcrphase-sysinit.service",
+    "systemd-pcrphase.service",
+    "systemd-repart.service",
+    "systemd-random-seed.service",
+    "systemd-remount-fs.service",
+    "systemd-fsck-root.service",
+    "systemd-hwdb-update.service",
+    "ldconfig.service",
+    "systemd-journal-catalog-update.service",
+    "systemd-journal-flush.service",
+    "systemd-update-done.service",
+    "timers.target",
+    "remote-fs.target",
+    "cryptsetup.target",
+    "integritysetup.target",
+    "veritysetup.target",
+    "systemd-networkd.service",
+    "systemd-resolved.service",
+    "systemd-timesyncd.service",
+    "networking.service",
+    "ssh.service",
+    "cron.service",
+    "rsyslog.service",
+    "systemd-networkd-wait-online.service",
+    "NetworkManager-wait-online.service",
     # walks the host's /var and /tmp over 9p: a minute under TCG; StateDirectory= and
     # RuntimeDirectory= are made by systemd itself
-    "systemd-tmpfiles-setup.service", "systemd-tmpfiles-clean.timer",
-)  # fmt: skip
+    "systemd-tmpfiles-setup.service",
+    "systemd-tmpfiles-clean.timer",
+)
 KEEP_GENERATORS = ("systemd-fstab-generator",)
 
 
@@ -103,8 +135,20 @@ def prepare_image(image: Path) -> list[str]:
     for name in ("passwd", "group", "shadow", "gshadow"):  # the image is made from this host
         if Path("/etc", name).exists():
             shutil.copy2(Path("/etc", name), image / "etc" / name)
-    cmd = [sys.executable, "-m", "device", "install-service", "--root", str(image), "--deps",
-           "copy", "--camera-name", CAMERA_NAME, "--button-name", BUTTON_NAME]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "device",
+        "install-service",
+        "--root",
+        str(image),
+        "--deps",
+        "copy",
+        "--camera-name",
+        CAMERA_NAME,
+        "--button-name",
+        BUTTON_NAME,
+    ]
     proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=900)
     if proc.returncode != 0:
         raise RuntimeError(f"install-service failed:\n{proc.stdout}{proc.stderr}")
@@ -170,10 +214,13 @@ def other_profiles_calibration() -> dict:
     from device.core.calibration import Calibration
 
     return Calibration(
-        profile="seed", landmarks="dlib", lo=dict.fromkeys(SEED_SHAPES, 0.1),
-        hi=dict.fromkeys(SEED_SHAPES, 0.4), samples=56,
+        profile="seed",
+        landmarks="dlib",
+        lo=dict.fromkeys(SEED_SHAPES, 0.1),
+        hi=dict.fromkeys(SEED_SHAPES, 0.4),
+        samples=56,
         rotation_reference={"pitch": 0.1, "yaw": 0.5, "roll": -90.0},
-    ).to_json()  # fmt: skip
+    ).to_json()
 
 
 def _symlink(target: str, link: Path) -> None:
@@ -182,17 +229,22 @@ def _symlink(target: str, link: Path) -> None:
     os.symlink(target, link)
 
 
-def run_systemd_checks(folder: Path, **kwargs) -> VMRun:
+def run_systemd_checks(folder: Path, progress: Progress = print_progress, **kwargs) -> VMRun:
     """Prepare the image and the layer in `folder`, boot once with systemd as PID 1, run the
     "systemd" guest checks. The install report is in the run's notes."""
     folder = folder.resolve()
     image, results = folder / "image", folder / "results"
     results.mkdir(parents=True, exist_ok=True)
+    progress("installing into the image: facear install-service --root")
     report = prepare_image(image)
     prepare_layer(results / "layer", results)
     checks = list(discover("systemd").values())
     kwargs.setdefault("memory_mb", 2560)
-    run = run_checks(checks, results, init=SYSTEMD_INIT, shares={"image": image}, **kwargs)
-    run.notes[:0] = ["systemd boot; facear install-service --root: " + "; ".join(
-        " ".join(line.split()) for line in report)]  # fmt: skip
+    run = run_checks(
+        checks, results, init=SYSTEMD_INIT, shares={"image": image}, progress=progress, **kwargs
+    )
+    run.notes[:0] = [
+        "systemd boot; facear install-service --root: "
+        + "; ".join(" ".join(line.split()) for line in report)
+    ]
     return run

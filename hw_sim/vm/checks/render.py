@@ -5,10 +5,13 @@ The frames are numpy test patterns (no OpenGL in the guest: the renderer itself 
 the host); tests/test_render_vm.py asserts on what these return.
 """
 
+from typing import Any
+
 from ..registry import guest_check
 
 FB = "/dev/fb0"
 OUTPUT = "/dev/video1"
+WRITE_TRIES = 3000  # 60 s of writes 20 ms apart: only a guard against a driver that hangs
 
 
 def _pattern(w: int, h: int):
@@ -50,14 +53,20 @@ def framebuffer(ctx) -> dict:
     cols = np.flatnonzero(red[geo.yres // 2])
     rows = np.flatnonzero(red[:, geo.xres // 2])
     return {
-        "id": geo.id, "xres": geo.xres, "yres": geo.yres, "bpp": geo.bits_per_pixel,
-        "red": [geo.red.offset, geo.red.length], "green": [geo.green.offset, geo.green.length],
-        "blue": [geo.blue.offset, geo.blue.length], "line_length": geo.line_length,
-        "max_diff": int(diff.max()), "mean_diff": float(diff.mean()),
+        "id": geo.id,
+        "xres": geo.xres,
+        "yres": geo.yres,
+        "bpp": geo.bits_per_pixel,
+        "red": [geo.red.offset, geo.red.length],
+        "green": [geo.green.offset, geo.green.length],
+        "blue": [geo.blue.offset, geo.blue.length],
+        "line_length": geo.line_length,
+        "max_diff": int(diff.max()),
+        "mean_diff": float(diff.mean()),
         "scaled_cols": [int(cols.min()), int(cols.max())] if len(cols) else None,
         "scaled_rows": [int(rows.min()), int(rows.max())] if len(rows) else None,
         "corner": scaled[2, 2].tolist(),
-    }  # fmt: skip
+    }
 
 
 def _dmesg_tail(n: int = 15) -> list[str]:
@@ -70,7 +79,7 @@ def _dmesg_tail(n: int = 15) -> list[str]:
     return out.splitlines()[-n:]
 
 
-@guest_check("render_v4l2_output", modules=("vivid",), timeout_s=180)
+@guest_check("render_v4l2_output", modules=("vivid",), timeout_s=300)
 def v4l2_output(ctx) -> dict:
     """The V4L2 output sink on vivid's output node: format negotiation, then frames with the
     automatic choice, through mmap streaming and through write()."""
@@ -82,7 +91,7 @@ def v4l2_output(ctx) -> dict:
     from hw_sim.vm.guestlib import wait_for
 
     wait_for(OUTPUT)
-    out = {}
+    out: dict[str, dict[str, Any]] = {}
     for io in ("auto", "mmap", "write"):
         try:
             sink = V4L2OutputSink(OUTPUT, (640, 480), io=io)
@@ -112,8 +121,12 @@ def v4l2_output(ctx) -> dict:
             }
             frame = _pattern(320, 240)
             try:
-                for _ in range(8):
+                # until 8 frames are queued: the driver takes buffers back at its own pace, so
+                # a count decides, not a wall time (the tries only guard against a hang)
+                for _ in range(WRITE_TRIES):
                     sink.write(frame)
+                    if sink.frames == 8:
+                        break
                     time.sleep(0.02)
             except OSError as e:
                 out[io]["error"] = f"write: {e}"

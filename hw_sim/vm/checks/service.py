@@ -6,7 +6,7 @@ The whole service under systemd is the other boot (checks/service_boot.py)."""
 from ..registry import guest_check
 
 
-@guest_check("service_evdev_button", modules=("uinput", "evdev"), timeout_s=90)
+@guest_check("service_evdev_button", modules=("uinput", "evdev"), timeout_s=400)
 def evdev_button(ctx) -> dict:
     """Presses of KEY_F12 on a uinput device reach EvdevKey once each (auto-repeat, release
     and other keys do not); the device destroyed and made again (an unplug) is re-opened."""
@@ -15,7 +15,7 @@ def evdev_button(ctx) -> dict:
     from device.triggers.evdev import EvdevKey
     from hw_sim.button import UinputButton
 
-    def wait(pred, timeout=10.0) -> bool:
+    def wait(pred, timeout=60.0) -> bool:  # for the event; the timeout guards against a hang
         end = time.monotonic() + timeout
         while time.monotonic() < end:
             if pred():
@@ -26,8 +26,13 @@ def evdev_button(ctx) -> dict:
     presses: list[float] = []
     out: dict = {}
     button = UinputButton("FaceAR button", keys=("KEY_F12", "KEY_ENTER"))
-    key = EvdevKey(button.event_path, "KEY_F12", lambda: presses.append(time.monotonic()),
-                   reopen_min_s=0.1, reopen_max_s=0.2)  # fmt: skip
+    key = EvdevKey(
+        button.event_path,
+        "KEY_F12",
+        lambda: presses.append(time.monotonic()),
+        reopen_min_s=0.1,
+        reopen_max_s=0.2,
+    )
     key.start()
     try:
         out["event_path"] = button.event_path

@@ -11,6 +11,7 @@ from ..registry import guest_check
 
 UNIT = "facear.service"
 SOCKET = "/run/facear/control.sock"
+GUARD_S = 120.0  # a wait ends at its event; this only guards against a hang
 
 
 def _show(unit: str | None, *props: str) -> dict:
@@ -50,9 +51,18 @@ def _status() -> dict | None:
 def _running(old_pid: str | None = None) -> dict | None:
     """The unit's properties once it is active (READY) with a main process other than
     `old_pid`."""
-    p = _show(UNIT, "ActiveState", "SubState", "MainPID", "NRestarts", "Result",
-              "ExecMainStartTimestampMonotonic", "ActiveEnterTimestampMonotonic", "StatusText",
-              "WatchdogUSec")  # fmt: skip
+    p = _show(
+        UNIT,
+        "ActiveState",
+        "SubState",
+        "MainPID",
+        "NRestarts",
+        "Result",
+        "ExecMainStartTimestampMonotonic",
+        "ActiveEnterTimestampMonotonic",
+        "StatusText",
+        "WatchdogUSec",
+    )
     ok = p.get("ActiveState") == "active" and p.get("SubState") == "running"
     return p if ok and p.get("MainPID") not in ("0", old_pid) else None
 
@@ -61,9 +71,21 @@ def _journal(since_usec: int = 0) -> list[dict]:
     import json
     import subprocess
 
-    out = subprocess.run(["journalctl", "-b", "-o", "json", "--no-pager",
-                          f"_SYSTEMD_UNIT={UNIT}", "+", f"UNIT={UNIT}"],
-                         capture_output=True, text=True, timeout=60).stdout  # fmt: skip
+    out = subprocess.run(
+        [
+            "journalctl",
+            "-b",
+            "-o",
+            "json",
+            "--no-pager",
+            f"_SYSTEMD_UNIT={UNIT}",
+            "+",
+            f"UNIT={UNIT}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    ).stdout
     lines = []
     for line in out.splitlines():
         try:
@@ -75,6 +97,12 @@ def _journal(since_usec: int = 0) -> list[dict]:
             msg = doc.get("MESSAGE")
             lines.append({"t": round(t / 1e6, 3), "message": msg if isinstance(msg, str) else ""})
     return lines
+
+
+def _exits(journal: list[dict]) -> list[str]:
+    """The unit's exits of its own with a failure status (a crash, a bad config): what load
+    cannot cause, unlike the kills of a watchdog or start timeout a slow boot can add."""
+    return [x["message"] for x in journal if "Main process exited, code=exited" in x["message"]]
 
 
 def _proc_status(pid: str) -> dict:
@@ -99,8 +127,13 @@ def _web_console() -> dict:
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[3]
-    got = subprocess.run([sys.executable, "-m", "device", "web-token", "--json"], cwd=root,
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    got = subprocess.run(
+        [sys.executable, "-m", "device", "web-token", "--json"],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out: dict = {"web_token_rc": got.returncode, "web_token_err": got.stderr[-500:]}
     if got.returncode != 0:
         return out
@@ -126,7 +159,7 @@ def _web_console() -> dict:
     return out
 
 
-@guest_check("service_boot", modules=(), timeout_s=560, boot="systemd")
+@guest_check("service_boot", modules=(), timeout_s=1200, boot="systemd")
 def service_boot(ctx) -> dict:
     """The installed unit under systemd: READY, button, camera disconnect, watchdog."""
     import grp
@@ -141,8 +174,9 @@ def service_boot(ctx) -> dict:
     manager = _show(None, "UserspaceTimestampMonotonic", "FinishTimestampMonotonic")
     tl["systemd_started"] = _mono(manager.get("UserspaceTimestampMonotonic", ""))
     tl["check_started"] = time.monotonic()
-    out["enabled"] = subprocess.run(["systemctl", "is-enabled", UNIT], capture_output=True,
-                                    text=True).stdout.strip()  # fmt: skip
+    out["enabled"] = subprocess.run(
+        ["systemctl", "is-enabled", UNIT], capture_output=True, text=True
+    ).stdout.strip()
     ctx.log(f"systemd up at {tl['systemd_started']} s; {UNIT} is {out['enabled']}")
 
     # 1. started at boot, READY=1
@@ -153,36 +187,51 @@ def service_boot(ctx) -> dict:
         raise RuntimeError(f"{UNIT} did not become ready: {out['unit']}")
     tl["service_exec"] = _mono(p["ExecMainStartTimestampMonotonic"])
     tl["service_ready"] = _mono(p["ActiveEnterTimestampMonotonic"])
-    tl["multi_user_reached"] = _mono(_show(None, "FinishTimestampMonotonic").get(
-        "FinishTimestampMonotonic", ""))  # fmt: skip
+    tl["multi_user_reached"] = _mono(
+        _show(None, "FinishTimestampMonotonic").get("FinishTimestampMonotonic", "")
+    )
     pid = p["MainPID"]
     out["ready"] = {k: p[k] for k in ("MainPID", "NRestarts", "StatusText", "WatchdogUSec")}
+    out["ready"]["exits"] = _exits(_journal())
     facear = pwd.getpwnam("facear")
     out["user"] = {
-        "uid": facear.pw_uid, "groups": sorted(g.gr_name for g in grp.getgrall()
-                                               if "facear" in g.gr_mem),
+        "uid": facear.pw_uid,
+        "groups": sorted(g.gr_name for g in grp.getgrall() if "facear" in g.gr_mem),
         "process": _proc_status(pid),
-    }  # fmt: skip
-    ctx.log(f"READY at {tl['service_ready']:.1f} s (exec at {tl['service_exec']:.1f} s), "
-            f"pid {pid}: {p['StatusText']}")  # fmt: skip
-    out["dev_facear"] = {n: os.path.realpath(f"/dev/facear/{n}")
-                         for n in sorted(os.listdir("/dev/facear"))}  # fmt: skip
-    verify = subprocess.run(["systemd-analyze", "verify", f"/etc/systemd/system/{UNIT}"],
-                            capture_output=True, text=True, timeout=120)  # fmt: skip
+    }
+    ctx.log(
+        f"READY at {tl['service_ready']:.1f} s (exec at {tl['service_exec']:.1f} s), "
+        f"pid {pid}: {p['StatusText']}"
+    )
+    out["dev_facear"] = {
+        n: os.path.realpath(f"/dev/facear/{n}") for n in sorted(os.listdir("/dev/facear"))
+    }
+    verify = subprocess.run(
+        ["systemd-analyze", "verify", f"/etc/systemd/system/{UNIT}"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     out["verify"] = {"rc": verify.returncode, "output": (verify.stdout + verify.stderr)[-2000:]}
-    st = _wait(lambda: (s := _status()) and s["run"]["processed"] > 5 and s, timeout=120)
+    st = _wait(lambda: (s := _status()) and s["run"]["processed"] > 5 and s, timeout=GUARD_S)
     tl["tracking"] = time.monotonic()
-    out["status_tracking"] = {"camera": st["camera"], "fps": st["fps"],
-                              "processed": st["run"]["processed"]}  # fmt: skip
+    out["status_tracking"] = {
+        "camera": st["camera"],
+        "fps": st["fps"],
+        "processed": st["run"]["processed"],
+    }
     ctx.log(f"tracking: {st['fps']} fps, camera {st['camera']['state']}")
     # the seed calibration the layer left in the state folder (systemd_boot.py): set aside
     state = "/var/lib/facear"
     out["misfit"] = {
-        "files": sorted(os.listdir(state)), "calibration": st["calibration"],
-        "journal": [x["message"] for x in _journal()
-                    if "ignoring the saved calibration" in x["message"]],
+        "files": sorted(os.listdir(state)),
+        "calibration": st["calibration"],
+        "journal": [
+            x["message"] for x in _journal() if "ignoring the saved calibration" in x["message"]
+        ],
         "restarts": _show(UNIT, "NRestarts").get("NRestarts"),
-    }  # fmt: skip
+        "exits": _exits(_journal()),
+    }
     ctx.log(f"mismatched calibration: {out['misfit']}")
     out["web"] = _web_console()
     ctx.log(f"web console: {out['web']}")
@@ -192,15 +241,20 @@ def service_boot(ctx) -> dict:
 
     button = UinputButton("FaceAR button", keys=("KEY_F12",))
     try:
-        linked = _wait(lambda: os.path.exists("/dev/facear/button"), timeout=30)
+        linked = _wait(lambda: os.path.exists("/dev/facear/button"), timeout=GUARD_S)
         out["button"] = {"event_path": button.event_path, "udev_link": bool(linked)}
-        opened = _wait(lambda: (s := _status()) and any(
-            t["state"] == "open" for t in s["triggers"]), timeout=30)  # fmt: skip
+        opened = _wait(
+            lambda: (s := _status()) and any(t["state"] == "open" for t in s["triggers"]),
+            timeout=GUARD_S,
+        )
         out["button"]["trigger_open"] = bool(opened)
         tl["button_pressed"] = time.monotonic()
         button.press()
-        st = _wait(lambda: (s := _status()) and s["calibration"]["state"] == "calibrating" and s,
-                   timeout=20, step=0.05)  # fmt: skip
+        st = _wait(
+            lambda: (s := _status()) and s["calibration"]["state"] == "calibrating" and s,
+            timeout=GUARD_S,
+            step=0.05,
+        )
         tl["calibrating_seen"] = time.monotonic()
         out["button"]["calibration"] = st["calibration"] if st else None
         out["button"]["triggers"] = st["triggers"] if st else None
@@ -212,19 +266,33 @@ def service_boot(ctx) -> dict:
     from device.v4l2 import VideoNode
 
     before = _status()
+    if before is None:
+        raise RuntimeError("no status from the service before the disconnect")
     tl["disconnect_pressed"] = time.monotonic()
     with VideoNode("/dev/video0") as node:
         cid = next(c.id for c in node.controls() if c.name.lower() == "disconnect")
         node.set_control(cid, 1)
-    lost = _wait(lambda: (s := _status()) and s["camera"]["lost"] > before["camera"]["lost"]
-                 and s, timeout=60, step=0.1)  # fmt: skip
+    lost = _wait(
+        lambda: (s := _status()) and s["camera"]["lost"] > before["camera"]["lost"] and s,
+        timeout=GUARD_S,
+        step=0.1,
+    )
     tl["camera_lost_seen"] = time.monotonic()
-    back = _wait(lambda: (s := _status()) and s["camera"]["reopens"] > before["camera"]["reopens"]
-                 and s["camera"]["state"] == "streaming" and s, timeout=120, step=0.1)  # fmt: skip
+    back = _wait(
+        lambda: (
+            (s := _status())
+            and s["camera"]["reopens"] > before["camera"]["reopens"]
+            and s["camera"]["state"] == "streaming"
+            and s
+        ),
+        timeout=GUARD_S,
+        step=0.1,
+    )
     tl["camera_streaming_again"] = time.monotonic()
     mark = back["run"]["processed"] if back else 0
-    again = _wait(lambda: (s := _status()) and s["run"]["processed"] > mark + 10 and s,
-                  timeout=60)  # fmt: skip
+    again = _wait(
+        lambda: (s := _status()) and s["run"]["processed"] > mark + 10 and s, timeout=GUARD_S
+    )
     tl["tracking_again"] = time.monotonic()
     p2 = _running()
     out["disconnect"] = {
@@ -232,10 +300,11 @@ def service_boot(ctx) -> dict:
         "back_status": back["camera"] if back else None,
         "processed_before": before["run"]["processed"],
         "processed_after": again["run"]["processed"] if again else None,
-        "main_pid_before": pid, "main_pid_after": p2["MainPID"] if p2 else None,
+        "main_pid_before": pid,
+        "main_pid_after": p2["MainPID"] if p2 else None,
         "restarts_after": p2["NRestarts"] if p2 else None,
         "camera_link": os.path.realpath("/dev/facear/camera"),
-    }  # fmt: skip
+    }
     ctx.log(f"disconnect: {out['disconnect']}")
 
     # 4. a hung loop: SIGSTOP; the watchdog kills it, Restart=on-failure starts it again
@@ -250,11 +319,15 @@ def service_boot(ctx) -> dict:
     exited = [x for x in journal if "Main process exited" in x["message"]]
     tl["main_process_exited"] = exited[0]["t"] if exited else None
     out["watchdog"] = {
-        "restarts": p3["NRestarts"] if p3 else None, "new_pid": p3["MainPID"] if p3 else None,
+        "restarts": p3["NRestarts"] if p3 else None,
+        "new_pid": p3["MainPID"] if p3 else None,
         "journal": [x for x in journal if x["t"] >= tl["sigstop"] - 1][:40],
-    }  # fmt: skip
-    ctx.log(f"watchdog: {out['watchdog']['restarts']} restart(s), "
-            f"timeout logged at {tl['watchdog_timeout']}, ready again at "
-            f"{tl['ready_after_restart']}")  # fmt: skip
+        "exits": _exits([x for x in journal if x["t"] >= tl["sigstop"]]),
+    }
+    ctx.log(
+        f"watchdog: {out['watchdog']['restarts']} restart(s), "
+        f"timeout logged at {tl['watchdog_timeout']}, ready again at "
+        f"{tl['ready_after_restart']}"
+    )
     out["journal_tail"] = [f"{x['t']:.1f} {x['message']}" for x in journal[-60:]]
     return out

@@ -6,6 +6,7 @@ asserts on what they return.
 """
 
 from itertools import pairwise
+from typing import Any
 
 from ..registry import guest_check
 
@@ -13,6 +14,8 @@ CAPTURE = "/dev/video0"
 OUTPUT = "/dev/video1"
 # formats vivid offers whose grey image comes from a different memory layout
 FORMATS = ("YUYV", "UYVY", "GREY", "NV12", "YU12", "RGB3")
+FAST_FRAMES = 150  # the fast consumer's frames: some 6 s at vivid's 25 fps
+REOPEN_GUARD_S = 120.0  # vivid reconnects once released; this only guards against a hang
 
 
 def _profile(gray, bands: int = 32) -> list[float]:
@@ -126,14 +129,14 @@ def stream(ctx) -> dict:
 
     from device.v4l2 import CaptureSettings, V4L2Camera
 
-    out = {}
+    out: dict[str, Any] = {}
     with V4L2Camera(CAPTURE, CaptureSettings(640, 480, 30, pixel_format="YUYV")) as cam:
-        out["mode"] = f"{cam.format} @ {cam.fps:g} fps, {len(cam._buffers)} buffers"
+        out["mode"] = f"{cam.format} @ {cam.fps:g} fps, {len(cam._buffers or ())} buffers"
         first = time.monotonic()
         frames = []
-        for frame in cam.frames():
+        for frame in cam.frames():  # a count, not a wall time: load leaves the count alone
             frames.append((frame.seq, frame.timestamp))
-            if time.monotonic() - first > 6.0:
+            if len(frames) == FAST_FRAMES:
                 break
         wall = time.monotonic() - first
         span = frames[-1][1] - frames[0][1]
@@ -164,7 +167,7 @@ def stream(ctx) -> dict:
         out["slow"] = {
             "seqs": seqs,
             "ages_s": ages,
-            "interval_s": float(cam.interval),
+            "interval_s": float(cam.interval or 0),
             "dropped": after["dropped"] - before["dropped"],
             "drained": after["drained"] - before["drained"],
             "gap_total": sum(b - a - 1 for a, b in pairwise(seqs)),
@@ -236,6 +239,7 @@ def disconnect(ctx) -> dict:
     import time
 
     from device.core.frame import CameraLost
+    from device.core.retry import Backoff
     from device.v4l2 import CaptureSettings, V4L2Camera, V4L2Error, VideoNode
 
     from ..guestlib import mappings, open_fds
@@ -272,10 +276,14 @@ def disconnect(ctx) -> dict:
     cam.close()
     reader.join(5.0)
     out["threaded_close"] = {
-        "frames": len(got), "reader_ended": not reader.is_alive(), "errors": errors,
-        "close_s": time.monotonic() - closed_at, "closed": cam.closed,
-        "fds": len(open_fds()), "maps": len(mappings(CAPTURE)),
-    }  # fmt: skip
+        "frames": len(got),
+        "reader_ended": not reader.is_alive(),
+        "errors": errors,
+        "close_s": time.monotonic() - closed_at,
+        "closed": cam.closed,
+        "fds": len(open_fds()),
+        "maps": len(mappings(CAPTURE)),
+    }
     ctx.log(f"close() from another thread: {out['threaded_close']}")
 
     cam = V4L2Camera(CAPTURE, settings)
@@ -312,14 +320,15 @@ def disconnect(ctx) -> dict:
     # vivid "reconnects" once its last user has closed the node, as a replugged camera comes
     # back: reopening works only if CameraLost released everything. Reopen with a backoff.
     reopened, attempts = None, []
-    for delay in (0.0, 0.2, 0.5, 1.0, 2.0):
-        time.sleep(delay)
+    backoff, guard = Backoff(0.2, 2.0), time.monotonic() + REOPEN_GUARD_S
+    while reopened is None and time.monotonic() < guard:
         try:
             with V4L2Camera(CAPTURE, settings) as cam:
                 reopened = [f.seq for f in _frames(cam, 3)]
-            break
         except V4L2Error as e:
             attempts.append(str(e))
+            time.sleep(backoff.delay)
+            backoff.grow()
     out["reopen_attempts_failed"] = attempts
     out["after_reopen_seqs"] = reopened
     ctx.log(f"reopened after {len(attempts)} failed attempts: frames {reopened}")
