@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import http.client
 import os
 import socket
 import subprocess
@@ -39,6 +40,9 @@ from pathlib import Path
 from typing import Any
 
 from device.cli.cmd_bench import Bench, print_report, register_bench
+from device.service.control import request
+from device.web.browser import headless_chromium, unavailable_reason
+from hw_sim.synth import cached_video
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -140,8 +144,6 @@ class StatusPoller(threading.Thread):
         self.results: list[tuple[int, float]] = []  # (status or -1 on error, seconds)
 
     def ask(self) -> tuple[int, float]:
-        import http.client  # noqa: PLC0415
-
         t = time.perf_counter()
         headers = {"Authorization": f"Bearer {self.token}"} if self.token else {}
         try:
@@ -200,8 +202,6 @@ class _Service:
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT)
 
     def status(self) -> dict[str, Any]:
-        from device.service.control import request  # noqa: PLC0415
-
         return request(self.socket, {"cmd": "status"})["status"]
 
     def wait_ready(self, timeout: float = 120.0) -> None:
@@ -264,8 +264,6 @@ def _with_readers(svc: _Service, port: int, paths: tuple[str, ...], seconds: flo
 
 
 def _with_chromium(svc: _Service, port: int, seconds: float) -> dict:
-    from device.web.browser import headless_chromium, unavailable_reason  # noqa: PLC0415
-
     reason = unavailable_reason()
     if reason is not None:
         return {"skipped": reason}
@@ -334,8 +332,6 @@ def _bench(
     token: bool = False,
 ) -> dict[str, Any]:
     """The service on `video` with no client, then `middle`'s windows, then no client again."""
-    from hw_sim.synth import cached_video  # noqa: PLC0415
-
     video = video or cached_video("calib-test")
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -17,6 +17,10 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Any
 
+from device.core.errors import ConfigError, InputError
+from device.outputs.sinks.settings import parse_size
+from headless_render.rig import RigError, load_rig
+
 BENCH_MODULES: tuple[str, ...] = (
     "device.cli.cmd_bench",
     "device.cli.bench_track",
@@ -125,6 +129,7 @@ def bench_render(
     antialias: tuple[str, ...] = ("auto",),
 ) -> list[dict[str, Any]]:
     """Frames per second of render + read-back for every rig x backend x size."""
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import ContextError, create_context  # noqa: PLC0415
 
     results: list[dict[str, Any]] = []
@@ -163,6 +168,7 @@ def _bench_one(
     aa: str,
     backend: str,
 ) -> list[dict[str, Any]]:
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.renderer import Renderer  # noqa: PLC0415
 
     results = []
@@ -201,10 +207,6 @@ def _bench_one(
 
 
 def _run_render(args: argparse.Namespace) -> int:
-    from device.core.errors import ConfigError, InputError  # noqa: PLC0415
-    from device.outputs.sinks.settings import parse_size  # noqa: PLC0415
-    from headless_render.rig import RigError, load_rig  # noqa: PLC0415
-
     rigs: list[tuple[str, Any]] = []
     if not args.no_builtin:
         rigs.append(("builtin", load_rig("builtin")))

@@ -26,6 +26,16 @@ from typing import Any
 
 from device import config
 from device.cli.args import add_config_arg
+from device.cli.cmd_render import load_configured_rig
+from device.core.arkit import ARKIT_NAMES
+from device.core.errors import FaceARError
+from device.outputs.sinks.framebuffer import query
+from device.service.service import resolve_state_dir
+from device.tracking.detect import find_lbp_cascade
+from device.tracking.landmarks import find_dlib_model
+from device.tracking.mesh import MODEL_FILES, find_model
+from device.web.console import needs_token
+from device.web.security import TOKEN_FILE, read_token
 
 # Modules whose import registers checks (this one's are below).
 CHECK_MODULES: tuple[str, ...] = ("device.cli.cmd_check",)
@@ -136,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
 @register_check("opengl")
 def check_opengl(cfg: config.Config) -> CheckResult:
     """Both offscreen backends; which one render.backend gets."""
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import BACKENDS, probe  # noqa: PLC0415
 
     probes = {b: probe(b) for b in BACKENDS}
@@ -163,11 +174,7 @@ def check_opengl(cfg: config.Config) -> CheckResult:
 
 @register_check("rig")
 def check_rig(cfg: config.Config) -> CheckResult:
-    from device.cli.cmd_render import load_configured_rig  # noqa: PLC0415
-
     rig = load_configured_rig(cfg)
-    from device.core.arkit import ARKIT_NAMES  # noqa: PLC0415
-
     arkit = [n for n in rig.shape_names if n in ARKIT_NAMES]
     details = {
         "rig": cfg["render"]["rig"],
@@ -196,14 +203,10 @@ def check_rig(cfg: config.Config) -> CheckResult:
 @register_check("models")
 def check_models(cfg: config.Config) -> CheckResult:
     """The face detector's cascade and the landmark model the config points at."""
-    from device.core.errors import FaceARError  # noqa: PLC0415
-
     t = cfg["tracking"]
     found: dict[str, str] = {}
     problems: list[str] = []
     try:
-        from device.tracking.detect import find_lbp_cascade  # noqa: PLC0415
-
         found["lbp_cascade"] = str(find_lbp_cascade(t.get("lbp_cascade")))
     except (FaceARError, OSError) as e:
         problems.append(str(e))
@@ -215,8 +218,6 @@ def check_models(cfg: config.Config) -> CheckResult:
             problems.append(f"tracking.lbf_model {p!r}: not found")
     elif t.get("landmarks") == "dlib":
         try:
-            from device.tracking.landmarks import find_dlib_model  # noqa: PLC0415
-
             found["dlib_model"] = str(find_dlib_model(t.get("dlib_model")))
         except (FaceARError, OSError) as e:
             problems.append(str(e))
@@ -229,9 +230,6 @@ def check_models(cfg: config.Config) -> CheckResult:
 def _check_mesh_models(t: dict[str, Any], found: dict[str, str], problems: list[str]) -> list[str]:
     """The mesh backend's and BlazeFace's models and LiteRT's interpreter: a failure where the
     config uses them, a note where it does not."""
-    from device.core.errors import FaceARError  # noqa: PLC0415
-    from device.tracking.mesh import MODEL_FILES, find_model  # noqa: PLC0415
-
     kinds = ["mesh", "iris"] if t.get("landmarks") == "mesh" else []
     if t.get("detector") == "blazeface":
         kinds.append(f"blazeface_{t.get('blazeface_range', 'short')}")
@@ -263,8 +261,6 @@ def check_sinks(cfg: config.Config) -> CheckResult:
         if name == "framebuffer":
             dev = r["framebuffer"]
             try:
-                from device.outputs.sinks.framebuffer import query  # noqa: PLC0415
-
                 fd = os.open(dev, os.O_RDONLY)
                 try:
                     notes.append(f"framebuffer {dev}: {query(fd).describe()}")
@@ -316,10 +312,6 @@ def check_http(cfg: config.Config) -> CheckResult:
 def check_web(cfg: config.Config) -> CheckResult:
     if not cfg["web"]["enabled"]:
         return CheckResult("skip", "web console off (web.enabled, or `facear run --web`)")
-    from device.service.service import resolve_state_dir  # noqa: PLC0415
-    from device.web.console import needs_token  # noqa: PLC0415
-    from device.web.security import TOKEN_FILE, read_token  # noqa: PLC0415
-
     where = f"http://{cfg['http']['host']}:{cfg['http']['port']}/"
     if not needs_token(cfg):
         return CheckResult("ok", f"console on {where} (loopback: no token)")

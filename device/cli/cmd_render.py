@@ -15,7 +15,14 @@ from typing import Any
 
 from device import config
 from device.cli.args import add_config_arg
+from device.core.arkit import ARKIT_NAMES
 from device.core.errors import ConfigError, FaceARError, InputError
+from device.outputs.sinks import build_render_loop, build_sinks
+from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image
+from device.outputs.sinks.settings import parse_size
+from device.web.http_server import from_config
+from headless_render.names import parse_table, parse_weights
+from headless_render.rig import RigError, load_rig
 
 log = logging.getLogger("facear.render")
 
@@ -141,9 +148,6 @@ def parse_rotation(text: str) -> tuple[float, float, float]:
 
 
 def load_configured_rig(cfg: config.Config) -> Any:
-    from headless_render.names import parse_table  # noqa: PLC0415
-    from headless_render.rig import RigError, load_rig  # noqa: PLC0415
-
     try:
         table = parse_table(cfg["render"]["name_map"])
     except ValueError as e:
@@ -180,11 +184,8 @@ def _names(rig: Any) -> int:
 
 
 def _one(cfg: config.Config, args: argparse.Namespace) -> int:
-    from device.core.arkit import ARKIT_NAMES  # noqa: PLC0415
-    from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image  # noqa: PLC0415
-    from device.outputs.sinks.settings import parse_size  # noqa: PLC0415
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import ContextError  # noqa: PLC0415
-    from headless_render.names import parse_weights  # noqa: PLC0415
     from headless_render.renderer import Renderer  # noqa: PLC0415
 
     out = Path(args.out)
@@ -289,8 +290,7 @@ def _play(
 
 
 def _live(cfg: config.Config, args: argparse.Namespace) -> int:
-    from device.outputs.sinks import build_render_loop, build_sinks  # noqa: PLC0415
-    from device.web.http_server import from_config  # noqa: PLC0415
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import ContextError  # noqa: PLC0415
 
     names = cfg["render"]["sinks"]

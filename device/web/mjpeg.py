@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import cv2
 import numpy as np
 
 from device.web.http_head import HttpError
@@ -15,8 +16,6 @@ from device.web.http_request import Request
 
 
 def encode_jpeg(frame: np.ndarray, quality: int = 85) -> bytes:
-    import cv2  # noqa: PLC0415 - OpenCV loads only when a client asks for a frame
-
     ok, buf = cv2.imencode(
         ".jpg", np.ascontiguousarray(frame[:, :, ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)]
     )

@@ -17,6 +17,8 @@ import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from . import checks
+
 # Every kernel module a check may ask for, with the parameters all checks share (one boot).
 KERNEL_MODULES: dict[str, str] = {
     # one vivid instance: /dev/video0 = capture (bit 0), /dev/video1 = video output (bit 8);
@@ -87,8 +89,6 @@ def guest_check(
 def discover(boot: str | None = "plain") -> dict[str, GuestCheck]:
     """Import every module of hw_sim.vm.checks, so that all checks are registered; return
     those of the `boot` ("plain": the shared checks boot, "systemd", None: all)."""
-    from . import checks  # noqa: PLC0415
-
     for info in sorted(pkgutil.iter_modules(checks.__path__), key=lambda m: m.name):
         importlib.import_module(f"{checks.__name__}.{info.name}")
     return {n: c for n, c in CHECKS.items() if boot is None or c.boot == boot}
