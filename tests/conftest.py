@@ -51,7 +51,12 @@ _vm_runs: list = []
 def _vm_progress(config: pytest.Config):
     """The VM's phases as they happen, past pytest's capture: a boot takes minutes."""
     reporter = config.pluginmanager.get_plugin("terminalreporter")
-    return lambda line: reporter.write_line(f"vm: {line}")
+
+    def show(line: str) -> None:
+        reporter.write_line(f"vm: {line}")
+        reporter.flush()  # a CI log is a pipe: unflushed, the lines would come at the end
+
+    return show
 
 
 @pytest.fixture(scope="session")

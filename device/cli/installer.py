@@ -210,7 +210,7 @@ class Installer:
                 self.copy_install(venv)
             if not self.live:
                 self.relocate(venv)
-            stamp.write_text(json.dumps(want, indent=2) + "\n")
+            write_atomic(stamp, (json.dumps(want, indent=2) + "\n").encode())
             self.note(
                 "program",
                 "installed" if have is None else "updated",

@@ -26,8 +26,14 @@ from http.cookies import CookieError, SimpleCookie
 from pathlib import Path
 
 from device.core.atomicio import write_atomic
-from device.web.http_head import DEFAULT_PORTS, normal_host, parse_authority, parse_origin
-from device.web.http_server import HttpError, Request
+from device.web.http_head import (
+    DEFAULT_PORTS,
+    HttpError,
+    normal_host,
+    parse_authority,
+    parse_origin,
+)
+from device.web.http_request import Request
 
 log = logging.getLogger(__name__)
 
