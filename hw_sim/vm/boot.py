@@ -26,12 +26,20 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .qemu import (
+    BUILD,
+    KVM_PROBE_S,
+    KVM_VERDICT,
+    QEMU,
+    REPO,
+    kvm_hung_before,
+    kvm_usable,
+    qemu_command,
+    record_kvm_hang,
+)
 from .registry import KERNEL_MODULES, GuestCheck
 
-REPO = Path(__file__).resolve().parents[2]
-BUILD = REPO / "build" / "vm"
 GUEST_INIT = Path(__file__).resolve().with_name("guest_init.sh")
-QEMU = "qemu-system-x86_64"
 # the initramfs only has to mount the root over 9p; everything else loads from that root
 INITRAMFS_MODULES = ("9p", "9pnet", "9pnet_virtio", "virtio_pci")
 DONE = "FACEAR-VM-DONE"
@@ -237,8 +245,8 @@ def run_checks(
     budget = boot_timeout_s + sum(c.timeout_s + 10 for c in checks)
     mode = (accel or os.environ.get("FACEAR_VM_ACCEL") or "auto").lower()
     notes = []
-    if mode in ("auto", "kvm") and _kvm_usable():
-        if mode == "auto" and _kvm_hung_before():
+    if mode in ("auto", "kvm") and kvm_usable():
+        if mode == "auto" and kvm_hung_before():
             notes.append(
                 f"KVM: hung on this host before ({KVM_VERDICT.relative_to(REPO)}): "
                 "TCG straight away"
@@ -259,7 +267,7 @@ def run_checks(
             )
             if run is not None:
                 return _collect(run, checks, version, notes)
-            _record_kvm_hang()
+            record_kvm_hang()
             progress(f"KVM: no console output within {KVM_PROBE_S:g} s: booting with TCG")
             notes.append(
                 f"KVM: no console output within {KVM_PROBE_S:g} s (the guest hung): "
@@ -274,38 +282,6 @@ def run_checks(
     return _collect(run, checks, version, notes)
 
 
-KVM_PROBE_S = 12.0
-KVM_VERDICT = BUILD / "kvm-hangs.json"
-
-
-def _host_key() -> str:
-    """This host as far as a KVM hang goes: its kernel and the qemu binary."""
-    qemu = shutil.which(QEMU) or QEMU
-    stat = os.stat(qemu)
-    return f"{os.uname().release} {os.uname().version} {qemu} {stat.st_size} {stat.st_mtime_ns}"
-
-
-def _kvm_hung_before() -> bool:
-    try:
-        return json.loads(KVM_VERDICT.read_text()).get("host") == _host_key()
-    except (OSError, ValueError):
-        return False
-
-
-def _record_kvm_hang() -> None:
-    BUILD.mkdir(parents=True, exist_ok=True)
-    KVM_VERDICT.write_text(json.dumps({"host": _host_key(), "seen": time.time()}))
-
-
-def _kvm_usable() -> bool:
-    try:
-        fd = os.open("/dev/kvm", os.O_RDWR | os.O_CLOEXEC)
-    except OSError:
-        return False
-    os.close(fd)
-    return True
-
-
 @dataclass
 class _Boot:
     accel: str
@@ -313,10 +289,6 @@ class _Boot:
     total_s: float
     console: str
     results_dir: Path
-
-
-def _qemu_path_arg(path: Path) -> str:
-    return str(path).replace(",", ",,")  # qemu's option syntax doubles commas
 
 
 def _boot(
@@ -336,66 +308,9 @@ def _boot(
     console's phase lines go to `progress` as they come."""
     console_path = results_dir / f"console-{accel}.log"
     console_path.unlink(missing_ok=True)
-    cmdline = " ".join(
-        [
-            "root=hostroot",
-            "rootfstype=9p",
-            "rootflags=trans=virtio,version=9p2000.L,msize=512000,cache=loose",
-            "ro",
-            f"init={init}",
-            "console=ttyS0",
-            "panic=-1",
-            "loglevel=4",
-            "printk.time=1",
-            f"facear.results={results_dir}",
-            f"facear.python={sys.executable}",
-            f"facear.repo={REPO}",
-        ]
+    cmd = qemu_command(
+        kernel, initrd, results_dir, console_path, accel, memory_mb, cpus, init, shares
     )
-    accel_args = (
-        ["-accel", "kvm", "-cpu", "host"]
-        if accel == "kvm"
-        else ["-accel", "tcg,thread=multi", "-cpu", "max"]
-    )
-    cmd = [
-        QEMU,
-        *accel_args,
-        "-m",
-        str(memory_mb),
-        "-smp",
-        str(cpus),
-        "-kernel",
-        str(kernel),
-        "-initrd",
-        str(initrd),
-        "-append",
-        cmdline,
-        "-display",
-        "none",
-        "-vga",
-        "std",
-        "-monitor",
-        "none",
-        "-no-reboot",
-        "-serial",
-        f"file:{_qemu_path_arg(console_path)}",
-        "-fsdev",
-        "local,id=hostroot,path=/,security_model=none,readonly=on,multidevs=remap",
-        "-device",
-        "virtio-9p-pci,fsdev=hostroot,mount_tag=hostroot",
-        "-fsdev",
-        f"local,id=results,path={_qemu_path_arg(results_dir)},security_model=none",
-        "-device",
-        "virtio-9p-pci,fsdev=results,mount_tag=results",
-    ]
-    for tag, folder in (shares or {}).items():
-        cmd += [
-            "-fsdev",
-            f"local,id={tag},path={_qemu_path_arg(folder)},security_model=none,readonly=on,"
-            "multidevs=remap",
-            "-device",
-            f"virtio-9p-pci,fsdev={tag},mount_tag={tag}",
-        ]
     (results_dir / f"qemu-{accel}.cmd").write_text(" ".join(cmd) + "\n")
     progress(f"booting {kernel.name} ({accel}), at most {budget_s:.0f} s")
     started = time.monotonic()

@@ -27,7 +27,8 @@ import subprocess
 import sys
 from pathlib import Path
 
-from .boot import REPO, Progress, VMRun, print_progress, run_checks
+from .boot import Progress, VMRun, print_progress, run_checks
+from .qemu import REPO
 from .registry import KERNEL_MODULES, discover
 
 SYSTEMD_INIT = Path(__file__).resolve().with_name("systemd_init.sh")
