@@ -22,11 +22,7 @@ system allows) and installs the project's own packages from the running code.
 import argparse
 import json
 
-from device.cli.install_deps import UNDECLARED, WITHOUT_DEPENDENCIES, requirement_closure
-from device.cli.install_rules import render_rules
 from device.cli.installer import Installer
-
-__all__ = ["UNDECLARED", "WITHOUT_DEPENDENCIES", "render_rules", "requirement_closure"]
 
 EXIT_CODES = """exit status:
   0   installed (or already up to date)
