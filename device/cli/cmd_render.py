@@ -15,7 +15,14 @@ from typing import Any
 
 from device import config
 from device.cli.args import add_config_arg
+from device.core.arkit import ARKIT_NAMES
 from device.core.errors import ConfigError, FaceARError, InputError
+from device.outputs.sinks import build_render_loop, build_sinks
+from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image
+from device.outputs.sinks.settings import parse_size
+from device.web.http_server import from_config
+from headless_render.names import parse_table, parse_weights
+from headless_render.rig import RigError, load_rig
 
 log = logging.getLogger("facear.render")
 
@@ -141,9 +148,6 @@ def parse_rotation(text: str) -> tuple[float, float, float]:
 
 
 def load_configured_rig(cfg: config.Config) -> Any:
-    from headless_render.names import parse_table  # noqa: PLC0415
-    from headless_render.rig import RigError, load_rig  # noqa: PLC0415
-
     try:
         table = parse_table(cfg["render"]["name_map"])
     except ValueError as e:
@@ -170,8 +174,9 @@ def _names(rig: Any) -> int:
     )
     width = max((len(s) for s in rig.source_names), default=4)
     for src, name in zip(rig.source_names, rig.shape_names, strict=True):
-        mark = "  (unknown: not an ARKit name; map it with --map)" if src in rig.unknown_names \
-            else ""  # fmt: skip
+        mark = (
+            "  (unknown: not an ARKit name; map it with --map)" if src in rig.unknown_names else ""
+        )
         print(f"  {src:<{width}}  -> {name}{mark}")
     for note in rig.notes:
         print(f"note: {note}")
@@ -179,11 +184,8 @@ def _names(rig: Any) -> int:
 
 
 def _one(cfg: config.Config, args: argparse.Namespace) -> int:
-    from device.core.arkit import ARKIT_NAMES  # noqa: PLC0415
-    from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image  # noqa: PLC0415
-    from device.outputs.sinks.settings import parse_size  # noqa: PLC0415
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import ContextError  # noqa: PLC0415
-    from headless_render.names import parse_weights  # noqa: PLC0415
     from headless_render.renderer import Renderer  # noqa: PLC0415
 
     out = Path(args.out)
@@ -247,12 +249,15 @@ def demo_pose(t: float) -> tuple[dict[str, float], tuple[float, float, float]]:
     blink = 1.0 if (t % 3.7) < 0.15 else 0.0
     w = {
         "jawOpen": 0.8 * bump(0.5, 2.5),
-        "mouthSmileLeft": bump(3.0, 5.5), "mouthSmileRight": bump(3.0, 5.5),
-        "browOuterUpLeft": bump(6.0, 7.5), "browOuterUpRight": bump(6.0, 7.5),
+        "mouthSmileLeft": bump(3.0, 5.5),
+        "mouthSmileRight": bump(3.0, 5.5),
+        "browOuterUpLeft": bump(6.0, 7.5),
+        "browOuterUpRight": bump(6.0, 7.5),
         "browInnerUp": 0.6 * bump(6.0, 7.5),
         "mouthPucker": bump(8.0, 9.5),
-        "eyeBlinkLeft": max(blink, bump(10.0, 11.5)), "eyeBlinkRight": blink,
-    }  # fmt: skip
+        "eyeBlinkLeft": max(blink, bump(10.0, 11.5)),
+        "eyeBlinkRight": blink,
+    }
     rot = (4.0 * math.sin(t * 0.7), 14.0 * math.sin(t * 0.45), 3.0 * math.sin(t * 0.3))
     return w, rot
 
@@ -278,16 +283,14 @@ def _play(
                     if r.get("pitch") is not None:
                         rot = (float(r["pitch"]), float(r["yaw"]), float(r["roll"]))
                 except (ValueError, TypeError, AttributeError) as e:
-                    raise InputError(f"--play {path}:{lineno}: not a track record ({e})") \
-                        from None  # fmt: skip
+                    raise InputError(f"--play {path}:{lineno}: not a track record ({e})") from None
                 yield t, weights, rot
         if not loop or path == "-":
             return
 
 
 def _live(cfg: config.Config, args: argparse.Namespace) -> int:
-    from device.outputs.sinks import build_render_loop, build_sinks  # noqa: PLC0415
-    from device.web.http_server import from_config  # noqa: PLC0415
+    # moderngl (OpenGL): loaded only by what renders, not at every command's start
     from headless_render.context import ContextError  # noqa: PLC0415
 
     names = cfg["render"]["sinks"]

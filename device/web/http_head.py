@@ -32,10 +32,20 @@ MAX_HEADERS = 100
 MAX_LENGTH_DIGITS = 15
 
 # headers whose second copy would make the request ambiguous
-SINGLETONS = frozenset({
-    "host", "content-length", "content-type", "origin", "authorization", "cookie",
-    "x-facear-token", "sec-fetch-site", "expect", "connection",
-})  # fmt: skip
+SINGLETONS = frozenset(
+    {
+        "host",
+        "content-length",
+        "content-type",
+        "origin",
+        "authorization",
+        "cookie",
+        "x-facear-token",
+        "sec-fetch-site",
+        "expect",
+        "connection",
+    }
+)
 
 _TOKEN = re.compile(rb"[!#$%&'*+\-.^_`|~0-9A-Za-z]+")
 _TARGET = re.compile(rb"[\x21-\x7e]+")
@@ -124,8 +134,15 @@ def parse_head(data: bytes) -> Head:
         raise HttpError(400, "empty request")
     method, target, version = _request_line(lines[0])
     headers = _header_lines(lines[1:])
-    return Head(method, target, version, headers, _content_length(headers),
-                _keep_alive(headers, version), _expect(headers))  # fmt: skip
+    return Head(
+        method,
+        target,
+        version,
+        headers,
+        _content_length(headers),
+        _keep_alive(headers, version),
+        _expect(headers),
+    )
 
 
 def _request_line(line: bytes) -> tuple[str, str, tuple[int, int]]:
@@ -162,10 +179,10 @@ def _header_lines(lines: list[bytes]) -> Headers:
             raise HttpError(400, f"control characters in header {name.decode('ascii')}")
         items.append((name.decode("ascii"), value.decode("latin-1")))
     seen: set[str] = set()
-    for name, _ in items:
-        key = name.lower()
+    for field_name, _ in items:
+        key = field_name.lower()
         if key in SINGLETONS and key in seen:
-            raise HttpError(400, f"{name} header repeated")
+            raise HttpError(400, f"{field_name} header repeated")
         seen.add(key)
     return Headers(items)
 
@@ -212,8 +229,8 @@ def parse_authority(text: str) -> tuple[str, int | None]:
             raise ValueError("unclosed [")
         host = str(ipaddress.IPv6Address(inner))  # ValueError when not an IPv6 address
     else:
-        host, colon, port = text.partition(":")
-        rest = colon + port
+        host, colon, after = text.partition(":")
+        rest = colon + after
         if not _host_name(host):
             raise ValueError(f"not a host name: {host!r}")
     if not rest:

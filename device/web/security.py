@@ -26,8 +26,14 @@ from http.cookies import CookieError, SimpleCookie
 from pathlib import Path
 
 from device.core.atomicio import write_atomic
-from device.web.http_head import DEFAULT_PORTS, normal_host, parse_authority, parse_origin
-from device.web.http_server import HttpError, Request
+from device.web.http_head import (
+    DEFAULT_PORTS,
+    HttpError,
+    normal_host,
+    parse_authority,
+    parse_origin,
+)
+from device.web.http_request import Request
 
 log = logging.getLogger(__name__)
 
@@ -194,9 +200,10 @@ class Guard:
         token = self.presented(req)
         if token is None:
             raise HttpError(
-                401, "token required: open the address `facear web-token` shows",
+                401,
+                "token required: open the address `facear web-token` shows",
                 {"WWW-Authenticate": 'Bearer realm="facear"'},
-            )  # fmt: skip
+            )
         if not self.valid(token):
             log.warning("refused a bad web token from %s for %s", req.client[0], req.path)
             raise HttpError(403, "wrong token")
