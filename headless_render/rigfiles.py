@@ -127,7 +127,11 @@ def decode_data_uri(uri: str, what: str) -> bytes:
 
 
 def check_finite(label: str, positions: np.ndarray, deltas: np.ndarray, names: list[str]) -> None:
-    """NaN or Inf vertices would draw nothing (a blank frame): refused, naming the first."""
+    """NaN or Inf vertices would draw nothing (a blank frame): refused, naming the first.
+    Checked as the 32-bit floats the rig is drawn with (a 64-bit value past their range,
+    a node translation of 3.4e38 say, becomes Inf there)."""
+    with np.errstate(over="ignore"):
+        positions, deltas = positions.astype(np.float32), deltas.astype(np.float32)
     bad = ~np.isfinite(positions).all(axis=1)
     if bad.any():
         i = int(np.argmax(bad))

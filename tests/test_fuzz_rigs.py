@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from fuzz_budget import Budget  # noqa: E402
-from hypothesis import given  # noqa: E402
+from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from headless_render.blendshapes import RigError  # noqa: E402
@@ -169,6 +169,8 @@ def _replace(doc: dict, path: tuple, value) -> None:
     ),
     st.sampled_from(["embedded", "bin file", "glb"]),
 )
+# found by the fuzzer: finite as a 64-bit float, Inf as the 32-bit one the rig is drawn with
+@example([(("nodes", 1, "translation", 0), 3.4028235677973366e38)], "embedded")
 def test_gltf_documents(changes, where):
     doc = copy.deepcopy(BASE)
     for path, value in changes:
