@@ -22,8 +22,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from device import config  # noqa: E402
 from device.core import mesh_features  # noqa: E402
+from device.service import settings as config  # noqa: E402
 from device.tracking.factory import build_pipeline  # noqa: E402
 from device.tracking.sources import VideoFile  # noqa: E402
 from hw_sim import synth  # noqa: E402
@@ -35,7 +35,8 @@ REST_SAMPLES = 15  # the take's first samples: the face at rest (the scripts sta
 
 def take_features(video: Path, truth: dict) -> np.ndarray:
     """The default profile's features (mesh) over the video's calibration take."""
-    pipeline = build_pipeline(config.load(None))
+    cfg = config.load(None)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     end = truth["takes"]["calibration"][1]
     camera = VideoFile(video)
     rows = []

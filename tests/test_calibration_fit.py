@@ -15,12 +15,12 @@ import pytest
 from helpers import wait_until
 from test_service_faults import Running, make_service
 
-from device import config
 from device.core.arkit import SEED_SHAPES
 from device.core.calibration import Calibration, load_calibration
 from device.core.errors import CalibrationFileError
 from device.core.expressions import FEATURE_NAMES
 from device.core.profiles import requirements
+from device.service import settings as config
 from device.service.control import request
 from device.service.service import CalibrationStore, status_line
 from device.tracking.video_camera import VideoCamera

@@ -3,8 +3,8 @@ import tomllib
 import numpy as np
 import pytest
 
-from device import config
-from device.core.errors import ConfigError
+from device.config import ConfigError
+from device.service import settings as config
 from device.tracking.detect import largest, make_detector
 from hw_sim import synth
 
@@ -71,7 +71,7 @@ def test_flags_override_the_file(tmp_path):
     path = tmp_path / "c.toml"
     path.write_text('[tracking]\ndetector = "haar"\nprofile = "seed"\n')
     cfg = config.load(path, {"tracking.detector": "hog", "tracking.profile": None})
-    assert cfg["tracking"]["detector"] == "hog" and cfg["tracking"]["profile"] == "seed"
+    assert cfg.tracking.detector == "hog" and cfg.tracking.profile == "seed"
 
 
 @pytest.mark.parametrize("name", ["lbp", "haar", "hog"])

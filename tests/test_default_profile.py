@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from device import config
 from device.cli.cmd_accuracy import measure
+from device.service import settings as config
 from device.tracking.factory import build_pipeline
 from device.tracking.sources import VideoFile
 from hw_sim.synth import SEED_EXPRESSIONS
@@ -54,7 +54,8 @@ def test_default_profile_beats_the_seed_where_the_seed_is_weak(results):
 
 
 def test_weights_before_calibration_and_tracking_mode(calib_test_video_lossless):
-    pipeline = build_pipeline(config.load(None, DLIB))
+    cfg = config.load(None, DLIB)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     camera = VideoFile(calib_test_video_lossless)
     results = [pipeline.process(f) for _, f in zip(range(60), camera.frames(), strict=False)]
     camera.close()

@@ -15,11 +15,12 @@ from fuzz_budget import Budget  # noqa: E402
 from hypothesis import example, given  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
-from device import config  # noqa: E402
+from device.config import ConfigError, toml_depth  # noqa: E402
 from device.core import calibration as calib  # noqa: E402
 from device.core.calibration import Calibration  # noqa: E402
-from device.core.errors import CalibrationFileError, ConfigError  # noqa: E402
+from device.core.errors import CalibrationFileError  # noqa: E402
 from device.core.profiles import Measurement, make_profile, requirements  # noqa: E402
+from device.service import settings as config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 budget = Budget()
@@ -61,9 +62,8 @@ values = st.recursive(
                                                                 max_size=5),
     max_leaves=20,
 )  # fmt: skip
-config._load_sections()
-SECTION_NAMES = sorted(config.SECTIONS)
-KEYS = {name: [k.name for k in sec.keys] for name, sec in config.SECTIONS.items()}
+SECTION_NAMES = sorted(sec.NAME for sec in config.SECTIONS)
+KEYS = {sec.NAME: [k.name for k in sec.config_keys()] for sec in config.SECTIONS}
 
 
 @st.composite
@@ -108,7 +108,7 @@ def load_config(path: Path) -> str:
         assert str(path) in str(e) or "--config" in str(e)
         assert len(str(e)) < 2000  # a megabyte value is not a megabyte message
         return "ConfigError"
-    assert set(cfg) == set(config.SECTIONS)
+    assert all(isinstance(getattr(cfg, sec.NAME), sec) for sec in config.SECTIONS)
     return "valid config"
 
 
@@ -147,9 +147,9 @@ def test_nesting_and_size_over_the_limit_is_a_config_error_in_check(tmp_path, te
 
 
 def test_the_default_config_and_legit_nesting_pass_the_scan():
-    assert config.toml_depth(config.default_toml()) <= 2
+    assert toml_depth(config.default_toml()) <= 2
     legit = '[[serial.channels]]\nsource = "a.b.c[[[{{"  # [[[[ {{{{ a.b.c.d.e\nx = [[1.5], [2]]\n'
-    assert config.toml_depth(legit) <= 3
+    assert toml_depth(legit) <= 3
 
 
 def test_sighup_with_a_deep_config_keeps_the_running_one(calib_test_video, tmp_path):

@@ -13,10 +13,10 @@ from pathlib import Path
 import pytest
 from helpers import need_tool
 
-from device import config
 from device.cli import main as cli
 from device.cli.cmd_install_service import render_rules, requirement_closure
 from device.outputs import build_outputs
+from device.service import settings as config
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -122,9 +122,9 @@ def test_the_installed_program_runs_from_its_venv(image):
     assert (root / "opt/facear/docs/service.md").exists()
     # the installed default config: the udev names, a Maestro, and channels it can carry
     cfg = config.load(root / "etc/facear/config.toml")
-    assert cfg["camera"]["device"] == "/dev/facear/camera"
-    assert cfg["serial"]["port"] == "/dev/facear/servo"
-    assert build_outputs(cfg)
+    assert cfg.camera.device == "/dev/facear/camera"
+    assert cfg.serial.port == "/dev/facear/servo"
+    assert build_outputs(cfg.serial, cfg.osc, cfg.tracking.mirror)
 
 
 def test_config_is_never_overwritten(image):

@@ -190,8 +190,8 @@ def test_the_models_get_a_colour_frame_as_rgb():
 
 
 def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
-    from device.config import load
     from device.core.frame import Frame
+    from device.service.settings import load
     from device.tracking.factory import build_pipeline
 
     script = synth.Script(amounts=[{}], poses=[synth.Pose()])
@@ -203,7 +203,11 @@ def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     # what the models read is the colour: a frame whose colour shows no face has none, though
     # its grey image does; the pipeline hands the frame's colour to the tracker
     assert MeshTracker(*tracker_parts).track(gray, np.full_like(bgr, 128)) is None
-    pipeline = build_pipeline(load(None))  # the default profile: mesh and blazeface
+    cfg = load(None)
+    pipeline = build_pipeline(
+        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov
+    )  # the default profile: mesh and blazeface
     assert pipeline.process(Frame(gray, 0.0, 0)).face
-    pipeline = build_pipeline(load(None))
+    cfg = load(None)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     assert not pipeline.process(Frame(gray, 0.0, 0, np.full_like(bgr, 128))).face

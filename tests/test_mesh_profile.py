@@ -3,10 +3,10 @@ the mesh follows of a 2-D warp, and what the out-of-the-box config is."""
 
 import pytest
 
-from device import config
 from device.cli.cmd_accuracy import measure
 from device.core import mesh_features
 from device.core.profiles import MeshDefaultProfile
+from device.service import settings as config
 from device.tracking.factory import build_pipeline
 from device.tracking.sources import VideoFile
 
@@ -17,12 +17,12 @@ def mesh_result(calib_test_video):
 
 
 def test_the_default_config_is_the_mesh_with_blazeface_and_the_seed_keeps_the_papers():
-    t = config.load(None)["tracking"]
-    assert (t["profile"], t["landmarks"], t["detector"]) == ("default", "mesh", "blazeface")
-    t = config.load(None, {"tracking.profile": "seed"})["tracking"]
-    assert (t["landmarks"], t["detector"]) == ("dlib", "lbp")
-    t = config.load(None, {"tracking.landmarks": "dlib"})["tracking"]
-    assert t["detector"] == "lbp"  # dlib keeps the detector it had
+    t = config.load(None).tracking
+    assert (t.profile, t.landmarks, t.detector) == ("default", "mesh", "blazeface")
+    t = config.load(None, {"tracking.profile": "seed"}).tracking
+    assert (t.landmarks, t.detector) == ("dlib", "lbp")
+    t = config.load(None, {"tracking.landmarks": "dlib"}).tracking
+    assert t.detector == "lbp"  # dlib keeps the detector it had
 
 
 def test_the_mesh_follows_the_jaw_the_blinks_and_the_brows_of_the_warp(mesh_result):
@@ -37,7 +37,8 @@ def test_the_mesh_follows_the_jaw_the_blinks_and_the_brows_of_the_warp(mesh_resu
 
 
 def test_the_default_pipeline_tracks_with_the_mesh_and_weights_every_shape(calib_test_video):
-    pipeline = build_pipeline(config.load(None))
+    cfg = config.load(None)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     assert isinstance(pipeline.profile, MeshDefaultProfile)
     camera = VideoFile(calib_test_video)
     results = [pipeline.process(f) for _, f in zip(range(40), camera.frames(), strict=False)]
@@ -63,7 +64,8 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
     folder = default_faces_dir()
     require(folder is not None and (folder / "landmarks.json").is_file(),
             "no faces folder (../shared/devdata/faces; or set FACEAR_FACES)")  # fmt: skip
-    tracker = build_pipeline(config.load(None)).tracker
+    cfg = config.load(None)
+    tracker = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).tracker
     pitches = []
     for _, image, _ in load_faces(folder)[1::2]:  # the report half
         tracker.reset()
@@ -100,7 +102,10 @@ def test_calibrated_rotation_is_from_the_rest_and_rotation_camera_carries_on(cal
     import numpy as np
 
     def run(calibration=None, take=None):
-        pipeline = build_pipeline(config.load(None), calibration)
+        cfg = config.load(None)
+        pipeline = build_pipeline(
+            cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration
+        )
         if take:
             pipeline.start_calibration(take)
         camera = VideoFile(calib_test_video)
@@ -135,7 +140,7 @@ def test_the_cameras_field_of_view_sets_how_much_an_off_centre_head_is_seen_from
 
     def yaw(fov):
         cfg = config.load(None, {"camera.horizontal_fov": fov})
-        profile = build_pipeline(cfg).profile
+        profile = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).profile
         return float(profile.measure(0.0, np.zeros((68, 2)), gray, fit, still=True).rotation[1])
 
     assert yaw(0.0) == pytest.approx(15.0, abs=0.01)

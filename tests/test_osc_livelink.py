@@ -12,6 +12,7 @@ from device.core.arkit import ARKIT_NAMES
 from device.outputs.engines import LIVELINK_CURVES, decode_livelink, livelink_packet
 from device.outputs.osc_out import OscOutput
 from device.outputs.sample import Sample
+from device.outputs.settings import OscSettings
 
 FACE = Sample(0, 0.0, True, {"jawOpen": 0.75, "eyeBlinkRight": 0.25, "browInnerUp": 3.0},
               (10.0, 30.0, 20.0))  # fmt: skip
@@ -68,7 +69,11 @@ def test_output_sends_packets_over_udp():
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.bind(("127.0.0.1", 0))
     rx.settimeout(5.0)
-    out = OscOutput("127.0.0.1", rx.getsockname()[1], "livelink", livelink_subject="Rig1")
+    out = OscOutput(
+        OscSettings(
+            host="127.0.0.1", port=rx.getsockname()[1], protocol="livelink", livelink_subject="Rig1"
+        )
+    )
     out.start()
     out.send(Sample(0, 0.0, False))  # no face: the app sends no curves either
     out.send(FACE)

@@ -12,6 +12,7 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 from device.outputs.engines import map_name, unity_head_quaternion, vmc_messages
 from device.outputs.osc_out import DEFAULT_PORTS, OscOutput
 from device.outputs.sample import Sample
+from device.outputs.settings import OscSettings
 
 
 class Peer:
@@ -54,7 +55,7 @@ FACE = Sample(3, 0.1, True, {"jawOpen": 0.4, "eyeBlinkLeft": 1.7, "mouthSmileRig
 
 
 def test_vmc_blendshapes_apply_and_head_arrive(peer):
-    out = OscOutput("127.0.0.1", peer.port, "vmc")
+    out = OscOutput(OscSettings(host="127.0.0.1", port=peer.port))
     out.start()
     out.send(FACE)
     assert peer.wait_for("/VMC/Ext/Bone/Pos")
@@ -76,7 +77,7 @@ def test_vmc_blendshapes_apply_and_head_arrive(peer):
 
 
 def test_vmc_without_bundles_sends_one_datagram_per_message(peer):
-    out = OscOutput("127.0.0.1", peer.port, "vmc", bundle=False)
+    out = OscOutput(OscSettings(host="127.0.0.1", port=peer.port, bundle=False))
     out.start()
     out.send(FACE)
     assert peer.wait_for("/VMC/Ext/Bone/Pos")
@@ -85,7 +86,7 @@ def test_vmc_without_bundles_sends_one_datagram_per_message(peer):
 
 
 def test_no_face_sends_nothing_over_vmc(peer):
-    out = OscOutput("127.0.0.1", peer.port, "vmc")
+    out = OscOutput(OscSettings(host="127.0.0.1", port=peer.port))
     out.start()
     out.send(Sample(0, 0.0, False))
     time.sleep(0.3)  # (the mailbox keeps only the newest sample: let the writer take it)
@@ -97,7 +98,7 @@ def test_no_face_sends_nothing_over_vmc(peer):
 
 
 def test_plain_mode(peer):
-    out = OscOutput("127.0.0.1", peer.port, "plain", names="pascal")
+    out = OscOutput(OscSettings(host="127.0.0.1", port=peer.port, protocol="plain", names="pascal"))
     out.start()
     out.send(FACE)
     assert peer.wait_for("/facear/head")
@@ -157,4 +158,4 @@ def test_head_quaternion_in_unitys_left_handed_frame():
 
 def test_default_ports():
     assert DEFAULT_PORTS == {"vmc": 39539, "plain": 9000, "livelink": 11111}
-    assert OscOutput("127.0.0.1").port == 39539
+    assert OscOutput(OscSettings(host="127.0.0.1")).port == 39539

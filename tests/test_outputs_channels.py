@@ -6,8 +6,7 @@ import tomllib
 import numpy as np
 import pytest
 
-from device import config
-from device.core.errors import ConfigError
+from device.config import ConfigError
 from device.outputs.channels import (
     ChannelMixer,
     ChannelSpec,
@@ -16,6 +15,7 @@ from device.outputs.channels import (
     pulse_for,
 )
 from device.outputs.sample import Sample
+from device.service import settings as config
 
 JAW = ChannelSpec(0, "jawOpen", 1000, 2000, slew_us_per_s=0, deadband_us=0)
 YAW = ChannelSpec(1, "yaw", 1100, 1900, slew_us_per_s=0, deadband_us=0)
@@ -181,7 +181,7 @@ input_max = 20
 invert = true
 """,
     )
-    specs = parse_channels(cfg["serial"]["channels"])
+    specs = parse_channels(cfg.serial.channels)
     assert [s.channel for s in specs] == [0, 3]
     assert specs[0].min_us == 1100.0 and specs[1].invert and specs[1].input_range == (-20, 20)
 
@@ -222,7 +222,7 @@ def test_default_config_prints_valid_channel_tables():
     doc = tomllib.loads(config.default_toml())
     specs = parse_channels(doc["serial"]["channels"])
     assert [s.source for s in specs][:2] == ["jawOpen", "eyeBlinkLeft"]
-    assert specs == parse_channels(config.defaults()["serial"]["channels"])
+    assert specs == parse_channels(config.load(None).serial.channels)
 
 
 def test_serial_and_osc_keys_are_validated(tmp_path):
@@ -233,4 +233,4 @@ def test_serial_and_osc_keys_are_validated(tmp_path):
     with pytest.raises(ConfigError, match="osc.name_table"):
         _cfg(tmp_path, "[osc]\nname_table = { jawOpen = 3 }\n")
     cfg = _cfg(tmp_path, '[osc]\nhost = "127.0.0.1"\nname_table = { jawOpen = "MouthOpen" }\n')
-    assert cfg["osc"]["name_table"] == {"jawOpen": "MouthOpen"}
+    assert cfg.osc.name_table == {"jawOpen": "MouthOpen"}

@@ -19,9 +19,9 @@ from helpers import JAW_YAW_CHANNELS, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
-from device import config
 from device.cli import main as cli
 from device.core.frame import CameraLost
+from device.service import settings as config
 from device.service.service import RunLoop
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
@@ -179,7 +179,8 @@ def follow_score(records, truth, traj, frames_range):
 def calibration_file(calib_test_video, calib_test_truth, tmp_path_factory) -> Path:
     """The video's calibration take, as `facear track --calibrate-frames N` would make it."""
     n = calib_test_truth["takes"]["calibration"][1]
-    pipeline = build_pipeline(config.load(None))
+    cfg = config.load(None)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     video = VideoFile(calib_test_video)
     for _ in track_frames(pipeline, itertools.islice(video.frames(), n), calibrate_frames=n):
         pass
@@ -389,7 +390,9 @@ def test_a_lost_camera_is_reopened_and_the_run_goes_on(
     from device.core.calibration import Calibration
 
     cfg = config.load(None)
-    pipeline = build_pipeline(cfg, Calibration.load(calibration_file))
+    pipeline = build_pipeline(
+        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, Calibration.load(calibration_file)
+    )
     opened = []
 
     def open_camera():

@@ -7,8 +7,8 @@ import math
 
 import pytest
 
-from device import config
 from device.cli.cmd_accuracy import measure
+from device.service import settings as config
 from hw_sim.synth import SEED_EXPRESSIONS
 
 

@@ -2,6 +2,7 @@
 port to pyserial): every protocol, non-blocking delivery, unplug/replug, backoff, failsafe,
 shutdown to neutral."""
 
+import dataclasses
 import socket
 import threading
 import time
@@ -12,6 +13,7 @@ import pytest
 from device.outputs.channels import ChannelSpec
 from device.outputs.sample import Sample
 from device.outputs.serial_out import SerialOutput
+from device.outputs.settings import SerialSettings
 from device.outputs.wire import FLAG_FACE, FLAG_FAILSAFE
 from device.outputs.worker import Mailbox
 from hw_sim.serial_sim import FacearDecoder, ServoControllerSim, VirtualSerialPort
@@ -38,11 +40,17 @@ def pty():
     port.close()
 
 
+def serial_output(port_path, specs=SPECS, **settings):
+    """A SerialOutput on `port_path` driving `specs`, the other [serial] keys as given."""
+    tables = [{k: v for k, v in dataclasses.asdict(s).items() if v is not None} for s in specs]
+    return SerialOutput(SerialSettings(port=port_path, channels=tables, **settings))
+
+
 def make_output(port_path, protocol="facear", **kw):
     kw.setdefault("rate_hz", 100.0)
     kw.setdefault("reconnect_min_s", 0.02)
     kw.setdefault("reconnect_max_s", 0.2)
-    return SerialOutput(port_path, SPECS, protocol, **kw)
+    return serial_output(port_path, protocol=protocol, **kw)
 
 
 @pytest.mark.parametrize("protocol, model", [("facear", "mini"), ("maestro", "mini"),
@@ -66,7 +74,7 @@ def test_each_protocol_reaches_the_controller(pty, protocol, model):
 
 def test_facear_flags_say_face_then_failsafe(pty):
     with ServoControllerSim(pty) as sim:
-        out = make_output(pty.path, hold_s=0.1, ease_s=0.1)
+        out = make_output(pty.path, failsafe_hold_s=0.1, failsafe_ease_s=0.1)
         out.start()
         out.send(sample(jaw=1.0))
         assert wait_until(lambda: any(r.info["flags"] & FLAG_FACE for r in sim.received))
@@ -82,7 +90,7 @@ def test_send_never_waits_for_a_stuck_port(pty):
     # nobody reads the pty: its buffer (20 KiB here) fills, writes time out; send() keeps
     # returning at once
     wide = [ChannelSpec(i, "jawOpen") for i in range(32)]  # 72-byte frames
-    out = SerialOutput(pty.path, wide, rate_hz=500.0, write_timeout_s=0.01)
+    out = serial_output(pty.path, wide, rate_hz=500.0, write_timeout_s=0.01)
     out.start()
     assert wait_until(lambda: out.stats()["timeouts"] > 0)
     before = out.stats()["dropped"]
@@ -124,7 +132,7 @@ def test_unplug_and_replug_is_survived(pty):
 
 def test_a_port_missing_at_start_is_retried_with_backoff(tmp_path):
     path = tmp_path / "ttyLATER"
-    out = SerialOutput(str(path), SPECS, rate_hz=200.0, reconnect_min_s=0.05, reconnect_max_s=0.4)
+    out = serial_output(str(path), rate_hz=200.0, reconnect_min_s=0.05, reconnect_max_s=0.4)
     out.start()
     out.send(sample(jaw=0.6))
     time.sleep(1.0)
@@ -163,7 +171,7 @@ def test_a_port_can_be_a_pyserial_url():
     srv = socket.socket()
     srv.bind(("127.0.0.1", 0))
     srv.listen(1)
-    out = SerialOutput(f"socket://127.0.0.1:{srv.getsockname()[1]}", SPECS, rate_hz=100.0)
+    out = serial_output(f"socket://127.0.0.1:{srv.getsockname()[1]}", rate_hz=100.0)
     out.start()
     out.send(sample(jaw=0.1))
     conn, _ = srv.accept()

@@ -7,7 +7,6 @@ tests/test_service_e2e.py; here: a hung loop vs. a camera in backoff (watchdog),
 OSC unreachable, SIGHUP reload, a bad saved calibration, a camera missing at start, rendering,
 and config errors."""
 
-import json
 import os
 import signal
 import socket
@@ -22,9 +21,9 @@ import numpy as np
 import pytest
 from helpers import wait_until
 
-from device import config
 from device.cli import main as cli
 from device.cli.cmd_run import camera_opener
+from device.service import settings as config
 from device.service.notify import Notifier, NotifyListener
 from device.service.service import Service, status_line
 from device.tracking.sources import VideoFile
@@ -508,6 +507,5 @@ fps = 10.0
 def test_default_config_lists_the_service_sections():
     text = config.default_toml()
     assert "[service]" in text and "[triggers]" in text
-    assert config.validate(__import__("tomllib").loads(text), "default")["service"]["stall_s"] == 10
-    doc = json.loads(json.dumps(config.load(ROOT / "systemd" / "config.toml")))
-    assert doc["service"]["calibrate_at_start"] == "never"
+    assert config.validate(__import__("tomllib").loads(text), "default").service.stall_s == 10
+    assert config.load(ROOT / "systemd" / "config.toml").service.calibrate_at_start == "never"

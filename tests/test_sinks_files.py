@@ -6,11 +6,12 @@ import cv2
 import numpy as np
 import pytest
 
-from device import config
-from device.core.errors import ConfigError, InputError
+from device.config import ConfigError
+from device.core.errors import InputError
 from device.outputs.sinks import MjpegSink, build_sinks
 from device.outputs.sinks.files import FileSink, VideoSink
 from device.outputs.sinks.v4l2out import OutputFormat, V4L2OutputSink, convert
+from device.service import settings as config
 
 
 def frame(w=64, h=48, value=(200, 100, 50)):
@@ -98,7 +99,7 @@ def test_build_sinks_from_config(tmp_path):
             "render.video": str(tmp_path / "v.avi"),
         },
     )
-    sinks = build_sinks(cfg)
+    sinks = build_sinks(cfg.render)
     assert [s.name for s in sinks] == [f"file:{tmp_path / 'f.png'}", f"video:{tmp_path / 'v.avi'}"]
     for s in sinks:
         s.close()
@@ -108,12 +109,12 @@ def test_build_sinks_from_config(tmp_path):
         config.load(None, {"render.size": "big"})
     cfg = config.load(None, {"render.sinks": ["mjpeg"]})
     with pytest.raises(ConfigError, match="HTTP server"):
-        build_sinks(cfg)
+        build_sinks(cfg.render)
     cfg = config.load(
         None, {"render.sinks": ["framebuffer"], "render.framebuffer": str(tmp_path / "fb9")}
     )
     with pytest.raises(InputError, match="fb9"):
-        build_sinks(cfg)
+        build_sinks(cfg.render)
 
 
 def test_mjpeg_sink_publishes():
@@ -130,7 +131,7 @@ def test_render_section_defaults_and_docs():
     text = config.default_toml()
     assert "[render]" in text and "[http]" in text
     cfg = config.load(None)
-    assert cfg["render"]["sinks"] == [] and cfg["http"]["host"] == "127.0.0.1"
-    assert cfg["render"]["rig"] == "builtin"
+    assert cfg.render.sinks == [] and cfg.http.host == "127.0.0.1"
+    assert cfg.render.rig == "builtin"
     cfg = config.load(None, {"render.name_map": ["Blink_L=eyeBlinkLeft"]})
-    assert cfg["render"]["name_map"] == ["Blink_L=eyeBlinkLeft"]
+    assert cfg.render.name_map == ["Blink_L=eyeBlinkLeft"]

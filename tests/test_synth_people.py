@@ -257,15 +257,16 @@ def test_the_default_profile_reads_a_nod_and_a_turn_of_these_people_to_3_degrees
     three people below 3 degrees on each axis, from the still face's angle. Solved with the
     mesh's depth weighted as its image positions (mesh_features.DEPTH_WEIGHT = 1) the nods
     read 3.6 degrees off: 0.65-0.85 of the pitch."""
-    from device import config
     from device.core import mesh_features
+    from device.service import settings as config
     from device.tracking.factory import build_pipeline
     from device.tracking.sources import VideoFile
 
     errors: dict[str, list[float]] = {"pitch": [], "yaw": []}
     for video in people_clips.values():
         truth = synth.load_truth(synth.truth_path(video))
-        tracker = build_pipeline(config.load(None)).tracker
+        cfg = config.load(None)
+        tracker = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).tracker
         camera = VideoFile(video)
         angles = []
         for frame in camera.frames():

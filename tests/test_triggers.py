@@ -17,8 +17,9 @@ from pathlib import Path
 import helpers
 import pytest
 
-from device import config
-from device.core.errors import ConfigError, InputError
+from device.config import ConfigError
+from device.core.errors import InputError
+from device.service import settings as config
 from device.service.control import ControlError, ControlServer, request
 from device.triggers import build_triggers
 from device.triggers.evdev import (
@@ -210,12 +211,12 @@ def test_status_led_blinks_while_calibrating_and_ends_off():
 def test_trigger_config_needs_chip_and_line_together():
     cfg = config.validate({"triggers": {"gpio_chip": "gpiochip0"}}, "test")
     with pytest.raises(ConfigError, match="triggers.gpio_line"):
-        build_triggers(cfg, lambda s: None)
+        build_triggers(cfg.triggers, lambda s: None)
     cfg = config.validate(
         {"triggers": {"gpio_chip": "gpiochip0", "gpio_line": "GPIO17", "evdev_device": "/x"}},
         "test",
     )
-    names = [t.name for t in build_triggers(cfg, lambda s: None, FakeGpiod())]
+    names = [t.name for t in build_triggers(cfg.triggers, lambda s: None, FakeGpiod())]
     assert names == ["gpio /dev/gpiochip0 line GPIO17", "evdev /x KEY_F12"]
     with pytest.raises(ConfigError, match="triggers.gpio_line"):
         config.validate({"triggers": {"gpio_line": -1}}, "test")

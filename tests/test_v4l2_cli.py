@@ -46,15 +46,18 @@ def test_cameras_lists_what_is_there():
 
 
 def test_camera_config_section_is_declared():
-    from device import config
+    from device.service import settings as config
     from device.v4l2.settings import capture_settings
 
     cfg = config.load(None, {"camera.width": 320, "camera.pixel_format": "YUYV"})
-    s = capture_settings(cfg)
+    s = capture_settings(cfg.camera, cfg.tracking.wants_color)
     assert (s.width, s.height, s.pixel_format, s.buffers) == (320, 480, "YUYV", 4)
     with pytest.raises(config.ConfigError, match="camera.pixel_format"):
         config.load(None, {"camera.pixel_format": "H264"})
     cfg = config.load(None, {"camera.controls": ["gain=4", "exposure = 0x20"]})
-    assert capture_settings(cfg).controls == {"gain": 4, "exposure": 32}
+    assert capture_settings(cfg.camera, cfg.tracking.wants_color).controls == {
+        "gain": 4,
+        "exposure": 32,
+    }
     with pytest.raises(config.ConfigError, match=r"camera.controls = 'gain' is not accepted"):
         config.load(None, {"camera.controls": ["gain"]})

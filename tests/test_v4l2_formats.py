@@ -283,7 +283,8 @@ def test_a_frame_too_short_for_its_colour_is_reported():
     ],
 )
 def test_the_camera_converts_to_colour_only_for_the_parts_that_read_it(overrides, color):
-    from device import config
+    from device.service import settings as config
     from device.v4l2.settings import capture_settings
 
-    assert capture_settings(config.load(None, overrides)).color is color
+    cfg = config.load(None, overrides)
+    assert capture_settings(cfg.camera, cfg.tracking.wants_color).color is color

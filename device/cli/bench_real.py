@@ -67,7 +67,7 @@ def find_clips(folder: Path) -> list[tuple[str, Path, Path]]:
 
 
 def _cfg(profile: str, landmarks: str, detector: str | None) -> Any:
-    from device import config
+    from device.service import settings as config
 
     return config.load(None, {"tracking.profile": profile, "tracking.landmarks": landmarks,
                               "tracking.detector": detector})  # fmt: skip
@@ -82,7 +82,7 @@ def _play(cfg: Any, video: Path, calibration: Any = None, take: bool = False
     from device.tracking.sources import VideoFile
 
     camera = VideoFile(video)
-    pipeline = build_pipeline(cfg, calibration)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
     start = time.perf_counter()
     try:
         # a take longer than any clip: track_frames ends it after the last frame
@@ -98,7 +98,7 @@ def run_clip(cfg: Any, video: Path, mode: str) -> tuple[list[dict[str, Any]] | N
     """Records to compare for one clip in `mode` (None: no weights in this mode), and the
     frames/s of its runs."""
     if mode == "uncalibrated":
-        if cfg["tracking"]["profile"] == "seed":
+        if cfg.tracking.profile == "seed":
             return None, float("nan")
         records, _, fps = _play(cfg, video)
         return records, fps
@@ -128,8 +128,8 @@ def run_bench(
 
 def _run_config(cfg: Any, mode: str, clips: list[tuple[str, Path, Path]],
                 refs: dict[str, list[dict[str, Any]]], max_lag: int) -> dict[str, Any]:  # fmt: skip
-    t = cfg["tracking"]
-    label = f"{t['profile']}/{t['landmarks']}/{t['detector']} {mode}"
+    t = cfg.tracking
+    label = f"{t.profile}/{t.landmarks}/{t.detector} {mode}"
     per_clip = []
     for i, (name, video, _) in enumerate(clips, 1):
         records, fps = run_clip(cfg, video, mode)
@@ -142,7 +142,7 @@ def _run_config(cfg: Any, mode: str, clips: list[tuple[str, Path, Path]],
         print(f"bench real: {label}: clip {i} of {len(clips)} {name}, {len(records)} frames, "
               f"{fps:.1f} frames/s", file=sys.stderr, flush=True)  # fmt: skip
     return {
-        "profile": t["profile"], "landmarks": t["landmarks"], "detector": t["detector"],
+        "profile": t.profile, "landmarks": t.landmarks, "detector": t.detector,
         "mode": mode, "clips": per_clip,
         "mean": agreement.summary(per_clip) if per_clip else None,
     }  # fmt: skip
@@ -224,7 +224,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.core.errors import ConfigError
+    from device.config import ConfigError
     from device.core.profiles import PROFILES
     from device.tracking.detect import DETECTORS
     from device.tracking.landmarks import LANDMARKERS

@@ -63,8 +63,8 @@ def compare(run: list[dict[str, Any]], alone: list[dict[str, Any]]) -> dict[str,
 
 
 def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
-    from device import config
     from device.core.progress import Progress
+    from device.service import settings as config
     from device.tracking.sources import ImageFiles
 
     cfg = config.load(None, {"tracking.profile": profile})
@@ -93,7 +93,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.core.errors import ConfigError, InputError
+    from device.config import ConfigError
+    from device.core.errors import InputError
     from device.tracking.sources import IMAGE_SUFFIXES, folder_images
     from hw_sim.faces import NO_FACES, default_faces_dir
 

@@ -47,14 +47,13 @@ def _pin_to_one_cpu() -> int:
 
 def _frames(path: Path, profile: str) -> list[Any]:
     """Every frame of the video, in colour only for a profile that reads it (as its camera
-    would deliver them: settings.wants_color), so the held frames' memory is its own."""
+    would deliver them: TrackingSettings.wants_color), so the held frames' memory is its own."""
     from dataclasses import replace
 
-    from device import config
-    from device.tracking.settings import wants_color
+    from device.service import settings as config
     from device.tracking.sources import VideoFile
 
-    color = wants_color(config.load(None, {"tracking.profile": profile})["tracking"])
+    color = config.load(None, {"tracking.profile": profile}).tracking.wants_color
     camera = VideoFile(path)
     try:
         return [f if color else replace(f, color=None) for f in camera.frames()]
@@ -65,13 +64,13 @@ def _frames(path: Path, profile: str) -> list[Any]:
 def _run(profile: str, frames: list[Any], calibrate_frames: int | None = None,
          calibration: Any = None,
          what: str = "") -> tuple[list[Any], list[float], Any]:  # fmt: skip
-    from device import config
     from device.core.progress import Progress
+    from device.service import settings as config
     from device.tracking.factory import build_pipeline
     from device.tracking.pipeline import track_frames
 
     cfg = config.load(None, {"tracking.profile": profile})
-    pipeline = build_pipeline(cfg, calibration)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
     results, latency = [], []
     # the progress line is written between frames, outside the timed part
     stream = Progress(f"bench {profile} {what}".rstrip(), len(frames)).wrap(

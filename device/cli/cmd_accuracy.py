@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from device import config
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.core.progress import Progress
+from device.service import settings as config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.sources import VideoFile
@@ -74,7 +74,7 @@ def _track(
 ) -> tuple[list[dict[str, Any]], Any]:
     """The records of `video` and the pipeline's calibration after it."""
     camera = VideoFile(video)
-    pipeline = build_pipeline(cfg, calibration)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
     progress = Progress(f"accuracy {video.name}", camera.frame_count)
     try:
         stream = track_frames(pipeline, camera.frames(), calib_end)
@@ -93,9 +93,9 @@ def measure(cfg: config.Config, video: Path, calibrate: bool = True) -> dict[str
     lag = evaluate.estimate_lag(records, truth)
     return {
         "video": str(video),
-        "profile": cfg["tracking"]["profile"],
-        "detector": cfg["tracking"]["detector"],
-        "landmarks": cfg["tracking"]["landmarks"],
+        "profile": cfg.tracking.profile,
+        "detector": cfg.tracking.detector,
+        "landmarks": cfg.tracking.landmarks,
         "calibrated": calibrate,
         "frames": len(records),
         "lag_frames": lag,
@@ -157,9 +157,9 @@ def run_people(cfg: config.Config, args: argparse.Namespace) -> int:
     doc = {
         "people": args.people,
         "scenario": args.scenario,
-        "profile": cfg["tracking"]["profile"],
-        "detector": cfg["tracking"]["detector"],
-        "landmarks": cfg["tracking"]["landmarks"],
+        "profile": cfg.tracking.profile,
+        "detector": cfg.tracking.detector,
+        "landmarks": cfg.tracking.landmarks,
         "calibrated": not args.uncalibrated,
         "persons": results,
         "pooled": [asdict(s) for s in pooled],
@@ -230,7 +230,7 @@ def format_people(doc: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config.load(args.config, tracking_overrides(args))
-    if args.uncalibrated and cfg["tracking"]["profile"] == "seed":
+    if args.uncalibrated and cfg.tracking.profile == "seed":
         print("facear accuracy: --uncalibrated: the seed profile has no weights before its "
               "calibration take; use --profile default", file=sys.stderr)  # fmt: skip
         return 2

@@ -193,7 +193,8 @@ def _bench_one(
 
 
 def _run_render(args: argparse.Namespace) -> int:
-    from device.core.errors import ConfigError, InputError  # noqa: PLC0415
+    from device.config import ConfigError
+    from device.core.errors import InputError  # noqa: PLC0415
     from device.outputs.sinks.settings import parse_size  # noqa: PLC0415
     from headless_render.rig import RigError, load_rig  # noqa: PLC0415
 

@@ -9,9 +9,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from device import config
 from device.cli.args import add_config_arg
-from device.core.errors import ConfigError, FaceARError
+from device.config import ConfigError
+from device.core.errors import FaceARError
+from device.service import settings as config
 from device.service.control import request
 
 DEFAULT_SOCKET = Path("/run/facear/control.sock")
@@ -58,7 +59,7 @@ def socket_path(args: argparse.Namespace) -> Path:
     if args.socket:
         return Path(args.socket)
     if args.config:
-        configured = config.load(args.config)["service"]["control_socket"]
+        configured = config.load(args.config).service.control_socket
         if configured:
             return Path(configured)
     runtime = os.environ.get("RUNTIME_DIRECTORY", "").split(":")[0]

@@ -24,8 +24,9 @@ from importlib import import_module
 from pathlib import Path
 from typing import Any
 
-from device import config
 from device.cli.args import add_config_arg
+from device.service import settings as config
+from device.tracking.settings import TrackingSettings
 
 # Modules whose import registers checks (this one's are below).
 CHECK_MODULES: tuple[str, ...] = ("device.cli.cmd_check",)
@@ -139,7 +140,7 @@ def check_opengl(cfg: config.Config) -> CheckResult:
     from headless_render.context import BACKENDS, probe  # noqa: PLC0415
 
     probes = {b: probe(b) for b in BACKENDS}
-    wanted = cfg["render"]["backend"]
+    wanted = cfg.render.backend
     order = BACKENDS if wanted == "auto" else (wanted,)
     chosen = next((b for b in order if probes[b]["ok"]), None)
     parts = []
@@ -170,7 +171,7 @@ def check_rig(cfg: config.Config) -> CheckResult:
 
     arkit = [n for n in rig.shape_names if n in ARKIT_NAMES]
     details = {
-        "rig": cfg["render"]["rig"],
+        "rig": cfg.render.rig,
         "vertices": rig.vertex_count,
         "targets": len(rig.shape_names),
         "arkit_targets": len(arkit),
@@ -178,7 +179,7 @@ def check_rig(cfg: config.Config) -> CheckResult:
         "notes": rig.notes,
     }
     summary = (
-        f"{cfg['render']['rig']}: {rig.vertex_count} vertices, {len(rig.shape_names)} "
+        f"{cfg.render.rig}: {rig.vertex_count} vertices, {len(rig.shape_names)} "
         f"targets ({len(arkit)} ARKit)"
     )
     if rig.unknown_names:
@@ -198,26 +199,26 @@ def check_models(cfg: config.Config) -> CheckResult:
     """The face detector's cascade and the landmark model the config points at."""
     from device.core.errors import FaceARError  # noqa: PLC0415
 
-    t = cfg["tracking"]
+    t = cfg.tracking
     found: dict[str, str] = {}
     problems: list[str] = []
     try:
         from device.tracking.detect import find_lbp_cascade  # noqa: PLC0415
 
-        found["lbp_cascade"] = str(find_lbp_cascade(t.get("lbp_cascade")))
+        found["lbp_cascade"] = str(find_lbp_cascade(t.lbp_cascade))
     except (FaceARError, OSError) as e:
         problems.append(str(e))
-    if t.get("landmarks") == "lbf":
-        p = t.get("lbf_model")
+    if t.landmarks == "lbf":
+        p = t.lbf_model
         if p and Path(p).is_file():
             found["lbf_model"] = p
         else:
             problems.append(f"tracking.lbf_model {p!r}: not found")
-    elif t.get("landmarks") == "dlib":
+    elif t.landmarks == "dlib":
         try:
             from device.tracking.landmarks import find_dlib_model  # noqa: PLC0415
 
-            found["dlib_model"] = str(find_dlib_model(t.get("dlib_model")))
+            found["dlib_model"] = str(find_dlib_model(t.dlib_model))
         except (FaceARError, OSError) as e:
             problems.append(str(e))
     notes = _check_mesh_models(t, found, problems)
@@ -226,19 +227,21 @@ def check_models(cfg: config.Config) -> CheckResult:
     return CheckResult("ok", ", ".join([f"{k} {v}" for k, v in found.items()] + notes), found)
 
 
-def _check_mesh_models(t: dict[str, Any], found: dict[str, str], problems: list[str]) -> list[str]:
+def _check_mesh_models(
+    t: TrackingSettings, found: dict[str, str], problems: list[str]
+) -> list[str]:
     """The mesh backend's and BlazeFace's models and LiteRT's interpreter: a failure where the
     config uses them, a note where it does not."""
     from device.core.errors import FaceARError  # noqa: PLC0415
     from device.tracking.mesh import MODEL_FILES, find_model  # noqa: PLC0415
 
-    kinds = ["mesh", "iris"] if t.get("landmarks") == "mesh" else []
-    if t.get("detector") == "blazeface":
-        kinds.append(f"blazeface_{t.get('blazeface_range', 'short')}")
+    kinds = ["mesh", "iris"] if t.landmarks == "mesh" else []
+    if t.detector == "blazeface":
+        kinds.append(f"blazeface_{t.blazeface_range}")
     missing = []
     for kind in MODEL_FILES:
         try:
-            found[f"{kind}_model"] = str(find_model(kind, t.get("mesh_models")))
+            found[f"{kind}_model"] = str(find_model(kind, t.mesh_models))
         except (FaceARError, OSError) as e:
             (problems if kind in kinds else missing).append(str(e))
     if importlib.util.find_spec("ai_edge_litert") is None:
@@ -253,13 +256,13 @@ def _check_mesh_models(t: dict[str, Any], found: dict[str, str], problems: list[
 @register_check("render_sinks")
 def check_sinks(cfg: config.Config) -> CheckResult:
     """The configured sinks' devices and paths, without writing to them."""
-    r = cfg["render"]
-    if not r["sinks"]:
+    r = cfg.render
+    if not r.sinks:
         return CheckResult("skip", "render.sinks = [] (the renderer is off)")
     notes, status = [], "ok"
-    for name in r["sinks"]:
+    for name in r.sinks:
         if name == "framebuffer":
-            dev = r["framebuffer"]
+            dev = r.framebuffer
             try:
                 from device.outputs.sinks.framebuffer import query  # noqa: PLC0415
 
@@ -272,29 +275,27 @@ def check_sinks(cfg: config.Config) -> CheckResult:
                 status = "fail"
                 notes.append(f"framebuffer {dev}: {e.strerror or e}")
         elif name == "v4l2":
-            dev = r["v4l2_device"]
+            dev = r.v4l2_device
             if not os.path.exists(dev):
                 status = "fail"
                 notes.append(f"v4l2 {dev}: missing (modprobe v4l2loopback video_nr=10 ...)")
             else:
                 notes.append(f"v4l2 {dev}: present")
         elif name in ("file", "video"):
-            folder = Path(r[name].replace("{", "").replace("}", "")).parent
+            folder = Path(getattr(r, name).replace("{", "").replace("}", "")).parent
             if not folder.is_dir() or not os.access(folder, os.W_OK):
                 status = "fail"
-                notes.append(f"{name} {r[name]}: folder {folder} not writable")
+                notes.append(f"{name} {getattr(r, name)}: folder {folder} not writable")
             else:
-                notes.append(f"{name} {r[name]}")
+                notes.append(f"{name} {getattr(r, name)}")
         elif name == "mjpeg":
-            notes.append(
-                f"mjpeg on http://{cfg['http']['host']}:{cfg['http']['port']}{r['stream_path']}"
-            )
+            notes.append(f"mjpeg on http://{cfg.http.host}:{cfg.http.port}{r.stream_path}")
     return CheckResult(status, "; ".join(notes))
 
 
 @register_check("http")
 def check_http(cfg: config.Config) -> CheckResult:
-    host, port = cfg["http"]["host"], cfg["http"]["port"]
+    host, port = cfg.http.host, cfg.http.port
     fam = socket.AF_INET6 if ":" in host else socket.AF_INET
     s = socket.socket(fam, socket.SOCK_STREAM)
     try:
@@ -312,16 +313,15 @@ def check_http(cfg: config.Config) -> CheckResult:
 
 @register_check("web")
 def check_web(cfg: config.Config) -> CheckResult:
-    if not cfg["web"]["enabled"]:
+    if not cfg.web.enabled:
         return CheckResult("skip", "web console off (web.enabled, or `facear run --web`)")
-    from device.service.service import resolve_state_dir  # noqa: PLC0415
     from device.web.console import needs_token  # noqa: PLC0415
     from device.web.security import TOKEN_FILE, read_token  # noqa: PLC0415
 
-    where = f"http://{cfg['http']['host']}:{cfg['http']['port']}/"
-    if not needs_token(cfg):
+    where = f"http://{cfg.http.host}:{cfg.http.port}/"
+    if not needs_token(cfg.web, cfg.http):
         return CheckResult("ok", f"console on {where} (loopback: no token)")
-    folder = resolve_state_dir(cfg, os.environ)
+    folder = config.resolve_state_dir(cfg.service, os.environ)
     if folder is None:
         return CheckResult("warn", f"console on {where}: no state_dir, so the token changes at "
                            "every start (set service.state_dir)")  # fmt: skip

@@ -10,9 +10,10 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from device.config import ConfigError
 from device.core import agreement
 from device.core.arkit import ARKIT_NAMES
-from device.core.errors import ConfigError, InputError
+from device.core.errors import InputError
 
 REF_SUFFIX = "_mediapipe.jsonl"
 MAX_FRAME = 10_000_000  # a frame index beyond this is a corrupt file, not a long video

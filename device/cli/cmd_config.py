@@ -2,7 +2,7 @@
 
 import argparse
 
-from device import config
+from device.service import settings as config
 
 
 def register(sub: argparse._SubParsersAction) -> None:

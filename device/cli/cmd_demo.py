@@ -4,9 +4,9 @@ import argparse
 import logging
 import time
 
-from device import config
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.cli.terminal_view import TerminalView, render
+from device.service import settings as config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.video_camera import VideoCamera
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     video = synth.cached_video(args.scenario)
     truth = synth.load_truth(synth.truth_path(video))
     calib_end = truth["takes"].get("calibration", (0, 0))[1]
-    pipeline = build_pipeline(cfg)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
     view = TerminalView()
     seed_shapes = list(synth.SEED_EXPRESSIONS)
     started = time.monotonic()
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
                     phase = "calibrated"
                 fps = shown / max(1e-6, time.monotonic() - started)
                 status = (
-                    f"facear demo [{cfg['tracking']['profile']}] loop {loop + 1} "
+                    f"facear demo [{cfg.tracking.profile}] loop {loop + 1} "
                     f"frame {result.frame} t={result.t:5.2f}s {fps:4.1f} fps "
                     f"({camera.skipped} dropped), {phase}"
                 )

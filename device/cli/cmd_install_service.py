@@ -33,9 +33,11 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from device import __version__, config
+from device import __version__
+from device.config import ConfigError
 from device.core.atomicio import write_atomic
-from device.core.errors import ConfigError, FaceARError, InputError
+from device.core.errors import FaceARError, InputError
+from device.service import settings as config
 
 PACKAGES = ("device", "headless_render", "hw_sim")
 DIST = "facear-device"

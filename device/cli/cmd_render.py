@@ -13,9 +13,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from device import config
 from device.cli.args import add_config_arg
-from device.core.errors import ConfigError, FaceARError, InputError
+from device.config import ConfigError
+from device.core.errors import FaceARError, InputError
+from device.service import settings as config
 
 log = logging.getLogger("facear.render")
 
@@ -145,11 +146,11 @@ def load_configured_rig(cfg: config.Config) -> Any:
     from headless_render.rig import RigError, load_rig  # noqa: PLC0415
 
     try:
-        table = parse_table(cfg["render"]["name_map"])
+        table = parse_table(cfg.render.name_map)
     except ValueError as e:
-        raise ConfigError("render.name_map", cfg["render"]["name_map"], str(e)) from None
+        raise ConfigError("render.name_map", cfg.render.name_map, str(e)) from None
     try:
-        return load_rig(cfg["render"]["rig"], table)
+        return load_rig(cfg.render.rig, table)
     except RigError as e:
         raise InputError(f"rig: {e}") from None
 
@@ -194,7 +195,7 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
     except ValueError as e:
         raise ConfigError("--weights", args.weights, f"NAME=VALUE,... ({e})") from None
     rotation = parse_rotation(args.rotation)
-    size = parse_size(cfg["render"]["size"], "--size")
+    size = parse_size(cfg.render.size, "--size")
     rig = load_configured_rig(cfg)
     known = set(rig.shape_names)
     bad = [n for n in weights if n not in known and n not in ARKIT_NAMES]
@@ -208,12 +209,12 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
         if n not in known:
             log.warning("rig %s has no target %s: ignored", rig.name, n)
     try:
-        aa = cfg["render"]["antialias"]
+        aa = cfg.render.antialias
         renderer = Renderer(
             rig,
             size,
-            cfg["render"]["backend"],
-            cfg["render"]["samples"],
+            cfg.render.backend,
+            cfg.render.samples,
             antialias="msaa" if aa == "auto" else aa,
         )  # a still: the best
     except ContextError as e:
@@ -223,7 +224,7 @@ def _one(cfg: config.Config, args: argparse.Namespace) -> int:
         backend = renderer.gl.describe()
     finally:
         renderer.release()
-    data = encode_image(frame, out.suffix, cfg["render"]["jpeg_quality"])
+    data = encode_image(frame, out.suffix, cfg.render.jpeg_quality)
     try:
         out.write_bytes(data)
     except OSError as e:
@@ -290,14 +291,14 @@ def _live(cfg: config.Config, args: argparse.Namespace) -> int:
     from device.web.http_server import from_config  # noqa: PLC0415
     from headless_render.context import ContextError  # noqa: PLC0415
 
-    names = cfg["render"]["sinks"]
+    names = cfg.render.sinks
     if not names:
         raise ConfigError("render.sinks", names, "at least one sink (--sink mjpeg, ...)")
     server = None
     if "mjpeg" in names:
-        server = from_config(cfg)
-    sinks = build_sinks(cfg, server)
-    loop = build_render_loop(cfg, sinks)
+        server = from_config(cfg.http)
+    sinks = build_sinks(cfg.render, server)
+    loop = build_render_loop(cfg.render, sinks)
     try:
         loop.start()
     except RuntimeError as e:
@@ -310,9 +311,9 @@ def _live(cfg: config.Config, args: argparse.Namespace) -> int:
             server.start()
         except OSError as e:
             loop.stop()
-            raise InputError(f"http {cfg['http']['host']}:{cfg['http']['port']}: {e}") from None
+            raise InputError(f"http {cfg.http.host}:{cfg.http.port}: {e}") from None
         print(
-            f"render: stream at {server.url(cfg['render']['stream_path'])}",
+            f"render: stream at {server.url(cfg.render.stream_path)}",
             file=sys.stderr,
             flush=True,
         )
@@ -345,7 +346,7 @@ def _live(cfg: config.Config, args: argparse.Namespace) -> int:
             while deadline is None or time.monotonic() < deadline:
                 w, rot = demo_pose(time.monotonic() - started)
                 loop.submit(w, rot)
-                time.sleep(1.0 / max(cfg["render"]["fps"], 1.0))
+                time.sleep(1.0 / max(cfg.render.fps, 1.0))
                 if loop.error:
                     break
         if deadline is not None and not loop.error:

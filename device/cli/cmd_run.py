@@ -11,18 +11,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
-from device import config
 from device.cli.args import add_tracking_args, tracking_overrides
+from device.config import ConfigError
 from device.core.atomicio import write_atomic
 from device.core.calibration import load_calibration
-from device.core.errors import ConfigError, InputError
+from device.core.errors import InputError
 from device.core.frame import Camera, Frame
 from device.core.profiles import requirements
 from device.outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
 from device.outputs.sample import Sample
 from device.outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
+from device.service import settings as config
 from device.service.notify import Notifier
-from device.service.service import Service, check_config
+from device.service.service import Service
+from device.service.settings import check_config
 from device.tracking.video_camera import VideoCamera
 
 log = logging.getLogger("facear.run")
@@ -157,7 +159,7 @@ def camera_opener(source: str, cfg: Any, loop: bool = False, speed: float = 1.0)
         from device.v4l2 import open_v4l2_camera
         from device.v4l2.settings import capture_settings
 
-        settings = capture_settings(cfg)
+        settings = capture_settings(cfg.camera, cfg.tracking.wants_color)
         return lambda: open_v4l2_camera(source, settings)
     if not Path(source).is_file():
         raise InputError(f"--camera {source}: no such video file (or a /dev/videoN node)")
@@ -201,11 +203,11 @@ def run(args: argparse.Namespace) -> int:
     if args.video_speed <= 0:
         raise ConfigError("--video-speed", args.video_speed, "a factor > 0")
     check_config(cfg)  # across keys, before any device or file is opened
-    fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    fit = requirements(cfg.tracking.profile, cfg.tracking.landmarks)
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
 
     def make_opener(c: config.Config) -> Callable[[], Camera]:
-        return camera_opener(args.camera or c["camera"]["device"], c, args.loop, args.video_speed)
+        return camera_opener(args.camera or c.camera.device, c, args.loop, args.video_speed)
 
     make_opener(cfg)  # a missing video file is an error now (exit 2), not a retry loop
     service = Service(

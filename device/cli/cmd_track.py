@@ -6,16 +6,16 @@ import logging
 import sys
 from typing import IO
 
-from device import config
 from device.cli.args import add_tracking_args, tracking_overrides
+from device.config import ConfigError
 from device.core.calibration import Calibration, load_calibration
-from device.core.errors import ConfigError, InputError
+from device.core.errors import InputError
 from device.core.frame import Camera
 from device.core.profiles import requirements
 from device.core.progress import Progress
+from device.service import settings as config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import Pipeline, track_frames
-from device.tracking.settings import wants_color
 from device.tracking.sources import ImageFiles, open_input
 
 log = logging.getLogger("facear.track")
@@ -85,9 +85,9 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, flag)
         if value is not None and value < 1:
             raise ConfigError("--" + flag.replace("_", "-"), value, "an integer >= 1")
-    fit = requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    fit = requirements(cfg.tracking.profile, cfg.tracking.landmarks)
     calibration = load_calibration(args.calibration, fit) if args.calibration else None
-    camera = open_input(args.input, color=wants_color(cfg["tracking"]), sequence=args.sequence)
+    camera = open_input(args.input, color=cfg.tracking.wants_color, sequence=args.sequence)
     if args.sequence and not isinstance(camera, ImageFiles):
         log.warning("%s: --sequence is for a folder of images; a video or a camera is "
                     "tracked as one sequence anyway", args.input)  # fmt: skip
@@ -124,9 +124,11 @@ def track_pipeline(
     `stills`) each frame on its own; over a stream, without a calibration or a take of the
     first frames, a take of the first calibration.samples samples (the live procedure)."""
     stills = getattr(camera, "stills", False)
-    pipeline = build_pipeline(cfg, calibration, stills=stills)
+    pipeline = build_pipeline(
+        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration, stills=stills
+    )
     if calibration is None and not calibrate_frames and not stills:
-        pipeline.start_calibration(cfg["calibration"]["samples"])
+        pipeline.start_calibration(cfg.calibration.samples)
     return pipeline
 
 

@@ -9,9 +9,9 @@ import os
 import socket
 from pathlib import Path
 
-from device import config
 from device.cli.args import add_config_arg
 from device.core.errors import FaceARError, InputError
+from device.service import settings as config
 from device.web.security import TOKEN_FILE, read_address, read_token
 
 DEFAULT_CONFIG = Path("/etc/facear/config.toml")
@@ -76,10 +76,8 @@ def _config(args: argparse.Namespace) -> config.Config:
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.service.service import resolve_state_dir  # noqa: PLC0415
-
     cfg = _config(args)
-    folder = resolve_state_dir(cfg, os.environ) or DEFAULT_STATE_DIR
+    folder = config.resolve_state_dir(cfg.service, os.environ) or DEFAULT_STATE_DIR
     try:
         token = read_token(folder)
     except PermissionError:
@@ -100,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
             return InputError.exit_code
         raise InputError(message)
     # the address the service recorded when it started (--web may override the config)
-    host, port = read_address(folder) or (cfg["http"]["host"], cfg["http"]["port"])
+    host, port = read_address(folder) or (cfg.http.host, cfg.http.port)
     url = console_url(host, port, token)
     if args.json:
         print(json.dumps({"token": token, "url": url, "file": str(folder / TOKEN_FILE)}))

@@ -12,6 +12,7 @@ import time
 from typing import NoReturn
 
 from device import __version__
+from device.config import ConfigError
 from device.core.errors import FaceARError
 
 # Subcommand modules, in the order `facear --help` lists them.
@@ -58,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     try:
         return int(args.func(args) or 0)
-    except FaceARError as e:
+    except (FaceARError, ConfigError) as e:
         print(f"facear {args.command}: error: {e}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:

@@ -162,6 +162,28 @@ class AutoNeutral:
         return self.value
 
 
+@dataclass(frozen=True)
+class ProfileSettings:
+    """The default profile's tunables (the [tracking] and [calibration] keys of the same
+    meaning; their defaults are these)."""
+
+    smoothing: str = "one_euro"  # or "sma"
+    min_cutoff: float = 0.9
+    beta: float = 6.0
+    d_cutoff: float = 1.0
+    # the head follows the peer on the real clips 0-3 frames behind (0.3 / 0.05: 1-5) at the
+    # same correlation, a still face's angles scatter by 0.05 degrees; a larger beta lags less
+    # but follows the mesh's noise on the synthetic sweeps (docs/accuracy.md)
+    pose_min_cutoff: float = 1.0
+    pose_beta: float = 0.1
+    horizontal_fov: float | None = None  # the camera's, in degrees (None: face3d's default)
+    neutral_samples: int = 15
+    # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
+    # 98th percentile lands half-way up each shape's bump and saturates it at half an
+    # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
+    percentile: float = 99.5
+
+
 class DefaultProfile:
     """Beyond the seed: head pose from solvePnP against the mean face, expression features
     measured in the head's own frame (so head motion does not move the weights), 29 ARKit
@@ -173,22 +195,22 @@ class DefaultProfile:
     features: FeatureSet = expressions
     needs_neutral = True
 
-    def __init__(self, mirror: bool = False, settings: dict[str, Any] | None = None) -> None:
-        s = {**DEFAULT_SETTINGS, **(settings or {})}
+    def __init__(self, mirror: bool = False, settings: ProfileSettings | None = None) -> None:
+        s = settings or ProfileSettings()
         self.mirror = mirror
         self.settings = s
-        if s["smoothing"] == "sma":
+        if s.smoothing == "sma":
             self.filter: MovingAverage | OneEuro = MovingAverage(5)
         else:
-            self.filter = OneEuro(s["min_cutoff"], s["beta"], s["d_cutoff"])
-        self.pose_filter = OneEuro(s["pose_min_cutoff"], s["pose_beta"], s["d_cutoff"])
-        fov = s["horizontal_fov"]
+            self.filter = OneEuro(s.min_cutoff, s.beta, s.d_cutoff)
+        self.pose_filter = OneEuro(s.pose_min_cutoff, s.pose_beta, s.d_cutoff)
+        fov = s.horizontal_fov
         self.pose = PoseEstimator(points=HEAD_POSE_POINTS, horizontal_fov=fov)
         self.eye_line_pose = PoseEstimator(points=EYE_LINE_POINTS, horizontal_fov=fov)
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         neg, pos = self.features.default_extents()
-        self.auto_neutral = AutoNeutral(s["neutral_samples"], AUTO_NEUTRAL_DRIFT,
+        self.auto_neutral = AutoNeutral(s.neutral_samples, AUTO_NEUTRAL_DRIFT,
                                         np.maximum(neg, pos))  # fmt: skip
         self._pos_names = tuple(_side(f.positive, mirror) for f in self.features.FEATURES)
         self._neg_names = tuple(_side(f.negative, mirror) for f in self.features.FEATURES)
@@ -224,10 +246,10 @@ class DefaultProfile:
         default extent keeps the default: a shape the user did not pull, moved a little by
         the ones they did, must not get a tiny extent that blows it up."""
         f = np.array(take.features)
-        still = f[: self.settings["neutral_samples"]]
+        still = f[: self.settings.neutral_samples]
         n = self._take_neutral(f, still)
         floor = 6 * still.std(axis=0)
-        q = self.settings["percentile"]
+        q = self.settings.percentile
         neg_default, pos_default = self.features.default_extents()
         pos = np.percentile(f - n, q, axis=0)
         neg = np.percentile(n - f, q, axis=0)
@@ -338,7 +360,7 @@ class MeshDefaultProfile(DefaultProfile):
         pose = mesh_features.solve_pose(mesh.points)
         face = mesh_features.frontal_face(mesh, pose)
         features = self.filter.update(t, mesh_features.measure(face))
-        fov, size = self.settings["horizontal_fov"], gray.shape[1::-1]
+        fov, size = self.settings.horizontal_fov, gray.shape[1::-1]
         # no field of view: against the line of sight to the head (docs/mesh-features.md)
         head = mesh_features.head_pose(mesh.points, pose)
         seen = head.angles if fov is None else head.camera_angles(size, focal_length(size[0], fov))
@@ -364,24 +386,6 @@ def relative_rotation(
 def _side(name: str | None, mirror: bool) -> str | None:
     return swap_side(name) if (name and mirror) else name
 
-
-DEFAULT_SETTINGS: dict[str, Any] = {
-    "smoothing": "one_euro",
-    "min_cutoff": 0.9,
-    "beta": 6.0,
-    "d_cutoff": 1.0,
-    # the head follows the peer on the real clips 0-3 frames behind (0.3 / 0.05: 1-5) at the
-    # same correlation, a still face's angles scatter by 0.05 degrees; a larger beta lags less
-    # but follows the mesh's noise on the synthetic sweeps (docs/accuracy.md)
-    "pose_min_cutoff": 1.0,
-    "pose_beta": 0.1,
-    "horizontal_fov": None,  # the camera's, in degrees (None: face3d.DEFAULT_HORIZONTAL_FOV)
-    "neutral_samples": 15,
-    # a take that pulls each of 29 shapes in turn holds each for ~3 % of its samples, so a
-    # 98th percentile lands half-way up each shape's bump and saturates it at half an
-    # expression; the 99.5th still drops the take's largest sample (takes of 200 or more)
-    "percentile": 99.5,
-}
 
 # The brows and the nose bridge they are measured from, frontalised with the head pose rather
 # than the eye line's (see face3d.EYE_LINE_POINTS).
@@ -431,7 +435,7 @@ def requirements(profile: str, landmarks: str) -> Requirements:
 
 
 def make_profile(
-    name: str, mirror: bool = False, settings: dict[str, Any] | None = None,
+    name: str, mirror: bool = False, settings: ProfileSettings | None = None,
     landmarks: str = "dlib",
 ) -> Profile:  # fmt: skip
     cls = profile_class(name, landmarks)

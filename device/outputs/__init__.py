@@ -2,54 +2,30 @@
 UDP (VMC, plain OSC, Unreal Live Link Face). Each output gets the newest Sample through a
 one-slot mailbox and a writer thread of its own, so none can stall the pipeline."""
 
-from typing import Any
-
 from device.outputs.channels import ChannelSpec, parse_channels
 from device.outputs.osc_out import OscOutput
 from device.outputs.sample import Sample
 from device.outputs.serial_out import SerialOutput
+from device.outputs.settings import OscSettings, SerialSettings
 from device.outputs.worker import Output
 
-__all__ = ["ChannelSpec", "OscOutput", "Output", "Sample", "SerialOutput", "build_outputs"]
+__all__ = [
+    "ChannelSpec",
+    "OscOutput",
+    "Output",
+    "Sample",
+    "SerialOutput",
+    "build_outputs",
+    "parse_channels",
+]
 
 
-def build_outputs(cfg: Any) -> list[Output]:
-    """The outputs a validated config asks for: [serial] when serial.port is set, [osc] when
-    osc.host is set."""
+def build_outputs(serial: SerialSettings, osc: OscSettings, mirror: bool) -> list[Output]:
+    """The outputs the sections ask for: [serial] when serial.port is set, [osc] when
+    osc.host is set (`mirror`: tracking.mirror, which swaps the engines' Left/Right)."""
     outputs: list[Output] = []
-    s = cfg["serial"]
-    if s["port"]:
-        outputs.append(
-            SerialOutput(
-                s["port"],
-                parse_channels(s["channels"]),
-                s["protocol"],
-                baudrate=s["baudrate"],
-                maestro_model=s["maestro_model"],
-                ssc32_time_ms=s["ssc32_time_ms"],
-                rate_hz=s["rate_hz"],
-                write_timeout_s=s["write_timeout_s"],
-                hold_s=s["failsafe_hold_s"],
-                ease_s=s["failsafe_ease_s"],
-                shutdown_s=s["shutdown_s"],
-                reconnect_min_s=s["reconnect_min_s"],
-                reconnect_max_s=s["reconnect_max_s"],
-            )
-        )
-    o = cfg["osc"]
-    if o["host"]:
-        outputs.append(
-            OscOutput(
-                o["host"],
-                o["port"] or None,
-                o["protocol"],
-                names=o["names"],
-                name_table=o["name_table"],
-                bundle=o["bundle"],
-                mirror=cfg["tracking"]["mirror"],
-                livelink_subject=o["livelink_subject"],
-                livelink_device_id=o["livelink_device_id"],
-                livelink_fps=o["livelink_fps"],
-            )
-        )
+    if serial.port:
+        outputs.append(SerialOutput(serial))
+    if osc.host:
+        outputs.append(OscOutput(osc, mirror))
     return outputs

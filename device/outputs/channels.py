@@ -16,8 +16,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from device.config import ConfigError
 from device.core.arkit import ARKIT_NAMES
-from device.core.errors import ConfigError
 from device.outputs.sample import ROTATIONS, Sample
 
 MAX_CHANNELS = 32  # channel numbers 0..31 (the facear frame carries at most 32 values)

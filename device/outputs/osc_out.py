@@ -6,51 +6,42 @@ import logging
 import socket
 import time
 import uuid
-from collections.abc import Mapping
 from typing import Any
 
 from device.outputs import engines
 from device.outputs.sample import Sample
+from device.outputs.settings import OSC_PROTOCOLS, OscSettings
 from device.outputs.worker import ThreadedOutput
 
 log = logging.getLogger(__name__)
 
-PROTOCOLS = ("vmc", "plain", "livelink")
+PROTOCOLS = OSC_PROTOCOLS
 DEFAULT_PORTS = {"vmc": 39539, "plain": 9000, "livelink": 11111}
 
 
 class OscOutput(ThreadedOutput):
-    def __init__(
-        self,
-        host: str,
-        port: int | None = None,
-        protocol: str = "vmc",
-        *,
-        names: str = "arkit",
-        name_table: Mapping[str, str] | None = None,
-        bundle: bool = True,
-        mirror: bool = False,
-        livelink_subject: str = "FaceAR",
-        livelink_device_id: str | None = None,
-        livelink_fps: int = 60,
-    ) -> None:
+    def __init__(self, settings: OscSettings, mirror: bool = False) -> None:
+        """Sends to settings.host (which must be set); `mirror` swaps Left/Right names."""
         super().__init__()
-        if protocol not in PROTOCOLS:
-            raise ValueError(f"OSC protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
-        self.host = host
-        self.port = port or DEFAULT_PORTS[protocol]
-        self.protocol = protocol
-        self.name = f"{protocol} {host}:{self.port}"
-        self.names = names
-        self.name_table = dict(name_table or {})
-        self.use_bundle = bundle
+        s = settings
+        if s.host is None:
+            raise ValueError("an OSC output needs osc.host")
+        if s.protocol not in PROTOCOLS:
+            raise ValueError(f"OSC protocol {s.protocol!r}; expected one of {', '.join(PROTOCOLS)}")
+        self.host = s.host
+        self.port = s.port or DEFAULT_PORTS[s.protocol]
+        self.protocol = s.protocol
+        self.name = f"{s.protocol} {s.host}:{self.port}"
+        self.names = s.names
+        self.name_table = dict(s.name_table)
+        self.use_bundle = s.bundle
         self.mirror = mirror
-        self.subject = livelink_subject
+        self.subject = s.livelink_subject
         # 36 characters like the app's UUID: some third-party decoders assume that length
-        self.device_id = livelink_device_id or str(
+        self.device_id = s.livelink_device_id or str(
             uuid.uuid5(uuid.NAMESPACE_DNS, socket.gethostname())
         )
-        self.fps = livelink_fps
+        self.fps = s.livelink_fps
         self._sent_names: set[str] = set()
         self._sock: socket.socket | None = None
         self._address: tuple[Any, ...] | None = None

@@ -20,10 +20,11 @@ from typing import Any
 
 import serial
 
-from device.core.errors import ConfigError
+from device.config import ConfigError
 from device.core.retry import Backoff
 from device.outputs import wire
-from device.outputs.channels import ChannelMixer, ChannelSpec, Command
+from device.outputs.channels import ChannelMixer, ChannelSpec, Command, parse_channels
+from device.outputs.settings import SerialSettings
 from device.outputs.worker import ThreadedOutput
 
 log = logging.getLogger(__name__)
@@ -41,35 +42,28 @@ def open_serial(url: str, baudrate: int, write_timeout: float) -> Any:
 class SerialOutput(ThreadedOutput):
     def __init__(
         self,
-        port: str,
-        channels: Sequence[ChannelSpec],
-        protocol: str = "facear",
+        settings: SerialSettings,
         *,
-        baudrate: int = 115200,
-        maestro_model: str = "mini",
-        ssc32_time_ms: int = 0,
-        rate_hz: float = 50.0,
-        write_timeout_s: float = 0.05,
-        hold_s: float = 0.5,
-        ease_s: float = 1.0,
-        shutdown_s: float = 0.5,
-        reconnect_min_s: float = 0.2,
-        reconnect_max_s: float = 5.0,
         opener: Opener | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
+        """Writes to settings.port (which must be set), unless `opener` gives the port."""
         super().__init__()
-        check_protocol_fit(protocol, channels, maestro_model)
+        s = settings
+        if s.port is None:
+            raise ConfigError("serial.port", None, "a serial port for a serial output")
+        port, protocol, channels = s.port, s.protocol, parse_channels(s.channels)
+        check_protocol_fit(protocol, channels, s.maestro_model)
         self.name = f"serial {port}"
         self.port_name = port
         self.protocol = protocol
-        self.maestro_model = maestro_model
-        self.ssc32_time_ms = ssc32_time_ms
-        self.period = 1.0 / rate_hz
-        self.shutdown_s = min(shutdown_s, 1.0)
-        self.backoff = Backoff(reconnect_min_s, reconnect_max_s)
-        self.mixer = ChannelMixer(channels, hold_s, ease_s)
-        self._opener = opener or (lambda: open_serial(port, baudrate, write_timeout_s))
+        self.maestro_model = s.maestro_model
+        self.ssc32_time_ms = s.ssc32_time_ms
+        self.period = 1.0 / s.rate_hz
+        self.shutdown_s = min(s.shutdown_s, 1.0)
+        self.backoff = Backoff(s.reconnect_min_s, s.reconnect_max_s)
+        self.mixer = ChannelMixer(channels, s.failsafe_hold_s, s.failsafe_ease_s)
+        self._opener = opener or (lambda: open_serial(port, s.baudrate, s.write_timeout_s))
         self._clock = clock
         self._port: Any = None
         self._ever_opened = False

@@ -35,9 +35,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from device.config import Config, Key, section
+from device.config import ConfigError
 from device.core.calibration import Calibration, Requirements, load_calibration, stale_temp_files
-from device.core.errors import CalibrationFileError, ConfigError, FaceARError
+from device.core.errors import CalibrationFileError, FaceARError
 from device.core.frame import Camera, CameraLost, Frame
 from device.core.profiles import requirements
 from device.core.retry import Backoff
@@ -45,9 +45,15 @@ from device.outputs.sample import Sample
 from device.outputs.worker import Mailbox, Output
 from device.service.control import ControlServer
 from device.service.notify import Notifier
+from device.service.settings import (
+    Config,
+    changed_sections,
+    check_config,
+    resolve_control_socket,
+    resolve_state_dir,
+)
 from device.tracking.pipeline import Pipeline, TrackResult
 from device.triggers import build_led, build_triggers
-from device.triggers import check_config as check_trigger_config
 
 if TYPE_CHECKING:
     from device.web.console import WebConsole
@@ -494,72 +500,6 @@ class RunLoop:
 # ================================================================ the service
 
 
-def _check_file_name(value: Any, key: str) -> str:
-    if not isinstance(value, str) or not value or "/" in value or value in (".", ".."):
-        raise ConfigError(key, value, "a file name (no folder: it lives in service.state_dir)")
-    return value
-
-
-section(
-    "service",
-    "`facear run` as the device's service: persistence, control socket, watchdog.\n"
-    "See docs/service.md.",
-    (
-        Key("state_dir", None, "folder of the persisted calibration (default: $STATE_DIRECTORY,\n"
-            "which systemd's StateDirectory= sets; neither = calibrations are not saved)",
-            optional=True),
-        Key("calibration_file", "calibration.json", "the calibration's file name in state_dir",
-            check=_check_file_name),
-        Key("calibrate_at_start", "if_missing", "if_missing: with no calibration (persisted or\n"
-            "--calibration), the first calibration.samples samples are a take; never: run on\n"
-            "the profile's defaults until a trigger; always: a take at every start",
-            choices=("if_missing", "never", "always")),
-        Key("control_socket", None, "unix socket for `facear calibrate` (default:\n"
-            "$RUNTIME_DIRECTORY/control.sock, from systemd's RuntimeDirectory=; neither = none)",
-            optional=True),
-        Key("wait_for_camera", True, "a camera that cannot be opened at start is retried with\n"
-            "backoff (a USB camera may enumerate after the service starts); false = exit 2"),
-        Key("camera_reopen_min_s", 0.5, "first wait before re-opening a lost camera",
-            minimum=0.05, maximum=60.0),
-        Key("camera_reopen_max_s", 5.0, "the wait doubles up to this", minimum=0.1,
-            maximum=600.0),
-        Key("stall_s", 10.0, "a loop thread that makes no progress (and is in no known wait) for\n"
-            "this long is hung: WATCHDOG=1 stops, systemd restarts the service (at least\n"
-            "camera.timeout_s + 1 is used)", minimum=1.0, maximum=600.0),
-        Key("start_watchdog_s", 180.0, "while starting or reloading (models load, which can\n"
-            "hold the interpreter for longer than WatchdogSec on a small board) the watchdog\n"
-            "timeout is raised to this (sd_notify WATCHDOG_USEC=), then set back",
-            minimum=1.0, maximum=3600.0),
-        Key("background_nice", 10, "nice value added to the renderer's and the HTTP server's\n"
-            "threads (0..19): on a small board the tracking loop keeps its share of the CPU\n"
-            "while a browser watches", minimum=0, maximum=19),
-        Key("status_interval_s", 2.0, "how often STATUS= and the calibration progress log update",
-            minimum=0.2, maximum=60.0),
-    ),
-)  # fmt: skip
-
-
-def check_config(cfg: Config) -> None:
-    """Checks across keys, before anything is opened (ConfigError: exit 78)."""
-    check_trigger_config(cfg)
-    s = cfg["service"]
-    if s["camera_reopen_min_s"] > s["camera_reopen_max_s"]:
-        limit = f"at most service.camera_reopen_max_s ({s['camera_reopen_max_s']})"
-        raise ConfigError("service.camera_reopen_min_s", s["camera_reopen_min_s"], limit)
-
-
-def resolve_state_dir(cfg: Config, environ: Mapping[str, str]) -> Path | None:
-    folder = cfg["service"]["state_dir"] or environ.get("STATE_DIRECTORY", "").split(":")[0]
-    return Path(folder) if folder else None
-
-
-def resolve_control_socket(cfg: Config, environ: Mapping[str, str]) -> Path | None:
-    if cfg["service"]["control_socket"]:
-        return Path(cfg["service"]["control_socket"])
-    runtime = environ.get("RUNTIME_DIRECTORY", "").split(":")[0]
-    return Path(runtime) / "control.sock" if runtime else None
-
-
 class CalibrationStore:
     """The persisted calibration: one JSON file in the state folder, written atomically
     (temp file, fsync, rename, fsync of the folder). A file that is corrupt, truncated, of
@@ -691,9 +631,9 @@ class _Render:
         from device.outputs.sinks import build_render_loop, build_sinks  # noqa: PLC0415
 
         self.server = server if "mjpeg" in names else None
-        self.sinks = build_sinks(cfg, self.server, names)
-        self.loop = build_render_loop(cfg, self.sinks, cfg["service"]["background_nice"])
-        self.stream_path = cfg["render"]["stream_path"]
+        self.sinks = build_sinks(cfg.render, self.server, names)
+        self.loop = build_render_loop(cfg.render, self.sinks, cfg.service.background_nice)
+        self.stream_path = cfg.render.stream_path
 
     def start(self) -> None:
         try:
@@ -723,9 +663,9 @@ class _Render:
 
 def render_sinks(cfg: Config) -> list[str]:
     """render.sinks, plus the mjpeg sink when the web console shows the rendered face."""
-    names = list(cfg["render"]["sinks"])
-    web = cfg["web"]
-    if web["enabled"] and web["face_stream"] and "mjpeg" not in names:
+    names = list(cfg.render.sinks)
+    web = cfg.web
+    if web.enabled and web.face_stream and "mjpeg" not in names:
         names.append("mjpeg")
     return names
 
@@ -735,11 +675,7 @@ LATE_THREAD_S = 5.0
 
 
 def _requirements(cfg: Config) -> Requirements:
-    return requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
-
-
-def changed_sections(old: Config, new: Config) -> list[str]:
-    return sorted(n for n in set(old) | set(new) if old.get(n) != new.get(n))
+    return requirements(cfg.tracking.profile, cfg.tracking.landmarks)
 
 
 class Service:
@@ -782,8 +718,12 @@ class Service:
         self.cfg = cfg
         self.make_opener = make_opener
         self.load_config = load_config
-        self.make_pipeline = make_pipeline or build_pipeline
-        self.make_outputs = make_outputs or build_outputs
+        self.make_pipeline = make_pipeline or (
+            lambda c, cal: build_pipeline(c.tracking, c.calibration, c.camera.horizontal_fov, cal)
+        )
+        self.make_outputs = make_outputs or (
+            lambda c: build_outputs(c.serial, c.osc, c.tracking.mirror)
+        )
         self.explicit_calibration = calibration
         self.notifier = notifier or Notifier(None)
         self.duration = duration
@@ -791,7 +731,7 @@ class Service:
         self.gpiod_module = gpiod_module
         self.clock = clock
         self.store = CalibrationStore(
-            resolve_state_dir(cfg, self.environ), cfg["service"]["calibration_file"]
+            resolve_state_dir(cfg.service, self.environ), cfg.service.calibration_file
         )
         self.frame_hooks: list[FrameHook] = []  # added to the loop at start (record, ...)
         self.loop: RunLoop | None = None
@@ -862,7 +802,7 @@ class Service:
         self._starting = True
         # loading the models can hold Python's GIL in C code for longer than WatchdogSec on a
         # small board: a known wait, bounded by TimeoutStartSec, so the watchdog is relaxed
-        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])
+        self.notifier.extend_watchdog(self.cfg.service.start_watchdog_s)
         try:
             self._start_parts()
         finally:
@@ -886,9 +826,9 @@ class Service:
             if calibration is not None:
                 self.calibration_source = str(self.store.path)
         pipeline = self._new_pipeline(cfg, calibration)
-        policy = cfg["service"]["calibrate_at_start"]
+        policy = cfg.service.calibrate_at_start
         if policy == "always" or (policy == "if_missing" and calibration is None):
-            pipeline.start_calibration(cfg["calibration"]["samples"])
+            pipeline.start_calibration(cfg.calibration.samples)
             self.take_started_at, self.take_source = self.clock(), "start"
         outputs = self.make_outputs(cfg)
         if not outputs:
@@ -897,10 +837,10 @@ class Service:
             self.make_opener(cfg),
             pipeline,
             outputs,
-            reopen_min_s=cfg["service"]["camera_reopen_min_s"],
-            reopen_max_s=cfg["service"]["camera_reopen_max_s"],
+            reopen_min_s=cfg.service.camera_reopen_min_s,
+            reopen_max_s=cfg.service.camera_reopen_max_s,
             clock=self.clock,
-            camera_required=not cfg["service"]["wait_for_camera"],
+            camera_required=not cfg.service.wait_for_camera,
         )
         loop.calibration_hooks.append(self._on_calibrated)
         loop.add_frame_hook(self._render_hook)
@@ -973,7 +913,7 @@ class Service:
         elif signum == signal.SIGHUP:
             self._reload_requested = True
         elif signum == signal.SIGUSR1:
-            if self.cfg["triggers"]["signal"]:
+            if self.cfg.triggers.signal:
                 self.request_calibration("SIGUSR1", wake=False)
             else:
                 self._requests.append("ignored:SIGUSR1")
@@ -993,7 +933,7 @@ class Service:
         elif health != self._stall_logged:
             log.error("loop stalled (%s): not sending WATCHDOG=1", health)
             self._stall_logged = health
-        if force_status or now - self._last_status >= self.cfg["service"]["status_interval_s"]:
+        if force_status or now - self._last_status >= self.cfg.service.status_interval_s:
             self._update_fps(now)
             self._last_status = now
             snap = self.snapshot()
@@ -1008,7 +948,7 @@ class Service:
             self.led.set(self._led_pattern())
 
     def _stall_s(self) -> float:
-        return max(self.cfg["service"]["stall_s"], self.cfg["camera"]["timeout_s"] + 1.0)
+        return max(self.cfg.service.stall_s, self.cfg.camera.timeout_s + 1.0)
 
     def _update_fps(self, now: float) -> None:
         assert self.loop is not None
@@ -1051,7 +991,7 @@ class Service:
             at = f"{progress[0]}/{progress[1]}" if progress else "starting"
             log.info("%s: a calibration take is already running (%s)", source[5:], at)
             return
-        samples = self.cfg["calibration"]["samples"]
+        samples = self.cfg.calibration.samples
 
         def begin() -> None:
             pipeline = self.loop.pipeline  # type: ignore[union-attr]
@@ -1140,17 +1080,18 @@ class Service:
 
         self.http_error = None
         names = render_sinks(cfg)
-        needed = cfg["web"]["enabled"] or "mjpeg" in names
-        server = from_config(cfg, cfg["service"]["background_nice"]) if needed else None
+        needed = cfg.web.enabled or "mjpeg" in names
+        server = from_config(cfg.http, cfg.service.background_nice) if needed else None
         self._start_render(cfg, server, names)
         if server is None:
             return
-        if cfg["web"]["enabled"]:
+        if cfg.web.enabled:
             from device.web.console import WebConsole  # noqa: PLC0415
 
-            face = cfg["render"]["stream_path"] if self.render and "mjpeg" in names else None
+            face = cfg.render.stream_path if self.render and "mjpeg" in names else None
             try:
-                self.web = WebConsole(self, server, cfg, face)
+                state_dir = resolve_state_dir(cfg.service, self.environ)
+                self.web = WebConsole(self, server, cfg.web, cfg.http, state_dir, face)
             except (OSError, ValueError) as e:
                 self.http_error = f"web console off: {e}"
                 log.error("%s", self.http_error)
@@ -1163,7 +1104,7 @@ class Service:
             self.web = None
             return
         if self.render is not None and "mjpeg" in names:
-            log.info("rendered face streamed at %s", server.url(cfg["render"]["stream_path"]))
+            log.info("rendered face streamed at %s", server.url(cfg.render.stream_path))
         if self.web is not None:
             self._announce_console(cfg)
 
@@ -1178,7 +1119,7 @@ class Service:
                 self._record_console_address(web.token_path.parent)
             log.info("web console at %s (token %s; `facear web-token --qr` shows it)",
                      web.url(), where)  # fmt: skip
-        if self.render is not None and cfg["web"]["qr_on_display"]:
+        if self.render is not None and cfg.web.qr_on_display:
             from device.web.qr import image  # noqa: PLC0415
 
             self.render.show_overlay(image(web.url(), web.url(with_token=False)))
@@ -1200,7 +1141,7 @@ class Service:
         try:
             render = _Render(cfg, server, names)
             render.start()
-        except (FaceARError, RuntimeError, OSError) as e:
+        except (FaceARError, ConfigError, RuntimeError, OSError) as e:
             self.render_error = str(e)
             log.error("rendering off: %s", e)
             return
@@ -1216,16 +1157,16 @@ class Service:
         self.web = None
 
     def _start_control(self, cfg: Config) -> None:
-        path = resolve_control_socket(cfg, self.environ)
+        path = resolve_control_socket(cfg.service, self.environ)
         self.control_path = path
         if path is not None:
             self.control = ControlServer(path, self.handle_control).start()
 
     def _start_triggers(self, cfg: Config) -> None:
-        self.triggers = build_triggers(cfg, self.request_calibration, self.gpiod_module)
+        self.triggers = build_triggers(cfg.triggers, self.request_calibration, self.gpiod_module)
         for t in self.triggers:
             t.start()
-        led = build_led(cfg, self.gpiod_module)
+        led = build_led(cfg.triggers, self.gpiod_module)
         if led is not None:
             try:
                 self.led = led.start()
@@ -1254,7 +1195,7 @@ class Service:
         parts cannot be built) is rejected whole and the running one kept."""
         assert self.loop is not None
         self.notifier.reloading()
-        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])  # models load
+        self.notifier.extend_watchdog(self.cfg.service.start_watchdog_s)  # models load
         try:
             if self.load_config is None:
                 raise ConfigError("--config", None, "a config file to reload")
@@ -1303,7 +1244,7 @@ class Service:
     def _merge_outputs(self, new: Config, changes: list[str]) -> list[Output]:
         """Fresh outputs for the sections that changed, the running ones for the others."""
         assert self.loop is not None
-        mirror = self.cfg["tracking"]["mirror"] != new["tracking"]["mirror"]
+        mirror = self.cfg.tracking.mirror != new.tracking.mirror
         osc_changed = "osc" in changes or mirror
         changed = {"serial": "serial" in changes, "osc": osc_changed}
         merged: list[Output] = []
@@ -1337,15 +1278,16 @@ class Service:
         if "outputs" in plan:
             loop.replace_outputs(plan["outputs"])
         if "opener" in plan:
-            loop.reopen.first = new["service"]["camera_reopen_min_s"]
-            loop.reopen.last = new["service"]["camera_reopen_max_s"]
+            loop.reopen.first = new.service.camera_reopen_min_s
+            loop.reopen.last = new.service.camera_reopen_max_s
             if "camera" in changes:
                 loop.replace_camera(plan["opener"])
         self.cfg = new
         if {"render", "http", "web"} & set(changes):
             self._stop_http()
             self._start_http(new)
-        if "service" in changes and resolve_control_socket(new, self.environ) != self.control_path:
+        socket_path = resolve_control_socket(new.service, self.environ)
+        if "service" in changes and socket_path != self.control_path:
             if self.control is not None:
                 self.control.close()
                 self.control = None
@@ -1398,7 +1340,7 @@ class Service:
             "latency_ms": end_to_end(outputs),
             "triggers": [t.describe() for t in self.triggers],
             "render": self.render.stats() if self.render else {"error": self.render_error},
-            "web": {"enabled": self.cfg["web"]["enabled"], "error": self.http_error,
+            "web": {"enabled": self.cfg.web.enabled, "error": self.http_error,
                     "url": self.web.url(with_token=False) if self.web else None,
                     "http": self.http.stats() if self.http else None},
             "config": {"source": self.cfg.source, "reloads": self.reloads,
@@ -1410,7 +1352,7 @@ class Service:
         pipeline = loop.pipeline
         progress = pipeline.calibration_progress
         if progress is not None or self._pending_take:
-            collected, needed = progress or (0, self.cfg["calibration"]["samples"])
+            collected, needed = progress or (0, self.cfg.calibration.samples)
             state = "calibrating"
         else:
             collected = needed = 0

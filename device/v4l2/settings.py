@@ -1,9 +1,10 @@
 """The [camera] config section: which V4L2 node and what to ask of it."""
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
-from device.config import Key, section
-from device.core.errors import ConfigError
+from device.config import ConfigError, Section, key
+from device.v4l2.camera import CaptureSettings
 from device.v4l2.formats import PIXEL_FORMATS
 
 
@@ -43,46 +44,61 @@ def parse_controls(items: list[str]) -> dict[str, int]:
     return {n.strip(): int(v.strip(), 0) for n, _, v in (i.partition("=") for i in items)}
 
 
-section(
-    "camera",
-    "The V4L2 camera (`facear cameras` lists what each node offers).",
-    (
-        Key("device", "/dev/video0", "V4L2 capture node"),
-        Key("width", 640, "frame width to ask for (the nearest offered size is used)",
-            minimum=16, maximum=8192),
-        Key("height", 480, "frame height to ask for", minimum=16, maximum=8192),
-        Key("fps", 30.0, "frame rate to ask for (the nearest offered rate is used)",
-            minimum=0.1, maximum=1000.0),
-        Key("pixel_format", "auto", "fourcc to insist on, or auto (GREY, YUYV ... MJPEG)",
-            choices=("auto", *(f.fourcc.strip() for f in PIXEL_FORMATS))),
-        Key("buffers", 4, "mmap buffers: fewer = lower latency, more = fewer dropped frames",
-            minimum=2, maximum=32),
-        Key("timeout_s", 5.0, "no frame for this long = camera lost (reopened with backoff)",
-            minimum=0.1, maximum=600.0),
-        Key("horizontal_fov", 0.0, "the lens's field of view across the frame, in degrees: the\n"
-            "head pose is then against the camera's axis anywhere in the frame (0 = not known:\n"
-            "the mesh's against the line of sight to the face, dlib's for a 53-degree lens)",
-            check=_check_fov),
-        Key("controls", [], 'controls set on open, as "name=value": exposure, gain,\n'
-            "brightness, focus, ... or any key `facear cameras --controls` shows",
-            check=_check_controls),
-    ),
-)  # fmt: skip
+@dataclass(frozen=True)
+class CameraSettings(Section):
+    NAME: ClassVar[str] = "camera"
+    DOC: ClassVar[str] = "The V4L2 camera (`facear cameras` lists what each node offers)."
+
+    device: str = key("/dev/video0", "V4L2 capture node")
+    width: int = key(
+        640, "frame width to ask for (the nearest offered size is used)", minimum=16, maximum=8192
+    )
+    height: int = key(480, "frame height to ask for", minimum=16, maximum=8192)
+    fps: float = key(
+        30.0,
+        "frame rate to ask for (the nearest offered rate is used)",
+        minimum=0.1,
+        maximum=1000.0,
+    )
+    pixel_format: str = key(
+        "auto",
+        "fourcc to insist on, or auto (GREY, YUYV ... MJPEG)",
+        choices=("auto", *(f.fourcc.strip() for f in PIXEL_FORMATS)),
+    )
+    buffers: int = key(
+        4, "mmap buffers: fewer = lower latency, more = fewer dropped frames", minimum=2, maximum=32
+    )
+    timeout_s: float = key(
+        5.0,
+        "no frame for this long = camera lost (reopened with backoff)",
+        minimum=0.1,
+        maximum=600.0,
+    )
+    horizontal_fov: float = key(
+        0.0,
+        "the lens's field of view across the frame, in degrees: the\n"
+        "head pose is then against the camera's axis anywhere in the frame (0 = not known:\n"
+        "the mesh's against the line of sight to the face, dlib's for a 53-degree lens)",
+        check=_check_fov,
+    )
+    controls: list[str] = key(
+        [],
+        'controls set on open, as "name=value": exposure, gain,\n'
+        "brightness, focus, ... or any key `facear cameras --controls` shows",
+        check=_check_controls,
+    )
 
 
-def capture_settings(cfg) -> "CaptureSettings":  # noqa: F821 - imported below, kept lazy
-    """CaptureSettings from a validated config's [camera] section."""
-    from device.tracking.settings import wants_color  # noqa: PLC0415 - that module imports this one
-    from device.v4l2.camera import CaptureSettings  # noqa: PLC0415
-
-    c = cfg["camera"]
+def capture_settings(camera: CameraSettings, color: bool) -> CaptureSettings:
+    """What to ask of the camera, from its section; `color`: the pipeline reads colour
+    (TrackingSettings.wants_color)."""
     return CaptureSettings(
-        width=c["width"],
-        height=c["height"],
-        fps=c["fps"],
-        pixel_format=c["pixel_format"],
-        buffers=c["buffers"],
-        timeout_s=c["timeout_s"],
-        controls=parse_controls(c["controls"]),
-        color=wants_color(cfg["tracking"]),
+        width=camera.width,
+        height=camera.height,
+        fps=camera.fps,
+        pixel_format=camera.pixel_format,
+        buffers=camera.buffers,
+        timeout_s=camera.timeout_s,
+        controls=parse_controls(camera.controls),
+        color=color,
     )

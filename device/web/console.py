@@ -29,8 +29,11 @@ from device.outputs.sample import ROTATIONS, Sample
 from device.web import overlay
 from device.web.http_server import HttpError, HttpServer, MjpegStream, Request
 from device.web.security import Guard, is_loopback, load_or_create_token, token_cookie
+from device.web.settings import HttpSettings, WebSettings
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from device.core.frame import Frame
     from device.service.service import Service
     from device.tracking.pipeline import TrackResult
@@ -65,28 +68,26 @@ def load_static() -> dict[str, tuple[bytes, str]]:
     return files
 
 
-def needs_token(cfg: dict[str, Any]) -> bool:
-    return cfg["web"]["token"] == "always" or not is_loopback(cfg["http"]["host"])
+def needs_token(web: WebSettings, http: HttpSettings) -> bool:
+    return web.token == "always" or not is_loopback(http.host)
 
 
 class WebConsole:
-    def __init__(self, service: Service, server: HttpServer, cfg: dict[str, Any],
-                 face_stream: str | None = None) -> None:  # fmt: skip
-        from device.service.service import resolve_state_dir  # noqa: PLC0415
-
-        w = cfg["web"]
+    def __init__(self, service: Service, server: HttpServer, w: WebSettings, http: HttpSettings,
+                 state_dir: Path | None, face_stream: str | None = None) -> None:  # fmt: skip
+        """`state_dir`: where the token is kept (None: a new token at every start)."""
         self.service = service
         self.server = server
         self.face_stream = face_stream  # the renderer's MJPEG path, when it runs
         self.token_path = None
         token = None
-        if needs_token(cfg):
-            token, self.token_path = load_or_create_token(resolve_state_dir(cfg, service.environ))
-        self.guard = Guard.build(token, w["allowed_hosts"])
-        self.interval = 1.0 / w["events_hz"]
+        if needs_token(w, http):
+            token, self.token_path = load_or_create_token(state_dir)
+        self.guard = Guard.build(token, w.allowed_hosts)
+        self.interval = 1.0 / w.events_hz
         self.camera = MjpegStream(
-            quality=75, max_fps=w["camera_fps"],
-            prepare=partial(overlay.draw, max_width=w["camera_width"]),
+            quality=75, max_fps=w.camera_fps,
+            prepare=partial(overlay.draw, max_width=w.camera_width),
         )  # fmt: skip
         self.static = load_static()
         self._sample: Sample | None = None

@@ -47,25 +47,12 @@ from urllib.parse import parse_qs, urlsplit
 
 import numpy as np
 
-from device.config import Key, section
 from device.web.http_head import MAX_HEAD, Head, HttpError, head_end, parse_head, skip_blank_lines
+from device.web.settings import HttpSettings
 
 __all__ = ["HttpError", "HttpServer", "MjpegStream", "Request"]
 
 log = logging.getLogger(__name__)
-
-section(
-    "http",
-    "The device's HTTP server: the rendered face's MJPEG stream, later the web console.",
-    (
-        Key("host", "127.0.0.1", "address to bind; 127.0.0.1 keeps it off the network\n"
-            "(0.0.0.0 = every interface: only on a trusted network)"),
-        Key("port", 8080, "TCP port", minimum=1, maximum=65535),
-        Key("request_timeout", 10.0, "seconds a client has to send a whole request (head\n"
-            "and body) from connecting or from the previous answer", minimum=0.5,
-            maximum=300),
-    ),
-)  # fmt: skip
 
 LINGER_S = 2.0  # after an error answer, read and drop what the client still sends this long
 WARN_EVERY_S = 30.0
@@ -663,9 +650,8 @@ class HttpServer:
         self._httpd = None
 
 
-def from_config(cfg: dict[str, Any], nice: int = 0) -> HttpServer:
-    h = cfg["http"]
-    return HttpServer(h["host"], h["port"], nice=nice, request_timeout=h["request_timeout"])
+def from_config(h: HttpSettings, nice: int = 0) -> HttpServer:
+    return HttpServer(h.host, h.port, nice=nice, request_timeout=h.request_timeout)
 
 
 # -- MJPEG --------------------------------------------------------------------------------

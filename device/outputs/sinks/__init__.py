@@ -15,8 +15,9 @@ from __future__ import annotations
 from functools import partial
 from typing import Any
 
-from device.core.errors import ConfigError, InputError
-from device.outputs.sinks.settings import SINK_NAMES, parse_size
+from device.config import ConfigError
+from device.core.errors import InputError
+from device.outputs.sinks.settings import SINK_NAMES, RenderSettings, parse_size
 
 __all__ = ["SINK_NAMES", "MjpegSink", "build_render_loop", "build_sinks", "parse_size"]
 
@@ -51,12 +52,11 @@ def add_stream_routes(server: Any, path: str = "/stream.mjpg", quality: int = 85
     return stream
 
 
-def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) -> list[Any]:
-    """The sinks `names` (default: render.sinks) from a validated config. The mjpeg sink
+def build_sinks(r: RenderSettings, server: Any = None, names: list[str] | None = None) -> list[Any]:
+    """The sinks `names` (default: render.sinks) of the [render] section. The mjpeg sink
     needs the HTTP server to add its routes to."""
-    r = cfg["render"]
-    names = list(r["sinks"] if names is None else names)
-    size = parse_size(r["size"], "render.size")
+    names = list(r.sinks if names is None else names)
+    size = parse_size(r.size, "render.size")
     sinks: list[Any] = []
     try:
         for name in names:
@@ -64,37 +64,37 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
                 from device.outputs.sinks.files import FileSink  # noqa: PLC0415
 
                 try:
-                    sinks.append(FileSink(r["file"], r["jpeg_quality"]))
+                    sinks.append(FileSink(r.file, r.jpeg_quality))
                 except (ValueError, FileNotFoundError) as e:
                     raise ConfigError(
-                        "render.file", r["file"], f"a writable image path ({e})"
+                        "render.file", r.file, f"a writable image path ({e})"
                     ) from None
             elif name == "video":
                 from device.outputs.sinks.files import VideoSink  # noqa: PLC0415
 
                 try:
-                    sinks.append(VideoSink(r["video"], r["fps"]))
+                    sinks.append(VideoSink(r.video, r.fps))
                 except ValueError as e:
-                    raise ConfigError("render.video", r["video"], str(e)) from None
+                    raise ConfigError("render.video", r.video, str(e)) from None
             elif name == "framebuffer":
                 from device.outputs.sinks.framebuffer import FramebufferSink  # noqa: PLC0415
 
                 try:
-                    sinks.append(FramebufferSink(r["framebuffer"]))
+                    sinks.append(FramebufferSink(r.framebuffer))
                 except (OSError, ValueError) as e:
-                    raise InputError(f"render.framebuffer {r['framebuffer']}: {e}") from None
+                    raise InputError(f"render.framebuffer {r.framebuffer}: {e}") from None
             elif name == "v4l2":
                 from device.outputs.sinks.v4l2out import V4L2OutputSink  # noqa: PLC0415
 
                 try:
-                    sinks.append(V4L2OutputSink(r["v4l2_device"], size, r["v4l2_format"]))
+                    sinks.append(V4L2OutputSink(r.v4l2_device, size, r.v4l2_format))
                 except OSError as e:
-                    raise InputError(f"render.v4l2_device {r['v4l2_device']}: {e}") from None
+                    raise InputError(f"render.v4l2_device {r.v4l2_device}: {e}") from None
             elif name == "mjpeg":
                 if server is None:
                     raise ConfigError("render.sinks", names, "mjpeg only with the HTTP server")
-                stream = add_stream_routes(server, r["stream_path"], r["jpeg_quality"])
-                sinks.append(MjpegSink(stream, r["stream_path"]))
+                stream = add_stream_routes(server, r.stream_path, r.jpeg_quality)
+                sinks.append(MjpegSink(stream, r.stream_path))
             else:
                 raise ConfigError("render.sinks", name, "one of " + ", ".join(SINK_NAMES))
     except Exception:
@@ -104,24 +104,23 @@ def build_sinks(cfg: Any, server: Any = None, names: list[str] | None = None) ->
     return sinks
 
 
-def build_render_loop(cfg: Any, sinks: list[Any], nice: int = 0) -> Any:
-    """A headless_render.loop.RenderLoop for the config's rig, size, rate and backend
+def build_render_loop(r: RenderSettings, sinks: list[Any], nice: int = 0) -> Any:
+    """A headless_render.loop.RenderLoop for the [render] section's rig, size, rate and backend
     (not started). The service feeds it with loop.submit(result.weights, result.rotation)
     and lowers its priority by `nice`."""
     from headless_render.loop import RenderLoop  # noqa: PLC0415
     from headless_render.names import parse_table  # noqa: PLC0415
     from headless_render.rig import load_rig  # noqa: PLC0415
 
-    r = cfg["render"]
-    table = parse_table(r["name_map"])
+    table = parse_table(r.name_map)
     return RenderLoop(
-        partial(load_rig, r["rig"], table),  # picklable: it may load in the render process
+        partial(load_rig, r.rig, table),  # picklable: it may load in the render process
         sinks,
-        parse_size(r["size"]),
-        r["fps"],
-        r["backend"],
-        r["samples"],
-        r["antialias"],
+        parse_size(r.size),
+        r.fps,
+        r.backend,
+        r.samples,
+        r.antialias,
         nice=nice,
-        process=r["process"],
+        process=r.process,
     )

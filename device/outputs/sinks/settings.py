@@ -1,9 +1,9 @@
 """The [render] config section: the offscreen renderer and where its frames go."""
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, ClassVar
 
-from device.config import Key, section
-from device.core.errors import ConfigError
+from device.config import ConfigError, Section, key
 
 SINK_NAMES = ("file", "video", "framebuffer", "mjpeg", "v4l2")
 BACKEND_CHOICES = ("auto", "egl", "osmesa")
@@ -55,35 +55,57 @@ def _check_stream_path(value: Any, key: str) -> str:
     return value
 
 
-section(
-    "render",
-    "The offscreen face renderer (EGL, or OSMesa) and its sinks. It renders the newest\n"
-    "weights at its own rate; a slow sink drops frames instead of stalling the pipeline.",
-    (
-        Key("rig", "builtin", "'builtin', a folder of OBJ files (neutral.obj + one per target)\n"
-            "or a .gltf/.glb file with morph targets"),
-        Key("name_map", [], 'target names the rig uses -> ARKit names: ["Blink_L=eyeBlinkLeft"]',
-            check=_check_name_map),
-        Key("size", "640x480", "frame size WIDTHxHEIGHT", check=_check_size),
-        Key("fps", 30.0, "frames per second the renderer aims for", minimum=0.5, maximum=240.0),
-        Key("process", True, "render in a child process: moderngl holds Python's lock while\n"
-            "Mesa draws, which would stall the tracker (false = a thread, as before)"),
-        Key("backend", "auto", "OpenGL context: auto = EGL, else OSMesa", choices=BACKEND_CHOICES),
-        Key("antialias", "auto", "edge smoothing: msaa, fxaa (a cheap post pass) or none;\n"
-            "auto = msaa on a GPU, fxaa on a software renderer (llvmpipe)",
-            choices=ANTIALIAS),
-        Key("samples", 4, "MSAA samples", minimum=2, maximum=16),
-        Key("sinks", [], "where frames go, any of: " + ", ".join(SINK_NAMES)
-            + "\n([] = the renderer is off)", check=_check_sinks),
-        Key("file", "/run/facear/face.png", "file sink: image path (.png/.jpg); with {n} in it\n"
-            "one file per frame, else the file is replaced by each frame"),
-        Key("video", "face.mkv", "video sink: .avi/.mkv (MJPEG) or .mp4/.mov (MPEG-4)"),
-        Key("framebuffer", "/dev/fb0", "framebuffer sink: the /dev/fbN device"),
-        Key("v4l2_device", "/dev/video10", "V4L2 sink: the output node (v4l2loopback's)"),
-        Key("v4l2_format", "auto", "V4L2 sink pixel format", choices=V4L2_FORMATS),
-        Key("jpeg_quality", 85, "JPEG quality of the stream and .jpg files",
-            minimum=1, maximum=100),
-        Key("stream_path", "/stream.mjpg", "MJPEG sink: its path on the HTTP server ([http])\n"
-            "(/frame.jpg serves the newest frame as one JPEG)", check=_check_stream_path),
-    ),
-)  # fmt: skip
+@dataclass(frozen=True)
+class RenderSettings(Section):
+    NAME: ClassVar[str] = "render"
+    DOC: ClassVar[str] = (
+        "The offscreen face renderer (EGL, or OSMesa) and its sinks. It renders the newest\n"
+        "weights at its own rate; a slow sink drops frames instead of stalling the pipeline."
+    )
+
+    rig: str = key(
+        "builtin",
+        "'builtin', a folder of OBJ files (neutral.obj + one per target)\n"
+        "or a .gltf/.glb file with morph targets",
+    )
+    name_map: list[str] = key(
+        [],
+        'target names the rig uses -> ARKit names: ["Blink_L=eyeBlinkLeft"]',
+        check=_check_name_map,
+    )
+    size: str = key("640x480", "frame size WIDTHxHEIGHT", check=_check_size)
+    fps: float = key(30.0, "frames per second the renderer aims for", minimum=0.5, maximum=240.0)
+    process: bool = key(
+        True,
+        "render in a child process: moderngl holds Python's lock while\n"
+        "Mesa draws, which would stall the tracker (false = a thread, as before)",
+    )
+    backend: str = key("auto", "OpenGL context: auto = EGL, else OSMesa", choices=BACKEND_CHOICES)
+    antialias: str = key(
+        "auto",
+        "edge smoothing: msaa, fxaa (a cheap post pass) or none;\n"
+        "auto = msaa on a GPU, fxaa on a software renderer (llvmpipe)",
+        choices=ANTIALIAS,
+    )
+    samples: int = key(4, "MSAA samples", minimum=2, maximum=16)
+    sinks: list[str] = key(
+        [],
+        "where frames go, any of: " + ", ".join(SINK_NAMES) + "\n([] = the renderer is off)",
+        check=_check_sinks,
+    )
+    file: str = key(
+        "/run/facear/face.png",
+        "file sink: image path (.png/.jpg); with {n} in it\n"
+        "one file per frame, else the file is replaced by each frame",
+    )
+    video: str = key("face.mkv", "video sink: .avi/.mkv (MJPEG) or .mp4/.mov (MPEG-4)")
+    framebuffer: str = key("/dev/fb0", "framebuffer sink: the /dev/fbN device")
+    v4l2_device: str = key("/dev/video10", "V4L2 sink: the output node (v4l2loopback's)")
+    v4l2_format: str = key("auto", "V4L2 sink pixel format", choices=V4L2_FORMATS)
+    jpeg_quality: int = key(85, "JPEG quality of the stream and .jpg files", minimum=1, maximum=100)
+    stream_path: str = key(
+        "/stream.mjpg",
+        "MJPEG sink: its path on the HTTP server ([http])\n"
+        "(/frame.jpg serves the newest frame as one JPEG)",
+        check=_check_stream_path,
+    )
