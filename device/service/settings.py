@@ -117,18 +117,19 @@ class ServiceSettings(Section):
 
 @dataclass(frozen=True)
 class Config:
-    """A validated config: one attribute per section, and where it came from."""
+    """A validated config: one attribute per section, and where it came from. Made by
+    load() or validate() only, which fill in every section and resolve its "auto" values."""
 
-    service: ServiceSettings = field(default_factory=ServiceSettings)
-    http: HttpSettings = field(default_factory=HttpSettings)
-    serial: SerialSettings = field(default_factory=SerialSettings)
-    osc: OscSettings = field(default_factory=OscSettings)
-    render: RenderSettings = field(default_factory=RenderSettings)
-    triggers: TriggerSettings = field(default_factory=TriggerSettings)
-    camera: CameraSettings = field(default_factory=CameraSettings)
-    web: WebSettings = field(default_factory=WebSettings)
-    tracking: TrackingSettings = field(default_factory=TrackingSettings)
-    calibration: CalibrationSettings = field(default_factory=CalibrationSettings)
+    service: ServiceSettings
+    http: HttpSettings
+    serial: SerialSettings
+    osc: OscSettings
+    render: RenderSettings
+    triggers: TriggerSettings
+    camera: CameraSettings
+    web: WebSettings
+    tracking: TrackingSettings
+    calibration: CalibrationSettings
     source: str = field(default=DEFAULTS_SOURCE, compare=False)  # the same values are equal
 
 
