@@ -71,7 +71,7 @@ def find_clips(folder: Path) -> list[tuple[str, Path, Path]]:
 
 
 def _cfg(profile: str, landmarks: str, detector: str | None) -> Any:
-    from device import config
+    from device.service import settings as config
 
     return config.load(
         None,
@@ -93,7 +93,7 @@ def _play(
     from device.tracking.sources import VideoFile
 
     camera = VideoFile(video)
-    pipeline = build_pipeline(cfg, calibration)
+    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
     start = time.perf_counter()
     try:
         # a take longer than any clip: track_frames ends it after the last frame
@@ -109,7 +109,7 @@ def run_clip(cfg: Any, video: Path, mode: str) -> tuple[list[dict[str, Any]] | N
     """Records to compare for one clip in `mode` (None: no weights in this mode), and the
     frames/s of its runs."""
     if mode == "uncalibrated":
-        if cfg["tracking"]["profile"] == "seed":
+        if cfg.tracking.profile == "seed":
             return None, float("nan")
         records, _, fps = _play(cfg, video)
         return records, fps
@@ -144,8 +144,8 @@ def _run_config(
     refs: dict[str, list[dict[str, Any]]],
     max_lag: int,
 ) -> dict[str, Any]:
-    t = cfg["tracking"]
-    label = f"{t['profile']}/{t['landmarks']}/{t['detector']} {mode}"
+    t = cfg.tracking
+    label = f"{t.profile}/{t.landmarks}/{t.detector} {mode}"
     per_clip = []
     for i, (name, video, _) in enumerate(clips, 1):
         records, fps = run_clip(cfg, video, mode)
@@ -165,9 +165,9 @@ def _run_config(
             flush=True,
         )
     return {
-        "profile": t["profile"],
-        "landmarks": t["landmarks"],
-        "detector": t["detector"],
+        "profile": t.profile,
+        "landmarks": t.landmarks,
+        "detector": t.detector,
         "mode": mode,
         "clips": per_clip,
         "mean": agreement.summary(per_clip) if per_clip else None,
@@ -260,7 +260,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from device.core.errors import ConfigError
+    from device.config import ConfigError
     from device.core.profiles import PROFILES
     from device.tracking.detect import DETECTORS
     from device.tracking.landmarks import LANDMARKERS

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 from importlib import import_module
 from typing import Any
 
-from device.core.errors import ConfigError, InputError
+from device.config import ConfigError
+from device.core.errors import InputError
 from device.outputs.sinks.settings import parse_size
 from headless_render.rig import RigError, load_rig
 

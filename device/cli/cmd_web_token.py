@@ -7,10 +7,9 @@ import json
 import os
 from pathlib import Path
 
-from device import config
 from device.cli.args import add_config_arg
 from device.core.errors import FaceARError, InputError
-from device.service.service import resolve_state_dir
+from device.service import settings as config
 from device.web.security import TOKEN_FILE, read_address, read_token
 from device.web.token import console_url
 
@@ -54,7 +53,7 @@ def _config(args: argparse.Namespace) -> config.Config:
 
 def run(args: argparse.Namespace) -> int:
     cfg = _config(args)
-    folder = resolve_state_dir(cfg, os.environ) or DEFAULT_STATE_DIR
+    folder = config.resolve_state_dir(cfg.service, os.environ) or DEFAULT_STATE_DIR
     try:
         token = read_token(folder)
     except PermissionError:
@@ -75,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
             return InputError.exit_code
         raise InputError(message)
     # the address the service recorded when it started (--web may override the config)
-    host, port = read_address(folder) or (cfg["http"]["host"], cfg["http"]["port"])
+    host, port = read_address(folder) or (cfg.http.host, cfg.http.port)
     url = console_url(host, port, token)
     if args.json:
         print(json.dumps({"token": token, "url": url, "file": str(folder / TOKEN_FILE)}))

@@ -8,7 +8,7 @@ take becomes a Calibration, and the solver (the interface: profile_types.Profile
 from typing import Any
 
 from device.core.calibration import Requirements
-from device.core.default_profile import DefaultProfile, MeshDefaultProfile
+from device.core.default_profile import DefaultProfile, MeshDefaultProfile, ProfileSettings
 from device.core.profile_types import Profile
 from device.core.seed_profile import SeedProfile
 
@@ -35,7 +35,7 @@ def requirements(profile: str, landmarks: str) -> Requirements:
 def make_profile(
     name: str,
     mirror: bool = False,
-    settings: dict[str, Any] | None = None,
+    settings: ProfileSettings | None = None,
     landmarks: str = "dlib",
 ) -> Profile:
     cls = profile_class(name, landmarks)

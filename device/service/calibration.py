@@ -16,7 +16,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from device.config import Config
+from device.service.settings import Config
 from device.core.calibration import Calibration, Requirements
 from device.core.profiles import requirements
 from device.service.loop import RunLoop
@@ -30,7 +30,7 @@ log = logging.getLogger("facear.run")
 
 def requirements_for(cfg: Config) -> Requirements:
     """What a calibration must fit: the config's profile and landmarks."""
-    return requirements(cfg["tracking"]["profile"], cfg["tracking"]["landmarks"])
+    return requirements(cfg.tracking.profile, cfg.tracking.landmarks)
 
 
 class Calibrator:

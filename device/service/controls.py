@@ -9,7 +9,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from device.config import Config
+from device.service.settings import Config
 from device.service.control import ControlServer
 from device.triggers import build_led, build_triggers
 
@@ -46,10 +46,10 @@ class Controls:
         self.start_control(path)
 
     def start_triggers(self, cfg: Config) -> None:
-        self.triggers = build_triggers(cfg, self.on_press, self.gpiod_module)
+        self.triggers = build_triggers(cfg.triggers, self.on_press, self.gpiod_module)
         for t in self.triggers:
             t.start()
-        led = build_led(cfg, self.gpiod_module)
+        led = build_led(cfg.triggers, self.gpiod_module)
         if led is not None:
             try:
                 self.led = led.start()

@@ -8,7 +8,8 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from device.config import Config
+from device.service.settings import Config
+from device.config import ConfigError
 from device.core.errors import FaceARError
 from device.core.frame import Frame
 from device.outputs.sample import Sample
@@ -36,15 +37,15 @@ class HttpParts:
         console."""
         self.http_error = None
         names = render_sinks(cfg)
-        needed = cfg["web"]["enabled"] or "mjpeg" in names
-        server = from_config(cfg, cfg["service"]["background_nice"]) if needed else None
+        needed = cfg.web.enabled or "mjpeg" in names
+        server = from_config(cfg.http, cfg.service.background_nice) if needed else None
         self._start_render(cfg, server, names)
         if server is None:
             return
-        if cfg["web"]["enabled"]:
-            face = cfg["render"]["stream_path"] if self.render and "mjpeg" in names else None
+        if cfg.web.enabled:
+            face = cfg.render.stream_path if self.render and "mjpeg" in names else None
             try:
-                self.web = WebConsole(service, server, cfg, face)
+                self.web = WebConsole(service, server, cfg.web, cfg.http, face)
             except (OSError, ValueError) as e:
                 self.http_error = f"web console off: {e}"
                 log.error("%s", self.http_error)
@@ -57,7 +58,7 @@ class HttpParts:
             self.web = None
             return
         if self.render is not None and "mjpeg" in names:
-            log.info("rendered face streamed at %s", server.url(cfg["render"]["stream_path"]))
+            log.info("rendered face streamed at %s", server.url(cfg.render.stream_path))
         if self.web is not None:
             self._announce_console(cfg, self.web)
 
@@ -71,7 +72,7 @@ class HttpParts:
             log.info(
                 "web console at %s (token %s; `facear web-token --qr` shows it)", web.url(), where
             )
-        if self.render is not None and cfg["web"]["qr_on_display"]:
+        if self.render is not None and cfg.web.qr_on_display:
             self.render.show_overlay(image(web.url(), web.url(with_token=False)))
 
     def _record_console_address(self, folder: Path) -> None:
@@ -89,7 +90,7 @@ class HttpParts:
         try:
             render = Render(cfg, server, names)
             render.start()
-        except (FaceARError, RuntimeError, OSError) as e:
+        except (FaceARError, ConfigError, RuntimeError, OSError) as e:
             self.render_error = str(e)
             log.error("rendering off: %s", e)
             return

@@ -8,7 +8,7 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from device.config import Config
+from device.service.settings import Config
 from device.core.calibration import Calibration
 from device.core.errors import CalibrationFileError
 from device.core.frame import Camera
@@ -40,10 +40,6 @@ class ReloadPlan:
     misfit: str | None = None  # why the calibration in use does not fit the new config
 
 
-def changed_sections(old: Config, new: Config) -> list[str]:
-    return sorted(n for n in set(old) | set(new) if old.get(n) != new.get(n))
-
-
 def prepare(
     old: Config, new: Config, changes: list[str], loop: RunLoop, build: Builders, where: str
 ) -> ReloadPlan:
@@ -70,7 +66,7 @@ def merge_outputs(
     old: Config, new: Config, changes: list[str], running: list[Output], fresh: list[Output]
 ) -> list[Output]:
     """Fresh outputs for the sections that changed, the running ones for the others."""
-    mirror = old["tracking"]["mirror"] != new["tracking"]["mirror"]
+    mirror = old.tracking.mirror != new.tracking.mirror
     osc_changed = "osc" in changes or mirror
     changed = {"serial": "serial" in changes, "osc": osc_changed}
     by_kind = {output_kind(o): o for o in running}
@@ -109,7 +105,7 @@ def apply_to_loop(loop: RunLoop, plan: ReloadPlan, new: Config, calibrator: Cali
     if plan.outputs is not None:
         loop.replace_outputs(plan.outputs)
     if plan.opener is not None:
-        loop.reopen.first = new["service"]["camera_reopen_min_s"]
-        loop.reopen.last = new["service"]["camera_reopen_max_s"]
+        loop.reopen.first = new.service.camera_reopen_min_s
+        loop.reopen.last = new.service.camera_reopen_max_s
         if "camera" in plan.changes:
             loop.replace_camera(plan.opener)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from device.config import Config
+from device.service.settings import Config
 from device.outputs.sample import Sample
 from device.outputs.sinks import build_render_loop, build_sinks
 from device.web.http_server import HttpServer
@@ -16,9 +16,9 @@ class Render:
 
     def __init__(self, cfg: Config, server: HttpServer | None, names: list[str]) -> None:
         self.server = server if "mjpeg" in names else None
-        self.sinks = build_sinks(cfg, self.server, names)
-        self.loop = build_render_loop(cfg, self.sinks, cfg["service"]["background_nice"])
-        self.stream_path = cfg["render"]["stream_path"]
+        self.sinks = build_sinks(cfg.render, self.server, names)
+        self.loop = build_render_loop(cfg.render, self.sinks, cfg.service.background_nice)
+        self.stream_path = cfg.render.stream_path
 
     def start(self) -> None:
         try:
@@ -48,8 +48,8 @@ class Render:
 
 def render_sinks(cfg: Config) -> list[str]:
     """render.sinks, plus the mjpeg sink when the web console shows the rendered face."""
-    names = list(cfg["render"]["sinks"])
-    web = cfg["web"]
-    if web["enabled"] and web["face_stream"] and "mjpeg" not in names:
+    names = list(cfg.render.sinks)
+    web = cfg.web
+    if web.enabled and web.face_stream and "mjpeg" not in names:
         names.append("mjpeg")
     return names

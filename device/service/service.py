@@ -16,9 +16,9 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from device.config import Config, Key, section
+from device.config import ConfigError
 from device.core.calibration import Calibration
-from device.core.errors import ConfigError, FaceARError
+from device.core.errors import FaceARError
 from device.core.frame import Camera
 from device.outputs import build_outputs
 from device.outputs.worker import Output
@@ -28,81 +28,29 @@ from device.service.heartbeat import Heartbeat
 from device.service.http_parts import HttpParts
 from device.service.loop import FrameHook, RunLoop
 from device.service.notify import Notifier
-from device.service.reload import Builders, apply_to_loop, changed_sections, prepare
+from device.service.reload import Builders, apply_to_loop, prepare
+from device.service.settings import (
+    Config,
+    changed_sections,
+    check_config,
+    resolve_control_socket,
+    resolve_state_dir,
+)
 from device.service.status import ConfigStatus, Status
 from device.service.store import CalibrationStore
 from device.service.take import Outcome
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import Pipeline
-from device.triggers import check_config as check_trigger_config
 
 log = logging.getLogger("facear.run")
 
 
-def _check_file_name(value: Any, key: str) -> str:
-    if not isinstance(value, str) or not value or "/" in value or value in (".", ".."):
-        raise ConfigError(key, value, "a file name (no folder: it lives in service.state_dir)")
-    return value
+def _pipeline_for(cfg: Config, calibration: Calibration | None) -> Pipeline:
+    return build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
 
 
-section(
-    "service",
-    "`facear run` as the device's service: persistence, control socket, watchdog.\n"
-    "See docs/service.md.",
-    (
-        Key("state_dir", None, "folder of the persisted calibration (default: $STATE_DIRECTORY,\n"
-            "which systemd's StateDirectory= sets; neither = calibrations are not saved)",
-            optional=True),
-        Key("calibration_file", "calibration.json", "the calibration's file name in state_dir",
-            check=_check_file_name),
-        Key("calibrate_at_start", "if_missing", "if_missing: with no calibration (persisted or\n"
-            "--calibration), the first calibration.samples samples are a take; never: run on\n"
-            "the profile's defaults until a trigger; always: a take at every start",
-            choices=("if_missing", "never", "always")),
-        Key("control_socket", None, "unix socket for `facear calibrate` (default:\n"
-            "$RUNTIME_DIRECTORY/control.sock, from systemd's RuntimeDirectory=; neither = none)",
-            optional=True),
-        Key("wait_for_camera", True, "a camera that cannot be opened at start is retried with\n"
-            "backoff (a USB camera may enumerate after the service starts); false = exit 2"),
-        Key("camera_reopen_min_s", 0.5, "first wait before re-opening a lost camera",
-            minimum=0.05, maximum=60.0),
-        Key("camera_reopen_max_s", 5.0, "the wait doubles up to this", minimum=0.1,
-            maximum=600.0),
-        Key("stall_s", 10.0, "a loop thread that makes no progress (and is in no known wait) for\n"
-            "this long is hung: WATCHDOG=1 stops, systemd restarts the service (at least\n"
-            "camera.timeout_s + 1 is used)", minimum=1.0, maximum=600.0),
-        Key("start_watchdog_s", 180.0, "while starting or reloading (models load, which can\n"
-            "hold the interpreter for longer than WatchdogSec on a small board) the watchdog\n"
-            "timeout is raised to this (sd_notify WATCHDOG_USEC=), then set back",
-            minimum=1.0, maximum=3600.0),
-        Key("background_nice", 10, "nice value added to the renderer's and the HTTP server's\n"
-            "threads (0..19): on a small board the tracking loop keeps its share of the CPU\n"
-            "while a browser watches", minimum=0, maximum=19),
-        Key("status_interval_s", 2.0, "how often STATUS= and the calibration progress log update",
-            minimum=0.2, maximum=60.0),
-    ),
-)  # fmt: skip
-
-
-def check_config(cfg: Config) -> None:
-    """Checks across keys, before anything is opened (ConfigError: exit 78)."""
-    check_trigger_config(cfg)
-    s = cfg["service"]
-    if s["camera_reopen_min_s"] > s["camera_reopen_max_s"]:
-        limit = f"at most service.camera_reopen_max_s ({s['camera_reopen_max_s']})"
-        raise ConfigError("service.camera_reopen_min_s", s["camera_reopen_min_s"], limit)
-
-
-def resolve_state_dir(cfg: Config, environ: Mapping[str, str]) -> Path | None:
-    folder = cfg["service"]["state_dir"] or environ.get("STATE_DIRECTORY", "").split(":")[0]
-    return Path(folder) if folder else None
-
-
-def resolve_control_socket(cfg: Config, environ: Mapping[str, str]) -> Path | None:
-    if cfg["service"]["control_socket"]:
-        return Path(cfg["service"]["control_socket"])
-    runtime = environ.get("RUNTIME_DIRECTORY", "").split(":")[0]
-    return Path(runtime) / "control.sock" if runtime else None
+def _outputs_for(cfg: Config) -> list[Output]:
+    return build_outputs(cfg.serial, cfg.osc, cfg.tracking.mirror)
 
 
 class _StartAborted(BaseException):
@@ -146,7 +94,7 @@ class Service:
         check_config(cfg)
         self.cfg = cfg
         self.build = Builders(
-            make_pipeline or build_pipeline, make_outputs or build_outputs, make_opener
+            make_pipeline or _pipeline_for, make_outputs or _outputs_for, make_opener
         )
         self.load_config = load_config
         self.explicit_calibration = calibration
@@ -156,7 +104,7 @@ class Service:
         self.clock = clock
         self._wake = threading.Event()
         store = CalibrationStore(
-            resolve_state_dir(cfg, self.environ), cfg["service"]["calibration_file"]
+            resolve_state_dir(cfg.service, self.environ), cfg.service.calibration_file
         )
         self.calibrator = Calibrator(store, clock, self._wake.set)
         self.frame_hooks: list[FrameHook] = []  # added to the loop at start (record, ...)
@@ -211,7 +159,7 @@ class Service:
         self._starting = True
         # loading the models can hold Python's GIL in C code for longer than WatchdogSec on a
         # small board: a known wait, bounded by TimeoutStartSec, so the watchdog is relaxed
-        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])
+        self.notifier.extend_watchdog(self.cfg.service.start_watchdog_s)
         try:
             self._start_parts()
         finally:
@@ -237,9 +185,9 @@ class Service:
                 cal.source = str(cal.store.path)
         pipeline = self.build.pipeline(cfg, calibration)
         cal.use_pipeline(pipeline)
-        policy = cfg["service"]["calibrate_at_start"]
+        policy = cfg.service.calibrate_at_start
         if policy == "always" or (policy == "if_missing" and calibration is None):
-            cal.start_take(pipeline, cfg["calibration"]["samples"], "start")
+            cal.start_take(pipeline, cfg.calibration.samples, "start")
         outputs = self.build.outputs(cfg)
         if not outputs:
             log.warning("no output configured (set --serial and/or --osc): tracking only")
@@ -247,10 +195,10 @@ class Service:
             self.build.opener(cfg),
             pipeline,
             outputs,
-            reopen_min_s=cfg["service"]["camera_reopen_min_s"],
-            reopen_max_s=cfg["service"]["camera_reopen_max_s"],
+            reopen_min_s=cfg.service.camera_reopen_min_s,
+            reopen_max_s=cfg.service.camera_reopen_max_s,
             clock=self.clock,
-            camera_required=not cfg["service"]["wait_for_camera"],
+            camera_required=not cfg.service.wait_for_camera,
         )
         cal.attach(loop)
         loop.add_frame_hook(self.parts.render_hook)
@@ -260,7 +208,7 @@ class Service:
         self.notifier.status("starting: opening the camera and the outputs")
         self.parts.start(cfg, self)
         loop.start()
-        self.controls.start_control(resolve_control_socket(cfg, self.environ))
+        self.controls.start_control(resolve_control_socket(cfg.service, self.environ))
         self.controls.start_triggers(cfg)
 
     def stop(self, reason: str | None = None) -> None:
@@ -298,7 +246,7 @@ class Service:
             if self._reload_requested:
                 self._reload_requested = False
                 self.reload()
-            self.calibrator.handle_requests(self.cfg["calibration"]["samples"])
+            self.calibrator.handle_requests(self.cfg.calibration.samples)
             self.calibrator.persist()
             self._tick()
 
@@ -313,7 +261,7 @@ class Service:
         elif signum == signal.SIGHUP:
             self._reload_requested = True
         elif signum == signal.SIGUSR1:
-            if self.cfg["triggers"]["signal"]:
+            if self.cfg.triggers.signal:
                 self.request_calibration("SIGUSR1", wake=False)
             else:
                 self.calibrator.ignore("SIGUSR1")
@@ -323,13 +271,13 @@ class Service:
         now = self.clock()
         beat = self.heartbeat
         beat.watchdog(self.loop.health(self._stall_s()), now)
-        if force_status or beat.status_due(now, self.cfg["service"]["status_interval_s"]):
+        if force_status or beat.status_due(now, self.cfg.service.status_interval_s):
             beat.count_frames(now, self.loop.stats.processed)
             beat.publish(self.snapshot(), force_status)
         self.controls.show(self._led_pattern())
 
     def _stall_s(self) -> float:
-        return max(self.cfg["service"]["stall_s"], self.cfg["camera"]["timeout_s"] + 1.0)
+        return max(self.cfg.service.stall_s, self.cfg.camera.timeout_s + 1.0)
 
     def _led_pattern(self) -> str:
         assert self.loop is not None
@@ -354,11 +302,11 @@ class Service:
 
     def calibration_progress(self) -> dict[str, Any]:
         """State and samples collected / needed: cheap, for every weight update."""
-        return self.calibrator.progress(self.cfg["calibration"]["samples"]).to_json()
+        return self.calibrator.progress(self.cfg.calibration.samples).to_json()
 
     def calibration_doc(self) -> dict[str, Any]:
         """The calibration in use: its per-shape ranges, or the profile's defaults."""
-        return self.calibrator.doc(self.cfg["calibration"]["samples"])
+        return self.calibrator.doc(self.cfg.calibration.samples)
 
     def handle_control(self, doc: dict[str, Any]) -> dict[str, Any]:
         """A control-socket request (the control thread)."""
@@ -385,7 +333,7 @@ class Service:
         parts cannot be built) is rejected whole and the running one kept."""
         assert self.loop is not None
         self.notifier.reloading()
-        self.notifier.extend_watchdog(self.cfg["service"]["start_watchdog_s"])  # models load
+        self.notifier.extend_watchdog(self.cfg.service.start_watchdog_s)  # models load
         try:
             if self.load_config is None:
                 raise ConfigError("--config", None, "a config file to reload")
@@ -420,7 +368,7 @@ class Service:
             self.parts.stop()
             self.parts.start(new, self)
         if "service" in changes:
-            self.controls.move_control(resolve_control_socket(new, self.environ))
+            self.controls.move_control(resolve_control_socket(new.service, self.environ))
         if "triggers" in changes:
             self.controls.restart_triggers(new)
 
@@ -449,13 +397,13 @@ class Service:
             fps=round(self.heartbeat.fps, 2),
             face=face,
             camera=camera,
-            calibration=self.calibrator.status(self.cfg["calibration"]["samples"]),
+            calibration=self.calibrator.status(self.cfg.calibration.samples),
             health=health or "ok",
             run=run,
             outputs=outputs,
             triggers=self.controls.describe(),
             render=self.parts.render_status(),
-            web=self.parts.web_status(self.cfg["web"]["enabled"]),
+            web=self.parts.web_status(self.cfg.web.enabled),
             config=ConfigStatus(
                 self.cfg.source, self.reloads, self.reloads_rejected, self.reload_error
             ),

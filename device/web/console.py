@@ -33,6 +33,7 @@ from device.tracking.pipeline import TrackResult
 from device.web import overlay
 from device.web.http_server import HttpError, HttpServer, MjpegStream, Request
 from device.web.security import Guard, is_loopback, load_or_create_token, token_cookie
+from device.web.settings import HttpSettings, WebSettings
 from device.web.token import console_url
 
 log = logging.getLogger("facear.web")
@@ -65,8 +66,8 @@ def load_static() -> dict[str, tuple[bytes, str]]:
     return files
 
 
-def needs_token(cfg: dict[str, Any]) -> bool:
-    return cfg["web"]["token"] == "always" or not is_loopback(cfg["http"]["host"])
+def needs_token(web: WebSettings, http: HttpSettings) -> bool:
+    return web.token == "always" or not is_loopback(http.host)
 
 
 class Snapshot(Protocol):
@@ -96,23 +97,23 @@ class WebConsole:
         self,
         service: ConsoleService,
         server: HttpServer,
-        cfg: Config,
+        w: WebSettings,
+        http: HttpSettings,
         face_stream: str | None = None,
     ) -> None:
-        w = cfg["web"]
         self.service = service
         self.server = server
         self.face_stream = face_stream  # the renderer's MJPEG path, when it runs
         self.token_path: Path | None = None
         token = None
-        if needs_token(cfg):
+        if needs_token(w, http):
             token, self.token_path = load_or_create_token(service.state_dir)
-        self.guard = Guard.build(token, w["allowed_hosts"])
-        self.interval = 1.0 / w["events_hz"]
+        self.guard = Guard.build(token, w.allowed_hosts)
+        self.interval = 1.0 / w.events_hz
         self.camera = MjpegStream(
             quality=75,
-            max_fps=w["camera_fps"],
-            prepare=partial(overlay.draw, max_width=w["camera_width"]),
+            max_fps=w.camera_fps,
+            prepare=partial(overlay.draw, max_width=w.camera_width),
         )
         self.static = load_static()
         self._sample: Sample | None = None
