@@ -20,7 +20,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from device.service.priority import lower_this_thread
+from device.core.priority import lower_this_thread
 
 from .blendshapes import RigError
 

@@ -405,7 +405,7 @@ def test_a_client_that_goes_away_leaves_no_traceback(server, caplog, capfd):
     server.route("/stream.mjpg", stream.handle)
     server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
     stream.publish(np.zeros((480, 640, 3), np.uint8))
-    caplog.set_level(logging.DEBUG, logger="device.web.http_server")
+    caplog.set_level(logging.DEBUG, logger="device.http_server")
     for text in (
         b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n",
         b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nab",

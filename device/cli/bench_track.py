@@ -68,7 +68,6 @@ def _run(
     calibration: Any = None,
     what: str = "",
 ) -> tuple[list[Any], list[float], Any]:
-    from device.service import settings as config
     from device.core.progress import Progress
     from device.service import settings as config
     from device.tracking.factory import build_pipeline

@@ -14,11 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from device.cli.args import add_config_arg
+from device.config import ConfigError
 from device.core.arkit import ARKIT_NAMES
-from device.core.errors import ConfigError, FaceARError, InputError
+from device.core.errors import FaceARError, InputError
 from device.outputs.sinks import build_render_loop, build_sinks
 from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image
 from device.outputs.sinks.settings import parse_size
+from device.service import settings as config
 from device.web.http_server import from_config
 from headless_render.names import parse_table, parse_weights
 from headless_render.rig import RigError, load_rig
@@ -143,7 +145,7 @@ def parse_rotation(text: str) -> tuple[float, float, float]:
         vals = ()
     if len(vals) != 3 or not all(math.isfinite(v) for v in vals):
         raise ConfigError("--rotation", text, "PITCH,YAW,ROLL in degrees, e.g. 0,20,0")
-    return vals  # type: ignore[return-value]
+    return vals
 
 
 def load_configured_rig(cfg: config.Config) -> Any:

@@ -3,7 +3,7 @@ install options (--camera-name, --camera-id, --servo-id, --servo-serial, --butto
 
 import re
 
-from device.core.errors import ConfigError
+from device.config import ConfigError
 
 MAESTRO_IDS = ("1ffb", ("0089", "008a", "008b", "008c"))  # Micro 6, Mini 12, 18, 24
 

@@ -13,7 +13,7 @@ import sysconfig
 from pathlib import Path
 from typing import Any
 
-from device import __version__, config
+from device import __version__
 from device.cli.install_deps import (
     UNDECLARED,
     WITHOUT_DEPENDENCIES,
@@ -22,8 +22,10 @@ from device.cli.install_deps import (
     requirement_closure,
 )
 from device.cli.install_rules import render_rules, udev_value, usb_id
+from device.config import ConfigError
 from device.core.atomicio import write_atomic
-from device.core.errors import ConfigError, FaceARError, InputError
+from device.core.errors import FaceARError, InputError
+from device.service import settings as config
 from device.tracking.mesh import MODEL_PACKAGE
 
 PACKAGES = ("device", "headless_render", "hw_sim")

@@ -105,9 +105,7 @@ class DefaultProfile:
         self._eye_patches = eye_patch_model(self.pose.model)
         self.translation_mm: np.ndarray | None = None
         neg, pos = self.features.default_extents()
-        self.auto_neutral = AutoNeutral(
-            s.neutral_samples, AUTO_NEUTRAL_DRIFT, np.maximum(neg, pos)
-        )
+        self.auto_neutral = AutoNeutral(s.neutral_samples, AUTO_NEUTRAL_DRIFT, np.maximum(neg, pos))
         self._pos_names = tuple(_side(f.positive, mirror) for f in self.features.FEATURES)
         self._neg_names = tuple(_side(f.negative, mirror) for f in self.features.FEATURES)
 
@@ -295,7 +293,6 @@ def relative_rotation(
 
 def _side(name: str | None, mirror: bool) -> str | None:
     return swap_side(name) if (name and mirror) else name
-
 
 
 # The brows and the nose bridge they are measured from, frontalised with the head pose rather

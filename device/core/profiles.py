@@ -5,8 +5,6 @@
 take becomes a Calibration, and the solver (the interface: profile_types.Profile).
 """
 
-from typing import Any
-
 from device.core.calibration import Requirements
 from device.core.default_profile import DefaultProfile, MeshDefaultProfile, ProfileSettings
 from device.core.profile_types import Profile

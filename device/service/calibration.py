@@ -16,10 +16,10 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
-from device.service.settings import Config
 from device.core.calibration import Calibration, Requirements
 from device.core.profiles import requirements
 from device.service.loop import RunLoop
+from device.service.settings import Config
 from device.service.status import CalibrationProgress, CalibrationStatus
 from device.service.store import CalibrationStore
 from device.service.take import Outcome, Request, TakeEvent, TakeFailed, TakeFinished, TakeStarted

@@ -8,7 +8,6 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from device.service.settings import Config
 from device.core.calibration import Calibration
 from device.core.errors import CalibrationFileError
 from device.core.frame import Camera
@@ -16,6 +15,7 @@ from device.outputs import OscOutput, SerialOutput
 from device.outputs.worker import Output
 from device.service.calibration import Calibrator, requirements_for
 from device.service.loop import RunLoop
+from device.service.settings import Config
 from device.service.take import TakeFailed
 from device.tracking.pipeline import Pipeline
 

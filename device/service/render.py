@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import Any
 
-from device.service.settings import Config
 from device.outputs.sample import Sample
 from device.outputs.sinks import build_render_loop, build_sinks
+from device.service.settings import Config
 from device.web.http_server import HttpServer
 
 

@@ -125,7 +125,7 @@ class Service:
     @property
     def state_dir(self) -> Path | None:
         """The state folder (the persisted calibration, the console's token)."""
-        return resolve_state_dir(self.cfg, self.environ)
+        return resolve_state_dir(self.cfg.service, self.environ)
 
     # ------------------------------------------------------------------ lifecycle
 

@@ -15,7 +15,7 @@ from device.core.profile_types import Profile
 from device.tracking.detect import Box
 from device.tracking.tracker import FaceTracker, Observation
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("device.pipeline")  # the name its log lines have always had
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@ from dataclasses import dataclass, replace
 from typing import ClassVar, Self
 
 from device.config import Section, key
-from device.core.profiles import PROFILES, ProfileSettings
+from device.core.default_profile import ProfileSettings
+from device.core.profiles import PROFILES
 from device.tracking.detect import BLAZEFACE_RANGES, DETECTORS
 from device.tracking.landmarks import LANDMARKERS
 

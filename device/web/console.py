@@ -26,7 +26,6 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Protocol
 
-from device.config import Config
 from device.core.frame import Frame
 from device.outputs.sample import ROTATIONS, Sample
 from device.tracking.pipeline import TrackResult

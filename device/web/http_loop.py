@@ -17,7 +17,7 @@ from device.web.http_head import MAX_HEAD, HttpError, head_end, parse_head, skip
 from device.web.http_request import Conn, Request, Route, Server, plain_fields, response_head
 
 # the server's log lines keep their one logger name, whichever module writes them
-log = logging.getLogger("device.web.http_server")
+log = logging.getLogger("device.http_server")  # the server's one logger (http_server.py)
 
 LINGER_S = 2.0  # after an error answer, read and drop what the client still sends this long
 WARN_EVERY_S = 30.0

@@ -34,9 +34,8 @@ import logging
 import socket
 import threading
 from collections.abc import Iterable
-from typing import Any
 
-from device.service.priority import lower_this_thread
+from device.core.priority import lower_this_thread
 from device.web.http_head import HttpError
 from device.web.http_loop import HeadReader
 from device.web.http_request import Check, Handler, Request, Route
@@ -45,8 +44,7 @@ from device.web.settings import HttpSettings
 
 __all__ = ["HttpError", "HttpServer", "MjpegStream", "Request"]
 
-log = logging.getLogger(__name__)
-
+log = logging.getLogger("device.http_server")  # the name its log lines have always had
 
 
 class HttpServer:

@@ -21,6 +21,7 @@ from device.outputs.sinks.files import FileSink, VideoSink
 from device.outputs.sinks.framebuffer import FramebufferSink
 from device.outputs.sinks.settings import SINK_NAMES, RenderSettings, parse_size
 from device.outputs.sinks.v4l2out import V4L2OutputSink
+from device.web.mjpeg import MjpegStream
 
 __all__ = ["SINK_NAMES", "MjpegSink", "build_render_loop", "build_sinks", "parse_size"]
 
@@ -45,8 +46,6 @@ class MjpegSink:
 
 def add_stream_routes(server: Any, path: str = "/stream.mjpg", quality: int = 85) -> Any:
     """Register the MJPEG stream (and /frame.jpg) on `server`; returns the MjpegStream."""
-    from device.web.http_server import MjpegStream  # noqa: PLC0415
-
     stream = MjpegStream(quality=quality)
     server.route(path, stream.handle)
     snap = "/frame.jpg"

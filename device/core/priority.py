@@ -4,7 +4,7 @@ import logging
 import os
 import threading
 
-log = logging.getLogger(__name__)
+log = logging.getLogger("device.priority")  # the name its log lines have always had
 
 
 def lower_this_thread(niceness: int) -> None:
