@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from device.core import mesh_features  # noqa: E402
-from device.service import settings as config  # noqa: E402
+from device.service import config  # noqa: E402
 from device.tracking.factory import build_pipeline  # noqa: E402
 from device.tracking.sources import VideoFile  # noqa: E402
 from hw_sim import synth  # noqa: E402

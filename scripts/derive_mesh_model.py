@@ -25,7 +25,7 @@ sys.path.insert(0, str(ROOT))
 from device.core import mesh_features as mf  # noqa: E402
 from device.core.face3d import euler_degrees  # noqa: E402
 from device.core.meshfit import MeshFit  # noqa: E402
-from device.service.settings import load  # noqa: E402
+from device.service.config import load  # noqa: E402
 from device.tracking.factory import build_pipeline  # noqa: E402
 from device.tracking.sources import as_frame  # noqa: E402
 from hw_sim.faces import default_faces_dir, load_faces  # noqa: E402

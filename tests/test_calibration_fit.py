@@ -20,7 +20,7 @@ from device.core.calibration import Calibration, load_calibration
 from device.core.errors import CalibrationFileError
 from device.core.expressions import FEATURE_NAMES
 from device.core.profiles import requirements
-from device.service import settings as config
+from device.service import config
 from device.service.control import request
 from device.service.status import status_line
 from device.service.store import CalibrationStore

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from device.config import ConfigError
-from device.service import settings as config
+from device.service import config
 from device.tracking.detect import largest, make_detector
 from hw_sim import synth
 

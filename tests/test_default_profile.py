@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from device.cli.cmd_accuracy import measure
-from device.service import settings as config
+from device.service import config
 from device.tracking.factory import build_pipeline
 from device.tracking.sources import VideoFile
 from hw_sim.synth import SEED_EXPRESSIONS

@@ -21,7 +21,7 @@ from device.core.calibration import Calibration  # noqa: E402
 from device.core.errors import CalibrationFileError  # noqa: E402
 from device.core.profile_types import Measurement  # noqa: E402
 from device.core.profiles import make_profile, requirements  # noqa: E402
-from device.service import settings as config  # noqa: E402
+from device.service import config  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 budget = Budget()

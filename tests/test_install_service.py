@@ -17,7 +17,7 @@ from device.cli import main as cli
 from device.cli.install_deps import UNDECLARED, WITHOUT_DEPENDENCIES, requirement_closure
 from device.cli.install_rules import render_rules
 from device.outputs import build_outputs
-from device.service import settings as config
+from device.service import config
 
 ROOT = Path(__file__).resolve().parent.parent
 

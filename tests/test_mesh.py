@@ -213,7 +213,7 @@ def test_the_models_get_a_colour_frame_as_rgb():
 
 def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     from device.core.frame import Frame
-    from device.service.settings import load
+    from device.service.config import load
     from device.tracking.factory import build_pipeline
 
     script = synth.Script(amounts=[{}], poses=[synth.Pose()])

@@ -6,7 +6,7 @@ import pytest
 from device.cli.cmd_accuracy import measure
 from device.core import mesh_features
 from device.core.default_profile import MeshDefaultProfile
-from device.service import settings as config
+from device.service import config
 from device.tracking.factory import build_pipeline
 from device.tracking.sources import VideoFile
 

@@ -15,7 +15,7 @@ from device.outputs.channels import (
     pulse_for,
 )
 from device.outputs.sample import Sample
-from device.service import settings as config
+from device.service import config
 
 JAW = ChannelSpec(0, "jawOpen", 1000, 2000, slew_us_per_s=0, deadband_us=0)
 YAW = ChannelSpec(1, "yaw", 1100, 1900, slew_us_per_s=0, deadband_us=0)

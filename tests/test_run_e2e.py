@@ -21,7 +21,7 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 
 from device.cli import main as cli
 from device.core.frame import CameraLost
-from device.service import settings as config
+from device.service import config
 from device.service.loop import RunLoop
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames

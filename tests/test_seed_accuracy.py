@@ -8,7 +8,7 @@ import math
 import pytest
 
 from device.cli.cmd_accuracy import measure
-from device.service import settings as config
+from device.service import config
 from hw_sim.synth import SEED_EXPRESSIONS
 
 

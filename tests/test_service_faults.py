@@ -23,7 +23,7 @@ from helpers import wait_until
 
 from device.cli import main as cli
 from device.cli.cmd_run import camera_opener
-from device.service import settings as config
+from device.service import config
 from device.service.notify import Notifier, NotifyListener
 from device.service.service import Service
 from device.service.status import status_line

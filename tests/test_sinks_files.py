@@ -11,7 +11,7 @@ from device.core.errors import InputError
 from device.outputs.sinks import MjpegSink, build_sinks
 from device.outputs.sinks.files import FileSink, VideoSink
 from device.outputs.sinks.v4l2out import OutputFormat, V4L2OutputSink, convert
-from device.service import settings as config
+from device.service import config
 
 
 def frame(w=64, h=48, value=(200, 100, 50)):

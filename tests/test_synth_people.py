@@ -260,7 +260,7 @@ def test_the_default_profile_reads_a_nod_and_a_turn_of_these_people_to_3_degrees
     mesh's depth weighted as its image positions (mesh_features.DEPTH_WEIGHT = 1) the nods
     read 3.6 degrees off: 0.65-0.85 of the pitch."""
     from device.core import mesh_features
-    from device.service import settings as config
+    from device.service import config
     from device.tracking.factory import build_pipeline
     from device.tracking.sources import VideoFile
 

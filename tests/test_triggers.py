@@ -19,7 +19,7 @@ import pytest
 
 from device.config import ConfigError
 from device.core.errors import InputError
-from device.service import settings as config
+from device.service import config
 from device.service.control import ControlError, ControlServer, request
 from device.triggers import build_triggers
 from device.triggers.evdev import (

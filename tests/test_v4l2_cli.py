@@ -46,7 +46,7 @@ def test_cameras_lists_what_is_there():
 
 
 def test_camera_config_section_is_declared():
-    from device.service import settings as config
+    from device.service import config
     from device.v4l2.settings import capture_settings
 
     cfg = config.load(None, {"camera.width": 320, "camera.pixel_format": "YUYV"})

@@ -296,7 +296,7 @@ def test_a_frame_too_short_for_its_colour_is_reported():
     ],
 )
 def test_the_camera_converts_to_colour_only_for_the_parts_that_read_it(overrides, color):
-    from device.service import settings as config
+    from device.service import config
     from device.v4l2.settings import capture_settings
 
     cfg = config.load(None, overrides)

@@ -71,7 +71,7 @@ def find_clips(folder: Path) -> list[tuple[str, Path, Path]]:
 
 
 def _cfg(profile: str, landmarks: str, detector: str | None) -> Any:
-    from device.service import settings as config
+    from device.service import config
 
     return config.load(
         None,

@@ -68,7 +68,7 @@ def compare(run: list[dict[str, Any]], alone: list[dict[str, Any]]) -> dict[str,
 
 def bench_profile(profile: str, photos: list[Path]) -> dict[str, Any]:
     from device.core.progress import Progress
-    from device.service import settings as config
+    from device.service import config
     from device.tracking.sources import ImageFiles
 
     cfg = config.load(None, {"tracking.profile": profile})

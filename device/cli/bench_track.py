@@ -50,7 +50,7 @@ def _frames(path: Path, profile: str) -> list[Any]:
     would deliver them: TrackingSettings.wants_color), so the held frames' memory is its own."""
     from dataclasses import replace
 
-    from device.service import settings as config
+    from device.service import config
     from device.tracking.sources import VideoFile
 
     color = config.load(None, {"tracking.profile": profile}).tracking.wants_color
@@ -69,7 +69,7 @@ def _run(
     what: str = "",
 ) -> tuple[list[Any], list[float], Any]:
     from device.core.progress import Progress
-    from device.service import settings as config
+    from device.service import config
     from device.tracking.factory import build_pipeline
     from device.tracking.pipeline import track_frames
 

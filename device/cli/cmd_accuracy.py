@@ -12,7 +12,7 @@ import numpy as np
 
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.core.progress import Progress
-from device.service import settings as config
+from device.service import config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.sources import VideoFile

@@ -22,11 +22,12 @@ from device.core.errors import InputError
 from device.outputs.sinks.settings import parse_size
 from headless_render.rig import RigError, load_rig
 
+# in the order `facear bench --help` lists them
 BENCH_MODULES: tuple[str, ...] = (
     "device.cli.cmd_bench",
+    "device.cli.bench_landmarks",
     "device.cli.bench_track",
     "device.cli.bench_web",
-    "device.cli.bench_landmarks",
     "device.cli.bench_real",
     "device.cli.bench_stills",
 )

@@ -12,7 +12,7 @@ from typing import Any
 from device.cli.args import add_config_arg
 from device.config import ConfigError
 from device.core.errors import FaceARError
-from device.service import settings as config
+from device.service import config
 from device.service.control import request
 
 DEFAULT_SOCKET = Path("/run/facear/control.sock")

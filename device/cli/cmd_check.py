@@ -29,7 +29,7 @@ from device.cli.cmd_render import load_configured_rig
 from device.core.arkit import ARKIT_NAMES
 from device.core.errors import FaceARError
 from device.outputs.sinks.framebuffer import query
-from device.service import settings as config
+from device.service import config
 from device.tracking.detect import find_lbp_cascade
 from device.tracking.landmarks import find_dlib_model
 from device.tracking.mesh import MODEL_FILES, find_model

@@ -2,7 +2,7 @@
 
 import argparse
 
-from device.service import settings as config
+from device.service import config
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ import time
 
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.cli.terminal_view import TerminalView, render
-from device.service import settings as config
+from device.service import config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.video_camera import VideoCamera

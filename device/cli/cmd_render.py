@@ -20,7 +20,7 @@ from device.core.errors import FaceARError, InputError
 from device.outputs.sinks import build_render_loop, build_sinks
 from device.outputs.sinks.files import IMAGE_SUFFIXES, encode_image
 from device.outputs.sinks.settings import parse_size
-from device.service import settings as config
+from device.service import config
 from device.web.http_server import from_config
 from headless_render.names import parse_table, parse_weights
 from headless_render.rig import RigError, load_rig

@@ -21,10 +21,10 @@ from device.core.profiles import requirements
 from device.outputs.osc_out import PROTOCOLS as OSC_PROTOCOLS
 from device.outputs.sample import Sample
 from device.outputs.wire import PROTOCOLS as SERIAL_PROTOCOLS
-from device.service import settings as config
+from device.service import config
+from device.service.config import check_config
 from device.service.notify import Notifier
 from device.service.service import Service
-from device.service.settings import check_config
 from device.tracking.video_camera import VideoCamera
 from device.v4l2 import open_v4l2_camera
 from device.v4l2.settings import capture_settings

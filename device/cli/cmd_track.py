@@ -13,7 +13,7 @@ from device.core.errors import InputError
 from device.core.frame import Camera
 from device.core.profiles import requirements
 from device.core.progress import Progress
-from device.service import settings as config
+from device.service import config
 from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import Pipeline, track_frames
 from device.tracking.sources import ImageFiles, open_input

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from device.cli.args import add_config_arg
 from device.core.errors import FaceARError, InputError
-from device.service import settings as config
+from device.service import config
 from device.web.security import TOKEN_FILE, read_address, read_token
 from device.web.token import console_url
 

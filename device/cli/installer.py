@@ -25,7 +25,7 @@ from device.cli.install_rules import render_rules, udev_value, usb_id
 from device.config import ConfigError
 from device.core.atomicio import write_atomic
 from device.core.errors import FaceARError, InputError
-from device.service import settings as config
+from device.service import config
 from device.tracking.mesh import MODEL_PACKAGE
 
 PACKAGES = ("device", "headless_render", "hw_sim")

@@ -1,7 +1,7 @@
 """One validated TOML config, the machinery only: keys and sections (keys.py), reading a
 file within its limits (toml.py) and the commented default (default.py). It imports
 nothing else of the device: each component declares its section as a dataclass beside
-itself, and device.service.settings composes them into the whole config."""
+itself, and device.service.config composes them into the whole config."""
 
 from device.config.default import default_toml
 from device.config.errors import ConfigError

@@ -18,8 +18,8 @@ from typing import Any
 
 from device.core.calibration import Calibration, Requirements
 from device.core.profiles import requirements
+from device.service.config import Config
 from device.service.loop import RunLoop
-from device.service.settings import Config
 from device.service.status import CalibrationProgress, CalibrationStatus
 from device.service.store import CalibrationStore
 from device.service.take import Outcome, Request, TakeEvent, TakeFailed, TakeFinished, TakeStarted

@@ -9,8 +9,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from device.service.config import Config
 from device.service.control import ControlServer
-from device.service.settings import Config
 from device.triggers import build_led, build_triggers
 
 log = logging.getLogger("facear.run")

@@ -12,8 +12,8 @@ from device.config import ConfigError
 from device.core.errors import FaceARError
 from device.core.frame import Frame
 from device.outputs.sample import Sample
+from device.service.config import Config
 from device.service.render import Render, render_sinks
-from device.service.settings import Config
 from device.service.status import WebStatus
 from device.tracking.pipeline import TrackResult
 from device.web.console import ConsoleService, WebConsole

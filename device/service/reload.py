@@ -14,8 +14,8 @@ from device.core.frame import Camera
 from device.outputs import OscOutput, SerialOutput
 from device.outputs.worker import Output
 from device.service.calibration import Calibrator, requirements_for
+from device.service.config import Config
 from device.service.loop import RunLoop
-from device.service.settings import Config
 from device.service.take import TakeFailed
 from device.tracking.pipeline import Pipeline
 

@@ -6,7 +6,7 @@ from typing import Any
 
 from device.outputs.sample import Sample
 from device.outputs.sinks import build_render_loop, build_sinks
-from device.service.settings import Config
+from device.service.config import Config
 from device.web.http_server import HttpServer
 
 

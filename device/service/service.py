@@ -23,19 +23,19 @@ from device.core.frame import Camera
 from device.outputs import build_outputs
 from device.outputs.worker import Output
 from device.service.calibration import Calibrator, requirements_for
-from device.service.controls import Controls
-from device.service.heartbeat import Heartbeat
-from device.service.http_parts import HttpParts
-from device.service.loop import FrameHook, RunLoop
-from device.service.notify import Notifier
-from device.service.reload import Builders, apply_to_loop, prepare
-from device.service.settings import (
+from device.service.config import (
     Config,
     changed_sections,
     check_config,
     resolve_control_socket,
     resolve_state_dir,
 )
+from device.service.controls import Controls
+from device.service.heartbeat import Heartbeat
+from device.service.http_parts import HttpParts
+from device.service.loop import FrameHook, RunLoop
+from device.service.notify import Notifier
+from device.service.reload import Builders, apply_to_loop, prepare
 from device.service.status import ConfigStatus, Status
 from device.service.store import CalibrationStore
 from device.service.take import Outcome
