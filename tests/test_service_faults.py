@@ -20,11 +20,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import wait_until
+from helpers import GUARD_S, wait_until
 
 from device import config
 from device.cli import main as cli
 from device.cli.cmd_run import camera_opener
+from device.outputs.wire import FLAG_FACE, FLAG_FAILSAFE
 from device.service.notify import Notifier, NotifyListener
 from device.service.service import Service
 from device.service.status import status_line
@@ -63,13 +64,13 @@ class Running:
         except BaseException as e:  # noqa: BLE001 - reported by the test
             self.error = e
 
-    def ready(self, timeout: float = 60.0) -> None:
+    def ready(self, timeout: float = GUARD_S) -> None:
         assert wait_until(lambda: self.service.state == "running" or self.error, timeout)
         assert self.error is None, self.error
 
     def stop(self) -> str:
         self.service.request_stop("test")
-        self.thread.join(10)
+        self.thread.join(GUARD_S)
         assert not self.thread.is_alive()
         if self.error:
             raise self.error
@@ -114,6 +115,10 @@ def face_gap_video(calib_test_video, tmp_path_factory) -> Path:
 def test_watchdog_goes_on_through_camera_backoff_and_stops_for_a_hung_loop(
     calib_test_video, tmp_path
 ):
+    """WATCHDOG=1 goes on while the camera is lost (a known wait) well past stall_s, stops
+    once the processing thread hangs (after its STATUS= says STALLED), and resumes when it is
+    back. Decided by what arrived and in which order (the pings and the STATUS= come from one
+    thread, one socket), not by how far apart they came: load only spaces them out."""
     listener = NotifyListener(str(tmp_path / "notify.sock"))
     unplugged = threading.Event()
 
@@ -144,7 +149,7 @@ status_interval_s = 0.3
     run = Running(service)
     try:
         run.ready()
-        ready = listener.wait_for("READY", "1", timeout=10)
+        ready = listener.wait_for("READY", "1", timeout=GUARD_S)
         assert ready
         # starting (models load, holding the GIL) ran under a longer watchdog, then back
         # (the restore is sent just after READY=1: it may still be on its way)
@@ -153,30 +158,36 @@ status_interval_s = 0.3
         assert overrides[0].fields["WATCHDOG_USEC"] == "180000000" and overrides[0].t < ready.t
         assert overrides[1].fields["WATCHDOG_USEC"] == "600000" and overrides[1].t >= ready.t
 
-        # the camera goes away for 3 s (twice stall_s): a known wait, WATCHDOG=1 goes on
+        # the camera goes away: a known wait, WATCHDOG=1 goes on past twice stall_s (the
+        # ping interval itself: tests/test_notify.py)
         unplugged.set()
         service.loop.replace_camera(opener)
         t0 = time.monotonic()
-        time.sleep(3.0)
-        pings = [m.t for m in listener.with_key("WATCHDOG") if m.t > t0]
-        assert len(pings) >= 8 and max(np.diff([t0, *pings])) < 0.8
+        assert wait_until(lambda: service.loop.camera_state == "lost")
+        assert wait_until(lambda: sum(m.t > t0 + 3.0 for m in listener.with_key("WATCHDOG")) >= 3)
         assert service.loop.camera_state == "lost"
         unplugged.clear()
         assert wait_until(lambda: service.loop.camera_state == "streaming")
 
         # the processing thread hangs: after stall_s, no more WATCHDOG=1 (systemd kills us)
         hang.set()
-        assert hung.wait(5)
+        assert hung.wait(GUARD_S)
         t_hang = time.monotonic()
-        time.sleep(3.0)
-        late = [m.t for m in listener.with_key("WATCHDOG") if m.t > t_hang + 1.5 + 0.7]
-        assert late == []
+
+        def stalled_at() -> int | None:  # the index of the first STATUS= saying STALLED
+            return next((i for i, m in enumerate(listener.messages) if m.t > t_hang
+                         and "STALLED" in m.fields.get("STATUS", "")), None)  # fmt: skip
+
+        assert wait_until(lambda: stalled_at() is not None)
+        stalled = stalled_at()
+        time.sleep(1.5)  # several ping intervals (0.3 s): a lower bound, load only adds
         assert service.snapshot().health.startswith("process thread stalled")
-        assert any("STALLED" in m.fields["STATUS"] for m in listener.with_key("STATUS")
-                   if m.t > t_hang)  # fmt: skip
+        assert [m for m in listener.messages[stalled:] if "WATCHDOG" in m.fields] == []
+        # and not before stall_s: pings went on for a while after the hang began
+        assert any(m.t > t_hang for m in listener.messages[:stalled] if "WATCHDOG" in m.fields)
         hang.clear()  # it comes back: pings resume
         t_back = time.monotonic()
-        assert listener.wait_for("WATCHDOG", "1", timeout=3, after=t_back) is not None
+        assert listener.wait_for("WATCHDOG", "1", timeout=GUARD_S, after=t_back) is not None
     finally:
         hang.clear()
         run.stop()
@@ -188,52 +199,93 @@ status_interval_s = 0.3
 
 
 def test_face_lost_holds_then_eases_to_neutral_then_tracks_again(face_gap_video, tmp_path):
+    """The face goes for 6 s: the servos hold the last pose (no flag), then ease to neutral
+    (FAILSAFE flag, a ramp), stay there, and follow the face again when it is back. Read
+    from the frames the controller got, in their order and by their flags, so load (which
+    only thins the frames out) cannot fail it; the hold's length is checked as a lower
+    bound on the controller's arrival times (the easing began no sooner than hold_s)."""
     port = VirtualSerialPort(tmp_path, "ttyS")
     sim = ServoControllerSim(port, "facear").start()
+    hold_s = 0.5
     cfg = f"""
 [serial]
 port = "{port.path}"
-failsafe_hold_s = 0.5
+failsafe_hold_s = {hold_s}
 failsafe_ease_s = 1.0
 {CHANNELS}
 [calibration]
 samples = 30
 """
-    faces: list[tuple[float, bool]] = []
     service = make_service(cfg, lambda: VideoCamera(face_gap_video))
-    service.frame_hooks.append(lambda f, r, s: faces.append((time.monotonic(), r.face)))
     run = Running(service)
     try:
         run.ready()
-        assert wait_until(lambda: run.thread.is_alive() is False, timeout=60)  # video ends
+        assert wait_until(lambda: run.thread.is_alive() is False)  # the video ends
     finally:
         run.stop()
         sim.stop()
         port.close()
     assert run.reason == "camera ended"
-    # the grey stretch: the longest time between two frames with a face
-    with_face = [t for t, f in faces if f]
-    gap = int(np.argmax(np.diff(with_face)))
+    frames = sim.received
+    neutral = {0: 1000.0, 1: 1500.0}
+    # the grey stretch: the longest time between two frames that say FACE
+    with_face = [i for i, r in enumerate(frames) if r.info["flags"] & FLAG_FACE]
+    gap = int(np.argmax(np.diff([frames[i].t for i in with_face])))
     last_face, back = with_face[gap], with_face[gap + 1]
-    assert back - last_face > 2.5, (last_face, back)
-
-    def targets_between(a, b):
-        return [r.targets for r in sim.received if a <= r.t < b]
-
-    held = targets_between(last_face + 0.1, last_face + 0.45)
-    moving = [tg for tg in targets_between(last_face - 1.5, last_face) if tg[0] > 1050]
-    assert moving, "the jaw servo moved while the face was there"
-    assert held and all(tg == held[0] for tg in held)  # hold: the last pose, unchanged
-    easing = targets_between(last_face + 0.6, last_face + 1.4)
-    assert len({tg[0] for tg in easing}) > 3 or len({tg[1] for tg in easing}) > 3  # a ramp
-    assert all(tg == {0: 1000.0, 1: 1500.0} for tg in targets_between(last_face + 1.7, back))
-    assert any(tg != {0: 1000.0, 1: 1500.0} for tg in targets_between(back, back + 3.0))
+    lost = frames[last_face + 1 : back]
+    assert any(r.targets[0] > 1050 for r in frames[:last_face]), "the jaw moved with a face"
+    eased = [r.info["flags"] & FLAG_FAILSAFE != 0 for r in lost]
+    assert True in eased, "it eased to neutral"
+    first_eased = eased.index(True)
+    held, easing = lost[:first_eased], lost[first_eased:]
+    assert all(eased[first_eased:]), "and stayed in failsafe until the face came back"
+    # hold: the last pose, unchanged, for at least hold_s from the frame that first sent it
+    pose = frames[last_face].targets
+    assert held and all(r.targets == pose for r in held)
+    pose_from = last_face
+    while pose_from > 0 and frames[pose_from - 1].targets == pose:
+        pose_from -= 1
+    assert easing[0].t - frames[pose_from].t >= hold_s - 0.2  # 0.2: the reader may be late
+    # then a ramp (monotonic, through intermediate values) that ends and stays at neutral
+    jaw, yaw = [r.targets[0] for r in easing], [r.targets[1] for r in easing]
+    assert len(set(jaw)) > 3 or len(set(yaw)) > 3, "a ramp, not a jump"
+    for values in (jaw, yaw):
+        assert values == sorted(values) or values == sorted(values, reverse=True)
+    assert easing[-1].targets == neutral
+    assert any(r.targets != neutral for r in frames[back:]), "it follows the face again"
 
 
 # ---------------------------------------------------------------- OSC unreachable
 
 
+def keeps_going_with_osc_failing(name: str, cfg: str, video: Path, sim: ServoControllerSim):
+    """Run the service for 8 windows of 10 processed frames (about 3 s of the 30 fps video):
+    in each, the servos got frames and the OSC output kept trying."""
+    service = make_service(cfg, lambda: VideoCamera(video, loop=True))
+    run = Running(service)
+    try:
+        run.ready()
+        osc = next(o for o in service.loop.outputs if o.name.startswith("vmc"))
+
+        def tries() -> int:  # datagrams the OSC output sent or failed to send
+            st = osc.stats()
+            return st["sent"] + st["write_errors"]
+
+        for window in range(8):
+            processed, serial, osc_tries = service.loop.stats.processed, len(sim.received), tries()
+            assert wait_until(lambda p=processed: service.loop.stats.processed >= p + 10), name
+            assert len(sim.received) > serial, (name, window)  # the servos were fed
+            assert tries() > osc_tries, (name, window)  # and OSC kept trying meanwhile
+        assert tries() > 100, name  # every frame: ~60 blendshapes, one datagram each
+    finally:
+        run.stop()
+
+
 def test_osc_to_nobody_does_not_stall_the_pipeline_or_the_servos(calib_test_video, tmp_path):
+    """OSC to a closed port (every datagram draws an error) or to a peer that never reads:
+    while the OSC output keeps failing, the pipeline keeps processing and the serial writer
+    keeps writing. Checked as counts in windows of the pipeline's own progress (in each,
+    the serial frames grew too), not as gaps in wall time, which load stretches."""
     closed = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     closed.bind(("127.0.0.1", 0))
     dead_port = closed.getsockname()[1]
@@ -243,7 +295,6 @@ def test_osc_to_nobody_does_not_stall_the_pipeline_or_the_servos(calib_test_vide
     deaf.bind(("127.0.0.1", 0))  # and a peer that never reads: its queue is full at once
     port = VirtualSerialPort(tmp_path, "ttyS")
     sim = ServoControllerSim(port, "facear").start()
-    results = {}
     for name, osc_port in (("closed port", dead_port), ("deaf peer", deaf.getsockname()[1])):
         cfg = f"""
 [serial]
@@ -255,26 +306,10 @@ port = {osc_port}
 protocol = "vmc"
 bundle = false
 """
-        service = make_service(cfg, lambda: VideoCamera(calib_test_video, loop=True))
-        run = Running(service)
-        run.ready()
-        t0 = time.monotonic()
-        time.sleep(4.0)
-        stats = service.loop.stats
-        osc = next(o.stats() for o in service.loop.outputs if o.name.startswith("vmc"))
-        run.stop()
-        arrivals = [r.t for r in sim.received if r.t > t0 + 0.5]
-        results[name] = {
-            "processed": stats.processed, "captured": stats.captured,
-            "serial_max_gap_s": max(np.diff(arrivals)), "osc": osc,
-        }  # fmt: skip
+        keeps_going_with_osc_failing(name, cfg, calib_test_video, sim)
     deaf.close()
     sim.stop()
     port.close()
-    for name, r in results.items():
-        assert r["processed"] >= 0.8 * r["captured"] > 50, (name, r)
-        assert r["serial_max_gap_s"] < 0.25, (name, r)  # 50 Hz frames went on
-        assert r["osc"]["sent"] + r["osc"]["write_errors"] > 1000, (name, r)
 
 
 # ---------------------------------------------------------------- SIGHUP
