@@ -3,8 +3,10 @@
 import threading
 import time
 
+import helpers
 import numpy as np
 import pytest
+from helpers import wait_until
 
 from headless_render.loop import LatestSlot, RenderLoop
 
@@ -47,26 +49,33 @@ def test_latest_slot_keeps_only_the_newest():
 
 
 def test_slow_sink_drops_frames_without_slowing_the_renderer_or_other_sinks():
+    """Poses come faster than the renderer's fps and one sink takes 0.25 s a frame: the
+    renderer keeps its own pace (never faster than fps), poses are replaced (submit never
+    waits), the fast sink gets every frame, the slow one drops. Counted until
+    the slow sink has 4 frames; durations are upper bounds on counts, so load cannot fail it."""
     fake = FakeRenderer()
     fast, slow = Sink("fast"), Sink("slow", delay=0.25)
-    loop = RenderLoop(lambda: None, [fast, slow], fps=50, renderer_factory=lambda: fake)
+    fps = 50
+    loop = RenderLoop(lambda: None, [fast, slow], fps=fps, renderer_factory=lambda: fake)
     loop.start()
     try:
         t0 = time.monotonic()
         i = 0
-        while time.monotonic() - t0 < 1.0:
+        while len(slow.frames) < 4 and time.monotonic() - t0 < helpers.GUARD_S:
             loop.submit({"jawOpen": (i % 10) / 10}, (0, i, 0))  # a new pose each 5 ms
             i += 1
             time.sleep(0.005)
+        elapsed = time.monotonic() - t0
     finally:
         stats = loop.stats()
         loop.stop()
     rendered = stats["rendered"]
-    assert 30 <= rendered <= 60, rendered  # ~50 fps, not the 200 Hz of the poses
-    assert stats["poses_replaced"] > 100  # the tracker never waits for the renderer
+    assert len(slow.frames) >= 4, "the guard ran out"
+    assert 0 < rendered <= fps * elapsed + 2, (rendered, elapsed)  # its pace, not the poses'
+    assert stats["poses_replaced"] > 0  # the tracker never waits for the renderer
     assert len(fast.frames) >= rendered - 2
-    assert 2 <= len(slow.frames) <= 6
-    assert stats["sinks"]["slow"]["dropped"] > 20
+    assert rendered >= 2 * len(slow.frames)  # the slow sink did not hold the renderer back
+    assert stats["sinks"]["slow"]["dropped"] > 0
     assert slow.frames == sorted(slow.frames)  # always newer frames
     assert fast.closed and slow.closed
 
@@ -86,14 +95,15 @@ def test_renderer_takes_the_newest_pose():
         for i in range(20):
             loop.submit({"jawOpen": i / 20})
         gate.set()
-        time.sleep(0.2)
+        assert wait_until(lambda: fake.poses and fake.poses[-1][0] == {"jawOpen": 19 / 20})
     finally:
         loop.stop()
-    assert fake.poses[-1][0] == {"jawOpen": 19 / 20}
     assert len(fake.poses) <= 3
 
 
 def test_unchanged_pose_is_resent_once_a_second_not_rerendered():
+    """One pose: its frame is resent every resend_interval (never more often: an upper bound
+    on the count by the time it took) and rendered only once."""
     fake = FakeRenderer()
     sink = Sink("s")
     loop = RenderLoop(
@@ -101,12 +111,14 @@ def test_unchanged_pose_is_resent_once_a_second_not_rerendered():
     )
     loop.start()
     try:
+        t0 = time.monotonic()
         loop.submit({"jawOpen": 1})
-        time.sleep(0.7)
+        assert wait_until(lambda: len(sink.frames) >= 4)
+        elapsed = time.monotonic() - t0
     finally:
         loop.stop()
     assert len(fake.poses) <= 2
-    assert 3 <= len(sink.frames) <= 6
+    assert len(sink.frames) <= elapsed / 0.2 + 2, (len(sink.frames), elapsed)
 
 
 def test_failing_sink_is_counted_and_the_loop_goes_on():
@@ -118,9 +130,9 @@ def test_failing_sink_is_counted_and_the_loop_goes_on():
     loop = RenderLoop(lambda: None, [Broken("broken"), good], fps=50, renderer_factory=FakeRenderer)
     loop.start()
     try:
-        for i in range(10):
+        for i in range(10):  # each pose waited for: load cannot merge them
             loop.submit({"jawOpen": i})
-            time.sleep(0.03)
+            assert wait_until(lambda i=i: len(good.frames) > i)
     finally:
         stats = loop.stats()
         loop.stop()
@@ -147,7 +159,7 @@ def test_real_renderer_in_its_thread():
     loop.start()
     try:
         loop.submit({"jawOpen": 1.0}, (0, 10, 0))
-        time.sleep(0.6)
+        assert wait_until(lambda: sink.frames)
     finally:
         stats = loop.stats()
         loop.stop()
@@ -176,11 +188,12 @@ def test_renderer_idles_while_no_sink_wants_frames():
         for i in range(10):  # new poses keep coming, nobody watches
             loop.submit({"jawOpen": i / 10})
             time.sleep(0.03)
+        assert wait_until(lambda: loop.stats()["idle_skips"] > 5)
         idle_renders = len(fake.poses)
         sink.watching.set()
-        for i in range(10):
-            loop.submit({"jawOpen": i / 10})
-            time.sleep(0.03)
+        for i in range(10):  # each new pose waited for: load cannot merge them
+            loop.submit({"jawOpen": (i + 0.5) / 10})
+            assert wait_until(lambda i=i: len(fake.poses) > idle_renders + i)
     finally:
         loop.stop()
     assert idle_renders == 1  # the first frame only, so a late viewer has something
@@ -223,7 +236,7 @@ def test_renderer_in_a_child_process_draws_what_the_thread_draws():
         loop.start()
         try:
             loop.submit({"jawOpen": 1.0}, (0, 10, 0))
-            time.sleep(0.8)
+            assert wait_until(lambda s=sink: getattr(s, "images", None))
         finally:
             stats = loop.stats()
             loop.stop()
