@@ -198,10 +198,17 @@ def test_status_led_blinks_while_calibrating_and_ends_off():
         assert line.settings.direction == fake.line.Direction.OUTPUT
         led.set("on")
         assert wait_until(lambda: line.values and line.values[-1][1] == fake.line.Value.ACTIVE)
+        t_blink = time.monotonic()
         led.set("blink")
-        time.sleep(0.6)
-        flips = [v for t, v in line.values if t > time.monotonic() - 0.5]
-        assert len(flips) >= 3 and len(set(flips)) == 2  # toggling about every 0.125 s
+
+        def flips() -> list:
+            return [v for t, v in line.values if t > t_blink]
+
+        # toggling, waited for; about every 0.125 s: never more often (an upper bound on the
+        # count by the time it took, which load cannot break)
+        assert wait_until(lambda: len(flips()) >= 4 and len(set(flips())) == 2)
+        elapsed = time.monotonic() - t_blink
+        assert len(flips()) <= elapsed / 0.1 + 2, (flips(), elapsed)
     finally:
         led.close()
     assert line.values[-1][1] == fake.line.Value.INACTIVE and line.request is None
