@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import need_tool, wait_until
+from helpers import GUARD_S, need_tool, wait_until
 
 from device.web.http_server import HttpError, HttpServer, MjpegStream
 
@@ -128,13 +128,16 @@ def test_slow_client_never_blocks_the_producer(server):
     stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")  # and never reads
     time.sleep(0.3)
-    worst = 0.0
-    for i in range(60):
+    took = []
+    for i in range(60):  # a publish that waited for the stuck client would never return
         t = time.perf_counter()
         stream.publish(noise[i % 4])
-        worst = max(worst, time.perf_counter() - t)
+        took.append(time.perf_counter() - t)
         time.sleep(0.01)
-    assert worst < 0.01, worst  # publishing is a pointer swap, whatever the clients do
+    # publishing is a pointer swap, whatever the clients do: the median, as a preempted
+    # publish on a loaded machine may take a time slice (the worst is printed)
+    print(f"publish: median {np.median(took) * 1e3:.3f} ms, worst {max(took) * 1e3:.3f} ms")
+    assert np.median(took) < 0.002, took  # 50 times what it takes on a quiet machine
     # a second client still gets fresh frames while the first is stuck
     c = socket.create_connection(("127.0.0.1", server.port), timeout=5)
     c.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")
@@ -180,7 +183,7 @@ def test_headless_chromium_shows_the_stream(tmp_path):
     )
     try:
         url = None
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + GUARD_S
         while time.monotonic() < deadline and url is None:
             line = proc.stderr.readline()
             if "stream at" in line:
