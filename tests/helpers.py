@@ -140,10 +140,10 @@ class WebService:
         self.token: str | None = None
         token_file = self.state / "web-token"
         if host != "127.0.0.1" or "always" in config:
-            assert wait_until(token_file.exists, 60), self.log()
+            assert wait_until(token_file.exists), self.log()
             self.token = token_file.read_text().strip()
-        assert wait_until(lambda: "web console at" in self.log(), 60), self.log()
-        assert wait_until(lambda: "ready in" in self.log(), 60), self.log()
+        assert wait_until(lambda: "web console at" in self.log()), self.log()
+        assert wait_until(lambda: "ready in" in self.log()), self.log()
 
     def url(self, path: str = "/") -> str:
         return f"http://127.0.0.1:{self.port}{path}"

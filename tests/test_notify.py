@@ -5,6 +5,7 @@ import os
 import socket
 
 import pytest
+from helpers import GUARD_S
 
 from device.service.notify import Notifier, NotifyListener
 
@@ -24,7 +25,7 @@ def test_ready_status_watchdog_stopping_arrive_as_datagrams_from_this_pid(listen
     assert n.status("line one\nline two")  # a value is one line
     assert n.reloading()
     assert n.stopping("stopping (SIGTERM)")
-    assert listener.wait_for("STOPPING", "1", timeout=5)
+    assert listener.wait_for("STOPPING", "1", timeout=GUARD_S)
     got = [m.fields for m in listener.messages]
     assert got[0] == {"READY": "1", "STATUS": "12.0 fps, face yes"}
     assert got[1] == {"WATCHDOG": "1"}
@@ -41,7 +42,7 @@ def test_abstract_namespace_socket():
     lst = NotifyListener(name)
     try:
         assert Notifier.from_env({"NOTIFY_SOCKET": name}).ready()
-        assert lst.wait_for("READY", "1", timeout=5) is not None
+        assert lst.wait_for("READY", "1", timeout=GUARD_S) is not None
     finally:
         lst.close()
 
@@ -58,7 +59,7 @@ def test_watchdog_interval_is_half_the_timeout_and_only_for_this_process(listene
     # a long known wait raises the timeout (WATCHDOG_USEC=), then it is set back
     n = Notifier.from_env({"NOTIFY_SOCKET": listener.path, "WATCHDOG_USEC": "3000000"})
     assert n.extend_watchdog(180) and n.restore_watchdog()
-    assert listener.wait_for("WATCHDOG_USEC", "3000000", timeout=5)
+    assert listener.wait_for("WATCHDOG_USEC", "3000000", timeout=GUARD_S)
     assert [m.fields for m in listener.with_key("WATCHDOG_USEC")] == [
         {"WATCHDOG": "1", "WATCHDOG_USEC": "180000000"},
         {"WATCHDOG": "1", "WATCHDOG_USEC": "3000000"},

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import GUARD_S, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
@@ -29,13 +30,8 @@ class Peer:
     def _record(self, address: str, *args) -> None:
         self.messages.append((address, args))
 
-    def wait_for(self, address: str, count: int = 1, timeout: float = 5.0) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if sum(a == address for a, _ in self.messages) >= count:
-                return True
-            time.sleep(0.01)
-        return False
+    def wait_for(self, address: str, count: int = 1) -> bool:
+        return wait_until(lambda: sum(a == address for a, _ in self.messages) >= count)
 
     def close(self) -> None:
         self.server.shutdown()
@@ -80,7 +76,7 @@ def test_vmc_without_bundles_sends_one_datagram_per_message(peer):
     out.start()
     out.send(FACE)
     assert peer.wait_for("/VMC/Ext/Bone/Pos")
-    out.close(timeout=2)
+    out.close(timeout=GUARD_S)
     assert out.stats()["sent"] >= 4
 
 

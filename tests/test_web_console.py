@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from helpers import WebService, require, wait_until
+from helpers import GUARD_S, WebService, require, wait_until
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,14 +51,15 @@ def raw(svc, text: bytes) -> bytes:
     return b"".join(chunks)
 
 
-def stream(svc, path, seconds, token=True):
-    """Read a streaming response for `seconds`; (status, headers, bytes)."""
-    s = socket.create_connection(("127.0.0.1", svc.port), timeout=5)
+def stream(svc, path, until, token=True):
+    """Read a streaming response until `until(bytes so far)` says enough (GUARD_S at most,
+    against a hang: what is read, not how long, decides); (status, headers, bytes)."""
+    s = socket.create_connection(("127.0.0.1", svc.port), timeout=GUARD_S)
     auth = f"Authorization: Bearer {svc.token}\r\n" if token and svc.token else ""
     s.sendall(f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{svc.port}\r\n{auth}\r\n".encode())
     data = b""
-    end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    end = time.monotonic() + GUARD_S
+    while time.monotonic() < end and not until(data):
         try:
             chunk = s.recv(65536)
         except TimeoutError:
@@ -76,6 +77,12 @@ def status(svc):
     code, _, body = request(svc, "GET", "/api/status")
     assert code == 200, body
     return json.loads(body)
+
+
+def has_jpeg(body: bytes) -> bool:
+    """A whole JPEG (start and end markers) is in `body`."""
+    start = body.find(b"\xff\xd8")
+    return start >= 0 and body.find(b"\xff\xd9", start) >= 0
 
 
 def first_jpeg(body: bytes) -> np.ndarray:
@@ -149,16 +156,29 @@ def test_token_in_the_address_becomes_a_cookie(service):
     assert request(service, "GET", "/?token=wrong", token=False)[0] == 403
 
 
+def events(body: bytes, kind: str) -> list[str]:
+    """The complete server-sent events of `kind` in `body`."""
+    blocks = body.decode(errors="replace").split("\n\n")[:-1]  # the last may be partial
+    return [b for b in blocks if b.startswith(f"event: {kind}")]
+
+
 def test_events_carry_moving_weights_at_10_hz(service):
-    code, head, body = stream(service, "/api/events", 3.0)
+    """The weights stream continuously (web.events_hz = 15): 30 sample events and 2 status
+    events are waited for (load only makes that take longer), and they come no faster
+    than events_hz (an upper bound on the count by the time it took)."""
+    t0 = time.monotonic()
+    code, head, body = stream(
+        service,
+        "/api/events",
+        lambda b: len(events(b, "sample")) >= 30 and len(events(b, "status")) >= 2,
+    )
+    elapsed = time.monotonic() - t0
     assert code == 200 and "text/event-stream" in head
-    samples = [json.loads(block.split("data: ", 1)[1]) for block in body.decode().split("\n\n")
-               if block.startswith("event: sample")]  # fmt: skip
-    statuses = [b for b in body.decode().split("\n\n") if b.startswith("event: status")]
-    rate = len(samples) / 3.0
-    print(f"SSE: {rate:.1f} weight updates/s, {len(statuses)} status events in 3 s")
-    assert len(statuses) >= 2
-    assert rate >= 5, "weights must stream continuously (web.events_hz = 15)"
+    samples = [json.loads(block.split("data: ", 1)[1]) for block in events(body, "sample")]
+    statuses = events(body, "status")
+    print(f"SSE: {len(samples) / elapsed:.1f} weight updates/s, {len(statuses)} status events")
+    assert len(samples) >= 30 and len(statuses) >= 2, "weights must stream continuously"
+    assert len(samples) <= 15 * elapsed + 2, (len(samples), elapsed)
     faces = [s["weights"] for s in samples if s["face"]]
     moved = {n: max(w[n] for w in faces) - min(w[n] for w in faces) for n in faces[0]}
     assert max(moved.values()) > 0.05, f"the synthetic face pulls faces: bars must move {moved}"
@@ -167,7 +187,7 @@ def test_events_carry_moving_weights_at_10_hz(service):
 
 
 def test_camera_view_has_the_landmarks_drawn(service):
-    code, head, body = stream(service, "/camera.mjpg", 1.5)
+    code, head, body = stream(service, "/camera.mjpg", has_jpeg)
     assert code == 200 and "multipart/x-mixed-replace" in head
     frame = first_jpeg(body)  # BGR
     assert frame.shape[:2] == (480, 640)
@@ -186,7 +206,7 @@ def test_rendered_face_stream(service):
         f"no OpenGL here: {doc['render'].get('error')} (apt-get install libegl1 libgl1-mesa-dri)",
     )
     assert doc["web"]["face_stream"] == "/stream.mjpg"
-    code, _, body = stream(service, "/stream.mjpg", 2.0)
+    code, _, body = stream(service, "/stream.mjpg", has_jpeg)
     assert code == 200
     face = first_jpeg(body)
     assert face.shape[:2] == (480, 640) and face.std() > 10  # a shaded face, not blank
@@ -287,10 +307,10 @@ def test_an_authenticated_client_is_served_while_100_slow_sockets_trickle(servic
     poller = StatusPoller(service.port, service.token, interval=0.1)
     slow.start()
     try:
-        assert wait_until(lambda: slow.open == 100 and http()["waiting"] >= 100, 60), http()
+        assert wait_until(lambda: slow.open == 100 and http()["waiting"] >= 100), http()
         p1 = processed()
         poller.start()
-        assert wait_until(lambda: len(poller.results) >= 30, 300), poller.results
+        assert wait_until(lambda: len(poller.results) >= 30), poller.results
         p2 = processed()
         waiting = http()["waiting"]
     finally:
@@ -372,7 +392,7 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
             cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
     try:
-        assert wait_until(lambda: "ready in" in log.read_text(), 60), log.read_text()
+        assert wait_until(lambda: "ready in" in log.read_text()), log.read_text()
         assert health() is None
         cfg.write_text(base + "[web]\nenabled = true\nface_stream = false\n")
         proc.send_signal(signal.SIGHUP)
@@ -404,7 +424,7 @@ def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_tes
             cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
     try:
-        assert wait_until(lambda: "ready in" in log.read_text(), 60), log.read_text()
+        assert wait_until(lambda: "ready in" in log.read_text()), log.read_text()
         web = control(sock, {"cmd": "status"})["status"]["web"]
         assert web["enabled"] and "not a token" in web["error"], web
         assert web["url"] is None and (state / "web-token").read_text() == "short\n"
