@@ -124,15 +124,28 @@ def test_unplug_and_replug_is_survived(pty):
     assert st["dropped"] > 0 and st["reconnects"] == 1 and pty.plugs == 2
 
 
+def most_tries(seconds: float, first: float = 0.05, last: float = 0.4) -> int:
+    """How many opens a backoff of first, 2 x first, ... (at most last) fits in `seconds`."""
+    tries, delay, t = 1, first, 0.0
+    while t + delay <= seconds:
+        tries, t, delay = tries + 1, t + delay, min(2 * delay, last)
+    return tries
+
+
 def test_a_port_missing_at_start_is_retried_with_backoff(tmp_path):
+    """It retries (waited for), and no more often than the backoff allows in the time it
+    took: an upper bound load cannot break (a slow machine only tries less), far below
+    the 200 ticks a second of a retry on every tick."""
     path = tmp_path / "ttyLATER"
     out = SerialOutput(str(path), SPECS, rate_hz=200.0, reconnect_min_s=0.05, reconnect_max_s=0.4)
+    t0 = time.monotonic()
     out.start()
     out.send(sample(jaw=0.6))
+    assert wait_until(lambda: out.stats()["open_failures"] >= 3)
     time.sleep(1.0)
     failures = out.stats()["open_failures"]
-    # 200 ticks went by; backoff 0.05, 0.1, 0.2, 0.4, 0.4 ... allows only a handful of tries
-    assert 2 <= failures <= 8
+    elapsed = time.monotonic() - t0
+    assert failures <= most_tries(elapsed) + 1, (failures, elapsed)
     port = VirtualSerialPort(tmp_path, "ttyLATER")
     try:
         with ServoControllerSim(port) as sim:

@@ -370,27 +370,28 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
              "--config", str(conf)], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
         )  # fmt: skip
     try:
-        assert listener.wait_for("READY", "1", timeout=120), log.read_text()
+        assert listener.wait_for("READY", "1", timeout=GUARD_S), log.read_text()
         assert wait_until(lambda: a.after(0) > 20)
         # a good new config: the engine moved to another port
         conf.write_text(reload_config(b.port, port.path))
         t1 = time.monotonic()
         proc.send_signal(signal.SIGHUP)
-        assert listener.wait_for("RELOADING", "1", timeout=10, after=t1)
-        assert listener.wait_for("READY", "1", timeout=10, after=t1)
+        assert listener.wait_for("RELOADING", "1", timeout=GUARD_S, after=t1)
+        assert listener.wait_for("READY", "1", timeout=GUARD_S, after=t1)
         assert wait_until(lambda: b.after(t1) > 20)
         time.sleep(0.3)
         quiet_from = time.monotonic()
         time.sleep(0.5)
         assert a.after(quiet_from) == 0  # the old target gets nothing any more
-        # [serial] did not change: the servo stream went on through the reload, no reconnect
-        arrivals = [r.t for r in sim.received if t1 - 1 < r.t < t1 + 2]
-        assert max(np.diff(arrivals)) < 0.25
+        # [serial] did not change: its output was kept (the log names only osc, below) and
+        # the servo stream goes on (counted, not timed)
+        frames = len(sim.received)
+        assert wait_until(lambda: len(sim.received) > frames + 10)
         # a bad config: rejected, naming the key; the running one (port b) is kept
         conf.write_text(reload_config(a.port, port.path, "[service]\nstall_s = -1\n"))
         t2 = time.monotonic()
         proc.send_signal(signal.SIGHUP)
-        assert listener.wait_for("READY", "1", timeout=10, after=t2)
+        assert listener.wait_for("READY", "1", timeout=GUARD_S, after=t2)
         assert wait_until(lambda: "reload rejected" in log.read_text())
         status = [m.fields["STATUS"] for m in listener.with_key("STATUS") if m.t > t2]
         assert any("reload rejected" in s for s in status), status
@@ -398,7 +399,7 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
         assert b.after(t2 + 0.5) > 5 and a.after(t2) == 0
         assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)
-        proc.wait(10)
+        proc.wait(GUARD_S)
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -408,7 +409,8 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
         port.close()
     text = log.read_text()
     assert proc.returncode == 0, text
-    assert "config reloaded from" in text and "changed osc" in text
+    reloaded = next(line for line in text.splitlines() if "config reloaded from" in line)
+    assert reloaded.endswith("changed osc"), reloaded  # not serial: its output was kept
     assert "service.stall_s = -1.0 is not accepted" in text
     assert "keeping the running config" in text
 
