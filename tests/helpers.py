@@ -156,4 +156,4 @@ class WebService:
 
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGTERM)
-        return self.proc.wait(20)
+        return self.proc.wait(GUARD_S)

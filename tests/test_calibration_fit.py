@@ -163,7 +163,7 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
         assert service.reload()  # accepted: the calibration goes, the config stays
         assert wait_until(lambda: service.loop.pipeline.profile.name == "seed")
         done = service.loop.stats.processed
-        assert wait_until(lambda: service.loop.stats.processed > done + 10, timeout=60)
+        assert wait_until(lambda: service.loop.stats.processed > done + 10)
         assert service.loop.error is None and service.state == "running"
         snap = service.snapshot()
     finally:
@@ -195,13 +195,13 @@ def test_sighup_in_a_real_process_with_a_misfit_keeps_it_running(calib_test_vide
         return request(sock, {"cmd": "status"})["status"]
 
     try:
-        assert wait_until(lambda: "ready in" in log.read_text(), timeout=120), log.read_text()
+        assert wait_until(lambda: "ready in" in log.read_text()), log.read_text()
         assert status()["calibration"]["state"] == "calibrated"
         conf.write_text('[service]\ncalibrate_at_start = "never"\n[tracking]\nprofile = "seed"\n')
         proc.send_signal(signal.SIGHUP)
-        assert wait_until(lambda: "config reloaded" in log.read_text(), timeout=120)
+        assert wait_until(lambda: "config reloaded" in log.read_text())
         done = status()["run"]["processed"]
-        assert wait_until(lambda: status()["run"]["processed"] > done + 10, timeout=60)
+        assert wait_until(lambda: status()["run"]["processed"] > done + 10)
         assert proc.poll() is None and status()["calibration"]["state"] == "uncalibrated"
     finally:
         proc.send_signal(signal.SIGTERM)

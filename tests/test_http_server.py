@@ -247,7 +247,7 @@ def test_requests_beyond_the_limit_get_503_and_the_server_serves_on():
     try:
         for t in holders:
             t.start()
-        assert entered.acquire(timeout=10) and entered.acquire(timeout=10)
+        assert entered.acquire(timeout=GUARD_S) and entered.acquire(timeout=GUARD_S)
         status, headers, body = get(server, "/hello")
         assert status == 503 and headers["Retry-After"] == "1", body
         release.set()
@@ -282,7 +282,7 @@ def test_anonymous_requests_get_at_most_half_the_threads():
     holder = threading.Thread(target=get, args=(server, "/public/a"))
     try:
         holder.start()
-        assert entered.acquire(timeout=10)
+        assert entered.acquire(timeout=GUARD_S)
         assert get(server, "/public/b")[0] == 503
         assert get(server, "/private")[2] == b"private"
     finally:

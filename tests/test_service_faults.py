@@ -519,7 +519,7 @@ fps = 10.0
         assert wait_until(out.exists), service.parts.render_error
         assert wait_until(lambda: service.parts.render.stats()["rendered"] > 3)
         # the video's calibration take opens the jaw about 2 s in
-        assert wait_until(lambda: rec.where(_jaw_open), timeout=60), rec.frames[-1][0]
+        assert wait_until(lambda: rec.where(_jaw_open)), rec.frames[-1][0]
     finally:
         run.stop()
     png = cv2.imread(str(out))[:, :, ::-1]

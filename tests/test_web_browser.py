@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import pytest
-from helpers import JAW_YAW_CHANNELS, WebService, require, wait_until
+from helpers import GUARD_S, JAW_YAW_CHANNELS, WebService, require, wait_until
 from pythonosc.dispatcher import Dispatcher
 from pythonosc.osc_server import BlockingOSCUDPServer
 
@@ -41,7 +41,7 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
     svc = WebService(tmp_path, calib_test_video, host="0.0.0.0", config=outputs)
     driver = headless_chromium()
     try:
-        driver.set_page_load_timeout(30)
+        driver.set_page_load_timeout(GUARD_S)
         driver.get(svc.url(f"/?token={svc.token}"))  # -> cookie, redirect to /
         assert driver.current_url == svc.url("/")
         assert wait_until(lambda: len(bar_values(driver, "weights")) >= 20), svc.log()
@@ -69,16 +69,16 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
             state = driver.find_element("id", "cal-state").text
             return state == "calibrated" and "take" in progress[-1]
 
-        assert wait_until(calibrated, 60, 0.1), (progress[-5:], svc.log()[-2000:])
+        assert wait_until(calibrated, GUARD_S, 0.1), (progress[-5:], svc.log()[-2000:])
         counts = [p for p in progress if "samples" in p]
         assert counts, "progress (collected / needed) was shown during the take"
         assert counts[-1].split(" / ")[1].startswith("60"), counts[-1]
         assert wait_until(lambda: len(driver.find_elements("css selector", "#cal-table tr"))
-                          >= 7, 10)  # fmt: skip
+                          >= 7)  # fmt: skip
         assert calibrate.is_enabled()
         driver.find_element("css selector", "#cal-result summary").click()
         assert wait_until(lambda: driver.execute_script(
-            "return document.getElementById('camera').naturalWidth") > 0, 10)  # fmt: skip
+            "return document.getElementById('camera').naturalWidth") > 0)  # fmt: skip
         time.sleep(1.0)  # the streams' next frames
         out = Path(os.environ.get("FACEAR_E2E_OUT") or tmp_path)
         out.mkdir(parents=True, exist_ok=True)

@@ -402,7 +402,7 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
         assert wait_until(lambda: health() is None), log.read_text()
     finally:
         proc.terminate()
-        assert proc.wait(20) == 0
+        assert proc.wait(GUARD_S) == 0
 
 
 def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_test_video):
@@ -430,4 +430,4 @@ def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_tes
         assert web["url"] is None and (state / "web-token").read_text() == "short\n"
     finally:
         proc.terminate()
-        assert proc.wait(20) == 0
+        assert proc.wait(GUARD_S) == 0
