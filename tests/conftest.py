@@ -89,15 +89,16 @@ def pytest_terminal_summary(terminalreporter) -> None:
 
 
 # --- hypothesis: `make test` runs a few hundred examples per fuzz test, `make fuzz` many more
-# (HYPOTHESIS_PROFILE=fuzz); each example has 2 s (the budget per input).
+# (HYPOTHESIS_PROFILE=fuzz); each example has 2 s (the budget per input) of CPU time,
+# which tests/fuzz_budget.py checks: no wall-clock deadline, which load would decide.
 try:
     from hypothesis import HealthCheck, settings
 except ImportError:  # hypothesis is a dev extra: the fuzz tests skip without it
     pass
 else:
     _slow_ok = [HealthCheck.too_slow, HealthCheck.data_too_large]
-    settings.register_profile("default", max_examples=200, deadline=2000,
+    settings.register_profile("default", max_examples=200, deadline=None,
                               suppress_health_check=_slow_ok)  # fmt: skip
-    settings.register_profile("fuzz", max_examples=5000, deadline=2000,
+    settings.register_profile("fuzz", max_examples=5000, deadline=None,
                               suppress_health_check=_slow_ok)  # fmt: skip
     settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))

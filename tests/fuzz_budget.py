@@ -1,12 +1,14 @@
 """The fuzz tests' budget per example (issue 14: 2 s and 500 MB), and what they saw: each
-example runs under tracemalloc and hypothesis's deadline (2 s, tests/conftest.py); its memory
-is the larger of the Python heap's peak and the growth of the process's peak RSS (what C code
+example runs under tracemalloc and a clock of CPU seconds (this process's and its finished
+children's: what the input cost, which a loaded machine does not change, where wall time and
+hypothesis's deadline would; tests/conftest.py turns that deadline off); its memory is the
+larger of the Python heap's peak and the growth of the process's peak RSS (what C code
 such as OpenCV's decoders allocates), below 500 MB. The outcomes and the worst time and memory
 per class of input are printed when a module ends (pytest -s shows them; `make fuzz` prints
 them for the record)."""
 
+import os
 import resource
-import time
 import tracemalloc
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -15,6 +17,12 @@ from typing import Any
 
 MEMORY_LIMIT = 500 << 20
 TIME_LIMIT_S = 2.0
+
+
+def cpu_s() -> float:
+    """CPU seconds spent so far by this process and the children it has waited for."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
 
 
 class Budget:
@@ -30,12 +38,12 @@ class Budget:
             tracemalloc.start()
         tracemalloc.reset_peak()
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        t = time.perf_counter()
+        t = cpu_s()
         box: dict[str, Any] = {}
         try:
             yield box
         finally:
-            dt = time.perf_counter() - t
+            dt = cpu_s() - t
             peak = tracemalloc.get_traced_memory()[1]
             if started:
                 tracemalloc.stop()
@@ -46,7 +54,7 @@ class Budget:
             entry["s"] = max(entry["s"], dt)
             entry["mb"] = max(entry["mb"], peak / (1 << 20))
         assert peak < MEMORY_LIMIT, f"{name}: {peak / (1 << 20):.0f} MB for one input"
-        assert dt < TIME_LIMIT_S * 5, f"{name}: {dt:.1f} s for one input"  # hypothesis: 2 s
+        assert dt < TIME_LIMIT_S, f"{name}: {dt:.1f} CPU s for one input"
 
     def run(self, name: str, fn: Callable[[], str]) -> str:
         """Measure `fn()`, which returns the name of its outcome."""
@@ -55,8 +63,8 @@ class Budget:
         return box["outcome"]
 
     def table(self) -> str:
-        lines = [f"{'input class':<34} {'tried':>6} {'worst s':>8} {'worst MB':>9}  came back"]
+        lines = [f"{'input class':<34} {'tried':>6} {'worst CPU s':>11} {'worst MB':>9}  came back"]
         for name, e in self.classes.items():
             outcomes = ", ".join(f"{k} x{v}" for k, v in e["outcomes"].most_common(6))
-            lines.append(f"{name:<34} {e['n']:>6} {e['s']:>8.3f} {e['mb']:>9.2f}  {outcomes}")
+            lines.append(f"{name:<34} {e['n']:>6} {e['s']:>11.3f} {e['mb']:>9.2f}  {outcomes}")
         return "\n".join(lines)

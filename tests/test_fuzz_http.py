@@ -2,7 +2,7 @@
 (device/http_head.py), Host and Origin, the console's JSON body, and a few hundred raw
 requests end to end over a socket. Each input gives what is documented and nothing else:
 a parsed head or HttpError 4xx/505, a tuple or ValueError, an answer that is never 500,
-within 2 s (hypothesis deadline) and 500 MB. `make fuzz` runs many more examples."""
+within 2 s of CPU time and 500 MB. `make fuzz` runs many more examples."""
 
 import json
 import socket

@@ -1,7 +1,7 @@
 """Property-based fuzzing of the rig loaders (issue 14): OBJ folders, glTF JSON and GLB
 containers. Each input loads as a Rig with finite vertices or is a RigError naming the
 file (what `facear render` prints as "rig: FILE: ..." with exit 2), and nothing else,
-within 2 s (hypothesis deadline) and 500 MB. `make fuzz` runs many more examples."""
+within 2 s of CPU time and 500 MB. `make fuzz` runs many more examples."""
 
 import base64
 import contextlib
