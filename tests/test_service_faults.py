@@ -203,7 +203,8 @@ def test_face_lost_holds_then_eases_to_neutral_then_tracks_again(face_gap_video,
     (FAILSAFE flag, a ramp), stay there, and follow the face again when it is back. Read
     from the frames the controller got, in their order and by their flags, so load (which
     only thins the frames out) cannot fail it; the hold's length is checked as a lower
-    bound on the controller's arrival times (the easing began no sooner than hold_s)."""
+    bound on the controller's arrival times (the easing began no sooner than hold_s). No
+    calibration take: on a slow machine it could outlast the face's first second."""
     port = VirtualSerialPort(tmp_path, "ttyS")
     sim = ServoControllerSim(port, "facear").start()
     hold_s = 0.5
@@ -213,8 +214,8 @@ port = "{port.path}"
 failsafe_hold_s = {hold_s}
 failsafe_ease_s = 1.0
 {CHANNELS}
-[calibration]
-samples = 30
+[service]
+calibrate_at_start = "never"
 """
     service = make_service(cfg, lambda: VideoCamera(face_gap_video))
     run = Running(service)
