@@ -7,6 +7,7 @@ tests/test_service_e2e.py; here: a hung loop vs. a camera in backoff (watchdog),
 OSC unreachable, SIGHUP reload, a bad saved calibration, a camera missing at start, rendering,
 and config errors."""
 
+import functools
 import json
 import os
 import signal
@@ -259,22 +260,27 @@ calibrate_at_start = "never"
 # ---------------------------------------------------------------- OSC unreachable
 
 
-def keeps_going_with_osc_failing(name: str, cfg: str, video: Path, sim: ServoControllerSim):
+def keeps_going_with_osc_failing(name: str, cfg: str, video: Path, sim: ServoControllerSim) -> None:
     """Run the service for 8 windows of 10 processed frames (about 3 s of the 30 fps video):
     in each, the servos got frames and the OSC output kept trying."""
     service = make_service(cfg, lambda: VideoCamera(video, loop=True))
     run = Running(service)
     try:
         run.ready()
-        osc = next(o for o in service.loop.outputs if o.name.startswith("vmc"))
+        loop = service.loop
+        assert loop is not None
+        osc = next(o for o in loop.outputs if o.name.startswith("vmc"))
 
         def tries() -> int:  # datagrams the OSC output sent or failed to send
             st = osc.stats()
-            return st["sent"] + st["write_errors"]
+            return int(st["sent"] + st["write_errors"])
+
+        def processed_past(count: int) -> bool:
+            return loop.stats.processed > count
 
         for window in range(8):
-            processed, serial, osc_tries = service.loop.stats.processed, len(sim.received), tries()
-            assert wait_until(lambda p=processed: service.loop.stats.processed >= p + 10), name
+            processed, serial, osc_tries = loop.stats.processed, len(sim.received), tries()
+            assert wait_until(functools.partial(processed_past, processed + 9)), name
             assert len(sim.received) > serial, (name, window)  # the servos were fed
             assert tries() > osc_tries, (name, window)  # and OSC kept trying meanwhile
         assert tries() > 100, name  # every frame: ~60 blendshapes, one datagram each
