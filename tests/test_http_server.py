@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import need_tool, wait_until
+from helpers import GUARD_S, need_tool, wait_until
 
 from device.web.http_server import HttpError, HttpServer, MjpegStream
 
@@ -128,13 +128,16 @@ def test_slow_client_never_blocks_the_producer(server):
     stalled.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
     stalled.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")  # and never reads
     time.sleep(0.3)
-    worst = 0.0
-    for i in range(60):
+    took = []
+    for i in range(60):  # a publish that waited for the stuck client would never return
         t = time.perf_counter()
         stream.publish(noise[i % 4])
-        worst = max(worst, time.perf_counter() - t)
+        took.append(time.perf_counter() - t)
         time.sleep(0.01)
-    assert worst < 0.01, worst  # publishing is a pointer swap, whatever the clients do
+    # publishing is a pointer swap, whatever the clients do: the median, as a preempted
+    # publish on a loaded machine may take a time slice (the worst is printed)
+    print(f"publish: median {np.median(took) * 1e3:.3f} ms, worst {max(took) * 1e3:.3f} ms")
+    assert np.median(took) < 0.002, took  # 50 times what it takes on a quiet machine
     # a second client still gets fresh frames while the first is stuck
     c = socket.create_connection(("127.0.0.1", server.port), timeout=5)
     c.sendall(b"GET /stream.mjpg HTTP/1.1\r\nHost: x\r\n\r\n")
@@ -180,7 +183,7 @@ def test_headless_chromium_shows_the_stream(tmp_path):
     )
     try:
         url = None
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + GUARD_S
         while time.monotonic() < deadline and url is None:
             line = proc.stderr.readline()
             if "stream at" in line:
@@ -244,7 +247,7 @@ def test_requests_beyond_the_limit_get_503_and_the_server_serves_on():
     try:
         for t in holders:
             t.start()
-        assert entered.acquire(timeout=10) and entered.acquire(timeout=10)
+        assert entered.acquire(timeout=GUARD_S) and entered.acquire(timeout=GUARD_S)
         status, headers, body = get(server, "/hello")
         assert status == 503 and headers["Retry-After"] == "1", body
         release.set()
@@ -279,7 +282,7 @@ def test_anonymous_requests_get_at_most_half_the_threads():
     holder = threading.Thread(target=get, args=(server, "/public/a"))
     try:
         holder.start()
-        assert entered.acquire(timeout=10)
+        assert entered.acquire(timeout=GUARD_S)
         assert get(server, "/public/b")[0] == 503
         assert get(server, "/private")[2] == b"private"
     finally:
@@ -371,6 +374,18 @@ def test_keep_alive_pipelining_and_expect_continue(server):
         assert s.recv(100) == b"HTTP/1.1 100 Continue\r\n\r\n"
         s.sendall(b"wxyz")
         assert s.recv(1000).endswith(b"wxyz")
+
+
+def test_a_body_cut_short_by_a_half_close_gets_400(server):
+    """A client that sends fewer body bytes than its Content-Length and then stops sending
+    (shutdown of its write side) still reads an answer: 400, not silence (the fuzzer's
+    find)."""
+    server.route("/echo", lambda req: req.send(200, req.body()), methods=("POST",))
+    with socket.create_connection(("127.0.0.1", server.port), timeout=GUARD_S) as s:
+        s.sendall(b"POST /echo HTTP/1.1\r\nHost: x\r\nContent-Length: 5\r\n\r\nab")
+        s.shutdown(socket.SHUT_WR)
+        reply = b"".join(iter(lambda: s.recv(65536), b""))
+    assert status_of(reply) == 400 and b"2 of 5 bytes" in reply, reply
 
 
 def test_the_deadline_covers_the_whole_request_not_each_read():

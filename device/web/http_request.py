@@ -134,8 +134,9 @@ class Request:
                 continue
             finally:
                 self.connection.settimeout(self.server.client_timeout)
-            if not chunk:
-                raise ConnectionResetError("the client closed the connection mid-body")
+            if not chunk:  # the client stopped sending (a half-close still reads the answer)
+                self.keep_alive = False
+                raise HttpError(400, f"the request body ended after {len(data)} of {n} bytes")
             data += chunk
         self._body = bytes(data)
         return self._body
