@@ -117,8 +117,10 @@ def write_module(
     head = Path(out).read_text().split(NEUTRAL_START)[0].split(MESH_START)[0]
     names = "\n".join(f'    "{k}": {v:.5f},' for k, v in neutral.items())
     rows = "\n".join("    (" + ", ".join(f"{v:.4f}" for v in r) + ")," for r in mesh)
-    out.write_text(f"{head}{NEUTRAL_START}\n{names}\n}}\n\nLEVEL_PITCH = {pitch:.2f}\n\n"
-                   f"{MESH_START}\n{rows}\n])  # fmt: skip\n")  # fmt: skip
+    out.write_text(
+        f"{head}{NEUTRAL_START}\n{names}\n}}\n\nLEVEL_PITCH = {pitch:.2f}\n\n"
+        f"{MESH_START}\n{rows}\n])  # fmt: skip\n"
+    )
     print(f"derive: wrote {out} from {n_faces} faces", file=sys.stderr)
 
 

@@ -31,9 +31,15 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 IGNORE = shutil.ignore_patterns(
-    ".git", ".venv", "build", "__pycache__", ".pytest_cache", ".ruff_cache", ".mypy_cache",
+    ".git",
+    ".venv",
+    "build",
+    "__pycache__",
+    ".pytest_cache",
+    ".ruff_cache",
+    ".mypy_cache",
     "*.egg-info",
-)  # fmt: skip
+)
 
 
 @dataclass(frozen=True)
@@ -47,55 +53,67 @@ class Mutation:
 
 MUTATIONS = (
     Mutation(
-        "seed pairs swapped (the two brows)", "device/core/seed.py",
-        "(33, 19), (33, 24), (66, 62)", "(33, 24), (33, 19), (66, 62)",
+        "seed pairs swapped (the two brows)",
+        "device/core/seed.py",
+        "(33, 19), (33, 24), (66, 62)",
+        "(33, 24), (33, 19), (66, 62)",
         ("tests/test_seed_formulas.py",),
     ),
     Mutation(
-        "CRC polynomial 0x1021 -> 0x8005", "device/outputs/wire.py",
-        "((crc << 1) ^ 0x1021)", "((crc << 1) ^ 0x8005)",
+        "CRC polynomial 0x1021 -> 0x8005",
+        "device/outputs/wire.py",
+        "((crc << 1) ^ 0x1021)",
+        "((crc << 1) ^ 0x8005)",
         ("tests/test_serial_wire.py", "tests/test_serial_firmware.py"),
     ),
     Mutation(
-        "left/right flipped in the seed -> ARKit name map", "device/core/arkit.py",
-        '''    "left_brow_raise": "browOuterUpRight",
+        "left/right flipped in the seed -> ARKit name map",
+        "device/core/arkit.py",
+        """    "left_brow_raise": "browOuterUpRight",
     "right_brow_raise": "browOuterUpLeft",
     "jaw_open": "jawOpen",
     "left_smile": "mouthSmileRight",
     "right_smile": "mouthSmileLeft",
     "left_eye_closed": "eyeBlinkRight",
-    "right_eye_closed": "eyeBlinkLeft",''',
-        '''    "left_brow_raise": "browOuterUpLeft",
+    "right_eye_closed": "eyeBlinkLeft",""",
+        """    "left_brow_raise": "browOuterUpLeft",
     "right_brow_raise": "browOuterUpRight",
     "jaw_open": "jawOpen",
     "left_smile": "mouthSmileLeft",
     "right_smile": "mouthSmileRight",
     "left_eye_closed": "eyeBlinkLeft",
-    "right_eye_closed": "eyeBlinkRight",''',
+    "right_eye_closed": "eyeBlinkRight",""",
         ("tests/test_filters_calibration.py", "tests/test_render_rigs.py"),
     ),
     Mutation(
-        "Maestro Set Target byte 0x84 -> 0x85", "device/outputs/wire.py",
-        "MAESTRO_SET_TARGET = 0x84", "MAESTRO_SET_TARGET = 0x85",
+        "Maestro Set Target byte 0x84 -> 0x85",
+        "device/outputs/wire.py",
+        "MAESTRO_SET_TARGET = 0x84",
+        "MAESTRO_SET_TARGET = 0x85",
         ("tests/test_serial_wire.py", "tests/test_serial_output.py"),
     ),
     Mutation(
-        "renderer drops the last active blendshape", "headless_render/renderer.py",
-        "for (int i = 0; i < n_active; ++i) {", "for (int i = 0; i < n_active - 1; ++i) {",
+        "renderer drops the last active blendshape",
+        "headless_render/renderer.py",
+        "for (int i = 0; i < n_active; ++i) {",
+        "for (int i = 0; i < n_active - 1; ++i) {",
         ("tests/test_render_gpu.py",),
     ),
     Mutation(  # the numpy reference shares weight_vector: the golden images must see it
-        "rig weights drop eyeBlinkLeft", "headless_render/rig.py",
+        "rig weights drop eyeBlinkLeft",
+        "headless_render/rig.py",
         "            if i is not None:\n                w[i] = value",
         '            if i is not None and name != "eyeBlinkLeft":\n                w[i] = value',
         ("tests/test_render_gpu.py",),
     ),
     Mutation(
-        "yaw sign flipped", "device/core/seed.py",
-        "float(d[1] * YAW_DEG_PER_UNIT)", "float(-d[1] * YAW_DEG_PER_UNIT)",
+        "yaw sign flipped",
+        "device/core/seed.py",
+        "float(d[1] * YAW_DEG_PER_UNIT)",
+        "float(-d[1] * YAW_DEG_PER_UNIT)",
         ("tests/test_seed_formulas.py",),
     ),
-)  # fmt: skip
+)
 
 
 def make_copy(dest: Path) -> Path:
@@ -121,8 +139,14 @@ def check_imports_from(tree: Path) -> None:
     code = "import importlib; " + "; ".join(
         f"print(importlib.import_module({p!r}).__file__)" for p in packages
     )
-    out = subprocess.run([sys.executable, "-c", code], cwd=tree, env=test_env(tree),
-                         capture_output=True, text=True, check=True).stdout.split()  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code],
+        cwd=tree,
+        env=test_env(tree),
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.split()
     stray = [f for f in out if not Path(f).resolve().is_relative_to(tree.resolve())]
     if stray:
         raise SystemExit(f"mutate: the copy's code is not what imports: {stray}")
@@ -132,10 +156,22 @@ def run_tests(tree: Path, files: tuple[str, ...]) -> tuple[list[str], int, float
     """(the failing test ids, the number of tests run, seconds)."""
     report = tree / "mutate-junit.xml"
     t0 = time.monotonic()
-    subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
-                    f"--junitxml={report}", *files],
-                   cwd=tree, env=test_env(tree), stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            f"--junitxml={report}",
+            *files,
+        ],
+        cwd=tree,
+        env=test_env(tree),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     seconds = time.monotonic() - t0
     if not report.exists():
         return ["(pytest did not run)"], 0, seconds
@@ -154,8 +190,10 @@ def apply(tree: Path, m: Mutation) -> str:
     path = tree / m.file
     text = path.read_text()
     if text.count(m.old) != 1:
-        raise SystemExit(f"mutate: {m.file}: {m.old!r} occurs {text.count(m.old)} times, "
-                         "expected once (update scripts/mutate.py)")  # fmt: skip
+        raise SystemExit(
+            f"mutate: {m.file}: {m.old!r} occurs {text.count(m.old)} times, "
+            "expected once (update scripts/mutate.py)"
+        )
     path.write_text(text.replace(m.old, m.new))
     return text
 
@@ -164,13 +202,18 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--json", action="store_true", help="print the results as JSON")
     ap.add_argument("--only", metavar="TEXT", help="only the mutations whose name has TEXT")
-    ap.add_argument("--no-baseline", action="store_true",
-                    help="skip the unmutated run (the test files pass as they are)")  # fmt: skip
+    ap.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="skip the unmutated run (the test files pass as they are)",
+    )
     args = ap.parse_args(argv)
     chosen = [m for m in MUTATIONS if not args.only or args.only.lower() in m.name.lower()]
     if not chosen:
-        ap.error(f"--only {args.only!r}: no mutation matches; names: "
-                 + "; ".join(m.name for m in MUTATIONS))  # fmt: skip
+        ap.error(
+            f"--only {args.only!r}: no mutation matches; names: "
+            + "; ".join(m.name for m in MUTATIONS)
+        )
     results = []
     with tempfile.TemporaryDirectory(prefix="facear-mutate-") as tmp:
         tree = make_copy(Path(tmp))
@@ -189,9 +232,16 @@ def main(argv: list[str] | None = None) -> int:
                 failed, total, secs = run_tests(tree, m.tests)
             finally:
                 (tree / m.file).write_text(original)
-            results.append({"mutation": m.name, "file": m.file, "tests_run": total,
-                            "caught": bool(failed), "failed": failed,
-                            "seconds": round(secs, 1)})  # fmt: skip
+            results.append(
+                {
+                    "mutation": m.name,
+                    "file": m.file,
+                    "tests_run": total,
+                    "caught": bool(failed),
+                    "failed": failed,
+                    "seconds": round(secs, 1),
+                }
+            )
     if args.json:
         print(json.dumps(results, indent=2))
     else:
@@ -211,8 +261,10 @@ def print_table(results: list[dict]) -> None:
         for t in rest:
             print(f"{'':<{width}}          {t}")
     survivors = [r["mutation"] for r in results if not r["caught"]]
-    print(f"\n{len(results) - len(survivors)} of {len(results)} mutations caught"
-          + (f"; NOT caught: {', '.join(survivors)}" if survivors else ""))  # fmt: skip
+    print(
+        f"\n{len(results) - len(survivors)} of {len(results)} mutations caught"
+        + (f"; NOT caught: {', '.join(survivors)}" if survivors else "")
+    )
 
 
 if __name__ == "__main__":

@@ -112,8 +112,10 @@ except ImportError:  # hypothesis is a dev extra: the fuzz tests skip without it
     pass
 else:
     _slow_ok = [HealthCheck.too_slow, HealthCheck.data_too_large]
-    settings.register_profile("default", max_examples=200, deadline=None,
-                              suppress_health_check=_slow_ok)  # fmt: skip
-    settings.register_profile("fuzz", max_examples=5000, deadline=None,
-                              suppress_health_check=_slow_ok)  # fmt: skip
+    settings.register_profile(
+        "default", max_examples=200, deadline=None, suppress_health_check=_slow_ok
+    )
+    settings.register_profile(
+        "fuzz", max_examples=5000, deadline=None, suppress_health_check=_slow_ok
+    )
     settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))

@@ -133,8 +133,19 @@ class WebService:
         )
         self.log_path = self.folder / "service.log"
         root = ROOT
-        cmd = [sys.executable, "-m", "device", "run", "--config", str(self.config),
-               "--camera", str(video), "--loop", "--web", f"{host}:{self.port}"]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "device",
+            "run",
+            "--config",
+            str(self.config),
+            "--camera",
+            str(video),
+            "--loop",
+            "--web",
+            f"{host}:{self.port}",
+        ]
         with open(self.log_path, "w") as out:
             self.proc = subprocess.Popen(cmd, cwd=root, stdout=out, stderr=subprocess.STDOUT)
         self.token: str | None = None

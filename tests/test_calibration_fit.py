@@ -61,17 +61,25 @@ def without(d: dict, key: str) -> dict:
     "cal, why",
     [
         (seed_calibration(), 'made with profile "seed", tracking uses profile "default"'),
-        (default_calibration(lo=without(dict.fromkeys(FEATURE_NAMES, -1.0), "jaw_drop"),
-                             hi=without(dict.fromkeys(FEATURE_NAMES, 1.0), "jaw_drop")),
-         "shapes missing for profile default: jaw_drop"),
+        (
+            default_calibration(
+                lo=without(dict.fromkeys(FEATURE_NAMES, -1.0), "jaw_drop"),
+                hi=without(dict.fromkeys(FEATURE_NAMES, 1.0), "jaw_drop"),
+            ),
+            "shapes missing for profile default: jaw_drop",
+        ),
         (default_calibration(neutral={}), 'no "neutral" for shapes'),
-        (default_calibration(rotation_reference={"pitch": 0.0}),
-         '"rotation_reference" needs pitch, yaw, roll; missing yaw, roll'),
-        (default_calibration(neutral=dict.fromkeys(FEATURE_NAMES, 5.0)),
-         "needs min <= neutral <= max"),
+        (
+            default_calibration(rotation_reference={"pitch": 0.0}),
+            '"rotation_reference" needs pitch, yaw, roll; missing yaw, roll',
+        ),
+        (
+            default_calibration(neutral=dict.fromkeys(FEATURE_NAMES, 5.0)),
+            "needs min <= neutral <= max",
+        ),
         (default_calibration(landmarks="mesh"), "made with the mesh landmark backend"),
     ],
-)  # fmt: skip
+)
 def test_a_calibration_that_does_not_fit_the_profile_is_refused_naming_why(tmp_path, cal, why):
     path = tmp_path / "cal.json"
     cal.save(path)
@@ -98,10 +106,24 @@ def test_track_with_a_mismatched_calibration_exits_4_without_traceback(calib_tes
     cal = tmp_path / "seed.json"
     seed_calibration().save(cal)
     r = subprocess.run(
-        [sys.executable, "-m", "device", "track", str(calib_test_video), "--calibration",
-         str(cal), "--max-frames", "3", "--out", os.devnull],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "device",
+            "track",
+            str(calib_test_video),
+            "--calibration",
+            str(cal),
+            "--max-frames",
+            "3",
+            "--out",
+            os.devnull,
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert r.returncode == 4, r.stderr
     assert "Traceback" not in r.stderr
     assert f'{cal}: made with profile "seed", tracking uses profile "default"' in r.stderr
@@ -134,10 +156,23 @@ def test_run_with_another_profiles_calibration_at_boot_keeps_running(calib_test_
     state.mkdir()
     seed_calibration().save(state / "calibration.json")
     r = subprocess.run(
-        [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video),
-         "--state-dir", str(state), "--duration", "4"],
-        capture_output=True, text=True, cwd=ROOT, timeout=300,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "device",
+            "run",
+            "--camera",
+            str(calib_test_video),
+            "--state-dir",
+            str(state),
+            "--duration",
+            "4",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr and "KeyError" not in r.stderr
     assert r.stderr.count("ignoring the saved calibration") == 1
@@ -153,8 +188,11 @@ def test_sighup_to_another_profile_sets_the_calibration_aside(calib_test_video, 
     # the 68-point default profile, whose calibration default_calibration() is
     base = f'[service]\nstate_dir = "{state}"\ncalibrate_at_start = "never"\n[tracking]\n'
     conf.write_text(base + 'landmarks = "dlib"\n')
-    service = make_service(conf.read_text(), lambda: VideoCamera(calib_test_video, loop=True),
-                           load_config=lambda: config.load(conf))  # fmt: skip
+    service = make_service(
+        conf.read_text(),
+        lambda: VideoCamera(calib_test_video, loop=True),
+        load_config=lambda: config.load(conf),
+    )
     run = Running(service)
     try:
         run.ready()
@@ -186,10 +224,25 @@ def test_sighup_in_a_real_process_with_a_misfit_keeps_it_running(calib_test_vide
     conf.write_text('[service]\ncalibrate_at_start = "never"\n[tracking]\nlandmarks = "dlib"\n')
     with open(log, "w") as err:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",
-             "--state-dir", str(state), "--config", str(conf), "--control-socket", str(sock)],
-            stdout=subprocess.DEVNULL, stderr=err, cwd=ROOT,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "device",
+                "run",
+                "--camera",
+                str(calib_test_video),
+                "--loop",
+                "--state-dir",
+                str(state),
+                "--config",
+                str(conf),
+                "--control-socket",
+                str(sock),
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            cwd=ROOT,
+        )
 
     def status() -> dict:
         return request(sock, {"cmd": "status"})["status"]

@@ -70,8 +70,10 @@ def test_kill_9_during_saves_leaves_the_old_or_the_new_file(tmp_path):
         left = set(stale_temp_files(path)) - seen  # this kill interrupted a write
         leftovers += len(left)
         seen |= left
-    print(f"\nkill -9 x40: saves completed before the kill {min(versions)}..{max(versions)}, "
-          f"killed mid-write (temp file left) {leftovers}x")  # fmt: skip
+    print(
+        f"\nkill -9 x40: saves completed before the kill {min(versions)}..{max(versions)}, "
+        f"killed mid-write (temp file left) {leftovers}x"
+    )
     assert max(versions) > 0  # it was killed at different points, not always at the start
     # the next start cleans up what killed saves left behind, and loads the file
     store = CalibrationStore(tmp_path)

@@ -33,8 +33,9 @@ cli.main = lambda: 3
 
 def run(exit_line: str) -> subprocess.CompletedProcess:
     code = textwrap.dedent(SCRIPT).format(exit=exit_line)
-    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          cwd=ROOT, timeout=120)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120
+    )
 
 
 def test_entry_exits_with_mains_status_under_a_thread_in_cv2():

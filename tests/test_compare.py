@@ -108,15 +108,39 @@ def write_pair(folder: Path, name: str, seed: int, lag: int = 3) -> tuple[Path, 
     for i in range(n):
         face = not 40 <= i < 45
         j = jaw[(i - lag) % n]
-        track.append({"frame": i, "t": i / 30, "face": face,
-                      "weights": {"jawOpen": j if face else 99.0, "mouthSmileLeft": smile[i],
-                                  "eyeBlinkLeft": i % 7, "cheekPuff": 0.1 * i},
-                      "rotation": {"pitch": pitch[i] if face else None, "yaw": yaw[i] + 10,
-                                   "roll": 0.01 * i}, "calibrated": True})  # fmt: skip
-        ref.append({"frame": i, "t": i / 30, "face": True,
-                    "weights": {"jawOpen": 2 * jaw[i], "mouthSmileLeft": smile[i] + 1,
-                                "eyeBlinkLeft": 0.0, "noseSneerLeft": 0.0},
-                    "rotation": {"pitch": -pitch[i], "yaw": yaw[i], "roll": 0.5}})  # fmt: skip
+        track.append(
+            {
+                "frame": i,
+                "t": i / 30,
+                "face": face,
+                "weights": {
+                    "jawOpen": j if face else 99.0,
+                    "mouthSmileLeft": smile[i],
+                    "eyeBlinkLeft": i % 7,
+                    "cheekPuff": 0.1 * i,
+                },
+                "rotation": {
+                    "pitch": pitch[i] if face else None,
+                    "yaw": yaw[i] + 10,
+                    "roll": 0.01 * i,
+                },
+                "calibrated": True,
+            }
+        )
+        ref.append(
+            {
+                "frame": i,
+                "t": i / 30,
+                "face": True,
+                "weights": {
+                    "jawOpen": 2 * jaw[i],
+                    "mouthSmileLeft": smile[i] + 1,
+                    "eyeBlinkLeft": 0.0,
+                    "noseSneerLeft": 0.0,
+                },
+                "rotation": {"pitch": -pitch[i], "yaw": yaw[i], "roll": 0.5},
+            }
+        )
     folder.mkdir(parents=True, exist_ok=True)
     tp, rp = folder / f"{name}.jsonl", folder / f"{name}_mediapipe.jsonl"
     tp.write_text("".join(json.dumps(r) + "\n" for r in track))
@@ -176,8 +200,9 @@ def test_compare_pairs_folders_by_name_and_averages(tmp_path: Path) -> None:
         rec["weights"]["mouthSmileLeft"] = v
     b.write_text("".join(json.dumps(r) + "\n" for r in recs))
 
-    done = facear_here("compare", str(tmp_path / "track"), str(ref), "--json",
-                  "--shapes", "jawOpen,mouthSmileLeft")  # fmt: skip
+    done = facear_here(
+        "compare", str(tmp_path / "track"), str(ref), "--json", "--shapes", "jawOpen,mouthSmileLeft"
+    )
     assert done.returncode == 0, done.stderr
     assert "c_mediapipe.jsonl: no" in done.stderr and "skipped" in done.stderr
     report = json.loads(done.stdout)
@@ -221,8 +246,9 @@ def test_bench_real_on_one_real_clip() -> None:
     assert done.returncode == 0, done.stderr
     assert "clip 1 of 1 lp_d0, 78 frames" in done.stderr  # progress
     configs = {(c["profile"], c["mode"]): c for c in json.loads(done.stdout)["configs"]}
-    assert set(configs) == {(p, m) for p in ("seed", "default")
-                            for m in ("calibrated", "uncalibrated")}  # fmt: skip
+    assert set(configs) == {
+        (p, m) for p in ("seed", "default") for m in ("calibrated", "uncalibrated")
+    }
     assert configs["seed", "uncalibrated"]["mean"] is None  # the seed has no built-in defaults
     for key in (("seed", "calibrated"), ("default", "calibrated"), ("default", "uncalibrated")):
         (clip,) = configs[key]["clips"]

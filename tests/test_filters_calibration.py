@@ -67,10 +67,13 @@ def test_calibration_round_trip(tmp_path):
         ('{"kind": "facear-calibration", "schema": 1, "shapes": {"jaw_open": {"min"', "truncated"),
         ('{"kind": "facear-calibration", "schema": 99}', "schema 99 is not supported"),
         ('{"something": "else"}', "not a FaceAR calibration file"),
-        ('{"kind": "facear-calibration", "schema": 1, "profile": "seed", '
-         '"shapes": {"jaw_open": {"min": "a", "max": 1}}}', 'shape "jaw_open"'),
+        (
+            '{"kind": "facear-calibration", "schema": 1, "profile": "seed", '
+            '"shapes": {"jaw_open": {"min": "a", "max": 1}}}',
+            'shape "jaw_open"',
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_calibration_files_are_named(tmp_path, content, message):
     path = tmp_path / "bad.json"
     path.write_text(content)

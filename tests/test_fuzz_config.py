@@ -54,15 +54,19 @@ def toml_value(v) -> str:
 
 
 scalars = st.one_of(
-    st.booleans(), st.integers(), st.integers(min_value=-(10**30), max_value=10**30),
-    st.floats(), st.text(max_size=40),
-)  # fmt: skip
+    st.booleans(),
+    st.integers(),
+    st.integers(min_value=-(10**30), max_value=10**30),
+    st.floats(),
+    st.text(max_size=40),
+)
 values = st.recursive(
     scalars,
-    lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner,
-                                                                max_size=5),
+    lambda inner: (
+        st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=5)
+    ),
     max_leaves=20,
-)  # fmt: skip
+)
 SECTION_NAMES = sorted(sec.NAME for sec in config.SECTIONS)
 KEYS = {sec.NAME: [k.name for k in sec.config_keys()] for sec in config.SECTIONS}
 
@@ -141,8 +145,13 @@ def test_fuzz_config_bytes(tmp_path_factory, data):
 def test_nesting_and_size_over_the_limit_is_a_config_error_in_check(tmp_path, text, why):
     path = tmp_path / "hostile.toml"
     path.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "device", "config", "--check", str(path)],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "device", "config", "--check", str(path)],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert r.returncode == 78, r.stderr
     assert "Traceback" not in r.stderr and str(path) in r.stderr and why in r.stderr
 
@@ -160,8 +169,11 @@ def test_sighup_with_a_deep_config_keeps_the_running_one(calib_test_video, tmp_p
 
     conf = tmp_path / "c.toml"
     conf.write_text('[service]\ncalibrate_at_start = "never"\n')
-    service = make_service(conf.read_text(), lambda: VideoCamera(calib_test_video, loop=True),
-                           load_config=lambda: config.load(conf))  # fmt: skip
+    service = make_service(
+        conf.read_text(),
+        lambda: VideoCamera(calib_test_video, loop=True),
+        load_config=lambda: config.load(conf),
+    )
     run = Running(service)
     try:
         run.ready()
@@ -182,19 +194,30 @@ PROFILES = {"seed": SEED, "default": DEFAULT}
 
 def valid_doc(profile: str) -> dict:
     p = PROFILES[profile]
-    shapes = {n: {"min": -1.0, "max": 1.0, **({"neutral": 0.0} if p.needs_neutral else {})}
-              for n in p.shapes}  # fmt: skip
-    return {"kind": "facear-calibration", "schema": 1, "profile": profile, "landmarks": "dlib",
-            "mirror": False, "created": "", "samples": 10, "shapes": shapes,
-            "rotation_reference": {"pitch": 0.0, "yaw": 0.0, "roll": 0.0}}  # fmt: skip
+    shapes = {
+        n: {"min": -1.0, "max": 1.0, **({"neutral": 0.0} if p.needs_neutral else {})}
+        for n in p.shapes
+    }
+    return {
+        "kind": "facear-calibration",
+        "schema": 1,
+        "profile": profile,
+        "landmarks": "dlib",
+        "mirror": False,
+        "created": "",
+        "samples": 10,
+        "shapes": shapes,
+        "rotation_reference": {"pitch": 0.0, "yaw": 0.0, "roll": 0.0},
+    }
 
 
 json_values = st.recursive(
     st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20),
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner,
-                                                                max_size=4),
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4)
+    ),
     max_leaves=12,
-)  # fmt: skip
+)
 
 
 @st.composite

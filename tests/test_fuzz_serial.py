@@ -88,8 +88,13 @@ def check_decoder(protocol: str, data: bytes, cuts: list[int]) -> str:
     split, split_stats = decode(protocol, chunks(data, cuts))
     assert [vars(d) for d in split] == [vars(d) for d in whole]  # chunking changes nothing
     assert split_stats == stats
-    resynced = stats["crc_errors"] + stats["bad_headers"] + stats["truncated"] + \
-        stats["bad_commands"] + stats["skipped_bytes"]  # fmt: skip
+    resynced = (
+        stats["crc_errors"]
+        + stats["bad_headers"]
+        + stats["truncated"]
+        + stats["bad_commands"]
+        + stats["skipped_bytes"]
+    )
     return ("frames" if whole else "no frame") + (", resync" if resynced else "")
 
 
@@ -106,8 +111,9 @@ def test_fuzz_serial_decoders_decode_or_resync(protocol, data):
 def test_fuzz_clean_frames_all_come_back(protocol, data):
     frames = data.draw(st.lists(pulses, min_size=1, max_size=6))
     if protocol == "facear":
-        stream = b"".join(wire.encode_facear(i, 1, wire.facear_values(p))
-                          for i, p in enumerate(frames))  # fmt: skip
+        stream = b"".join(
+            wire.encode_facear(i, 1, wire.facear_values(p)) for i, p in enumerate(frames)
+        )
     elif protocol == "maestro":
         stream = b"".join(wire.encode_maestro(p, "mini") for p in frames)
     else:
@@ -125,8 +131,12 @@ def test_fuzz_clean_frames_all_come_back(protocol, data):
 
 # ---------------------------------------------------------------- the C decoder
 
-SANITIZE = ["-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
-            "-fno-omit-frame-pointer"]  # fmt: skip
+SANITIZE = [
+    "-g",
+    "-fsanitize=address,undefined",
+    "-fno-sanitize-recover=all",
+    "-fno-omit-frame-pointer",
+]
 
 
 @pytest.fixture(scope="module")
@@ -134,9 +144,20 @@ def c_decoder(tmp_path_factory):
     gcc = need_tool("gcc", "gcc")
     exe = tmp_path_factory.mktemp("fwfuzz") / "decode_stream_asan"
     flags = [f for f in CFLAGS if f != "-O2"] + ["-O1"]
-    r = subprocess.run([gcc, *flags, *SANITIZE, f"-I{FW / 'facear/src'}",
-                        str(FW / "facear/src/facear_frame.c"), str(FW / "host/decode_stream.c"),
-                        "-o", str(exe)], capture_output=True, text=True)  # fmt: skip
+    r = subprocess.run(
+        [
+            gcc,
+            *flags,
+            *SANITIZE,
+            f"-I{FW / 'facear/src'}",
+            str(FW / "facear/src/facear_frame.c"),
+            str(FW / "host/decode_stream.c"),
+            "-o",
+            str(exe),
+        ],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0 and "asan" in r.stderr.lower():
         missing(
             f"gcc cannot build with AddressSanitizer here (apt-get install gcc): {r.stderr[-300:]}"
@@ -160,8 +181,7 @@ MEASURED = (
 
 def run_harness(exe, data: bytes) -> tuple[list[tuple[int, ...]], tuple[int, ...]]:
     """The C decoder on `data`, its own peak RSS checked against the budget."""
-    r = subprocess.run([sys.executable, "-c", MEASURED, str(exe)], input=data,
-                       capture_output=True)  # fmt: skip
+    r = subprocess.run([sys.executable, "-c", MEASURED, str(exe)], input=data, capture_output=True)
     *report, rss_kb = r.stderr.decode(errors="replace").rstrip().splitlines() or ["0"]
     assert r.returncode == 0, f"the C decoder failed (rc {r.returncode}): {report[-40:]!r}"
     HARNESS_RSS[0] = max(HARNESS_RSS[0], int(rss_kb) * 1024)

@@ -17,10 +17,16 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("device", "hw_sim", "headless_render")
 # the commands that simulate: they generate synthetic videos or measure on them
 SIMULATION_COMMANDS = {
-    "device.cli.cmd_demo", "device.cli.cmd_synth", "device.cli.cmd_accuracy",
-    "device.cli.cmd_cache", "device.cli.bench_landmarks", "device.cli.bench_stills",
-    "device.cli.bench_track", "device.cli.bench_web", "device.cli.bench_real",
-}  # fmt: skip
+    "device.cli.cmd_demo",
+    "device.cli.cmd_synth",
+    "device.cli.cmd_accuracy",
+    "device.cli.cmd_cache",
+    "device.cli.bench_landmarks",
+    "device.cli.bench_stills",
+    "device.cli.bench_track",
+    "device.cli.bench_web",
+    "device.cli.bench_real",
+}
 OUTSIDE = {"numpy", "cv2"}  # what core may import beside itself and the standard library
 STDLIB = sys.stdlib_module_names
 
@@ -161,16 +167,19 @@ def test_the_run_path_loads_without_the_simulator():
     """What `facear run` runs (the service, the pipeline, the outputs, the web console and a
     video played as a camera), imported in a fresh interpreter, brings in no hw_sim module."""
     parts = [
-        name for name in MODULES
-        if in_layer(name, "device") and not in_layer(name, "device.cli")
+        name
+        for name in MODULES
+        if in_layer(name, "device")
+        and not in_layer(name, "device.cli")
         and name != "device.__main__"
-    ] + ["device.cli.cmd_run"]  # fmt: skip
+    ] + ["device.cli.cmd_run"]
     code = (
         "import importlib, sys\n"
         f"for name in {parts!r}: importlib.import_module(name)\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] == 'hw_sim'))\n"
     )
-    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    done = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "[]"

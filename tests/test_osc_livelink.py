@@ -14,8 +14,9 @@ from device.outputs.osc_out import OscOutput
 from device.outputs.sample import Sample
 from device.outputs.settings import OscSettings
 
-FACE = Sample(0, 0.0, True, {"jawOpen": 0.75, "eyeBlinkRight": 0.25, "browInnerUp": 3.0},
-              (10.0, 30.0, 20.0))  # fmt: skip
+FACE = Sample(
+    0, 0.0, True, {"jawOpen": 0.75, "eyeBlinkRight": 0.25, "browInnerUp": 3.0}, (10.0, 30.0, 20.0)
+)
 DEV = "0f8fad5b-d9cb-469f-a165-70867728950e"  # 36 characters, like the app's UUID
 
 

@@ -46,8 +46,13 @@ def peer():
     p.close()
 
 
-FACE = Sample(3, 0.1, True, {"jawOpen": 0.4, "eyeBlinkLeft": 1.7, "mouthSmileRight": math.nan},
-              (10.0, 20.0, -5.0))  # fmt: skip
+FACE = Sample(
+    3,
+    0.1,
+    True,
+    {"jawOpen": 0.4, "eyeBlinkLeft": 1.7, "mouthSmileRight": math.nan},
+    (10.0, 20.0, -5.0),
+)
 
 
 def test_vmc_blendshapes_apply_and_head_arrive(peer):

@@ -194,18 +194,30 @@ invert = true
         ('channel = 0\nsource = "jawOpne"', "serial.channels[0].source", "ARKit blendshape name"),
         ('channel = 40\nsource = "jawOpen"', "serial.channels[0].channel", "[0, 31]"),
         ('source = "jawOpen"', "serial.channels[0].channel", "required"),
-        ('channel = 0\nsource = "yaw"\nmin_us = 2000\nmax_us = 1000', "serial.channels[0].max_us",
-         "more than min_us"),
-        ('channel = 0\nsource = "jawOpen"\nneutral_us = 2500', "serial.channels[0].neutral_us",
-         "[min_us, max_us]"),
-        ('channel = 0\nsource = "jawOpen"\nmin_us = 50', "serial.channels[0].min_us",
-         "[100, 4000]"),
+        (
+            'channel = 0\nsource = "yaw"\nmin_us = 2000\nmax_us = 1000',
+            "serial.channels[0].max_us",
+            "more than min_us",
+        ),
+        (
+            'channel = 0\nsource = "jawOpen"\nneutral_us = 2500',
+            "serial.channels[0].neutral_us",
+            "[min_us, max_us]",
+        ),
+        (
+            'channel = 0\nsource = "jawOpen"\nmin_us = 50',
+            "serial.channels[0].min_us",
+            "[100, 4000]",
+        ),
         ('channel = 0\nsource = "jawOpen"\nslew = 5', "serial.channels[0].slew", "slew_us_per_s"),
         ('channel = 0\nsource = "jawOpen"\ninvert = "yes"', "serial.channels[0].invert", "boolean"),
-        ('channel = 0\nsource = "yaw"\ninput_min = 10\ninput_max = -10',
-         "serial.channels[0].input_max", "more than input_min"),
+        (
+            'channel = 0\nsource = "yaw"\ninput_min = 10\ninput_max = -10',
+            "serial.channels[0].input_max",
+            "more than input_min",
+        ),
     ],
-)  # fmt: skip
+)
 def test_bad_channel_tables_name_the_key(tmp_path, table, key, expected):
     with pytest.raises(ConfigError) as e:
         _cfg(tmp_path, f"[[serial.channels]]\n{table}\n")

@@ -158,16 +158,20 @@ def test_each_seed_shape_moves_its_own_side(rig):
 # the images (where each shape moves pixels): a wrong eye, brow or mouth shows in its box.
 REGIONS = {
     "neutral": {
-        "left eye": (56, 82, 100, 134), "right eye": (56, 82, 58, 92),
-        "left brow": (40, 60, 100, 146), "right brow": (40, 60, 46, 92),
+        "left eye": (56, 82, 100, 134),
+        "right eye": (56, 82, 58, 92),
+        "left brow": (40, 60, 100, 146),
+        "right brow": (40, 60, 46, 92),
         "mouth": (100, 140, 70, 122),
     },
     "jaw-smile-turn": {
-        "left eye": (52, 78, 128, 152), "right eye": (50, 77, 86, 122),
-        "left brow": (38, 56, 128, 156), "right brow": (38, 56, 68, 122),
+        "left eye": (52, 78, 128, 152),
+        "right eye": (50, 77, 86, 122),
+        "left brow": (38, 56, 128, 156),
+        "right brow": (38, 56, 68, 122),
         "mouth": (88, 144, 90, 160),
     },
-}  # fmt: skip
+}
 # Mean |difference| (0..255 per channel) allowed in one region. EGL and OSMesa on this
 # machine's llvmpipe match the golden images exactly (0.00 in every region); the wrong faces of
 # test_the_golden_comparison_sees_a_wrong_face differ by 3.9 or more where they are wrong:

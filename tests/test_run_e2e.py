@@ -205,12 +205,28 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
     stats_path, rec_path = tmp_path / "stats.json", tmp_path / "record.jsonl"
     video_s = len(calib_test_truth["frames"]) / calib_test_truth["fps"]
     proc = facear_run(
-        "--camera", str(calib_test_video), "--duration", f"{2 * video_s + 20:.0f}",
-        "--calibration", str(calibration_file), "--config", str(tmp_path / "run.toml"),
-        "--serial", port.path, "--serial-protocol", "facear",
-        "--osc", f"127.0.0.1:{peer.port}", "--osc-protocol", "vmc",
-        "--stats", str(stats_path), "--record", str(rec_path), log=tmp_path / "run.log",
-    )  # fmt: skip
+        "--camera",
+        str(calib_test_video),
+        "--duration",
+        f"{2 * video_s + 20:.0f}",
+        "--calibration",
+        str(calibration_file),
+        "--config",
+        str(tmp_path / "run.toml"),
+        "--serial",
+        port.path,
+        "--serial-protocol",
+        "facear",
+        "--osc",
+        f"127.0.0.1:{peer.port}",
+        "--osc-protocol",
+        "vmc",
+        "--stats",
+        str(stats_path),
+        "--record",
+        str(rec_path),
+        log=tmp_path / "run.log",
+    )
     try:
         # mid-run, during the calibration part of the video: the controller goes away for 1 s
         started(proc, rec_path)
@@ -283,8 +299,9 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
     assert service_lat["p50_ms"] <= service_lat["p95_ms"] <= service_lat["p99_ms"]
     sim_p = {f"p{q}_ms": round(float(np.percentile(sim_lat, q)), 2) for q in (50, 95, 99)}
     vmc_lat = report["latency_ms"][next(k for k in report["outputs"] if k.startswith("vmc"))]
-    rows = [f"{k[:-3]:<6} {service_lat[k]:>8.1f} {sim_p[k]:>10.1f} {vmc_lat[k]:>10.1f}"
-            for k in sim_p]  # fmt: skip
+    rows = [
+        f"{k[:-3]:<6} {service_lat[k]:>8.1f} {sim_p[k]:>10.1f} {vmc_lat[k]:>10.1f}" for k in sim_p
+    ]
     print("\nlatency ms   serial  servo-sim   vmc (OSC)\n" + "\n".join(rows))
     # the same frames, a pty apart: the simulator reads them within a few ms of the write.
     # The median both ways; the tail one way only (the service's figure is no worse than
@@ -293,15 +310,20 @@ def test_run_drives_servos_and_vmc_from_the_synthetic_face(
     assert abs(sim_p["p50_ms"] - service_lat["p50_ms"]) <= tolerance["p50_ms"], (sim_p, service_lat)
     assert service_lat["p95_ms"] <= sim_p["p95_ms"] + tolerance["p95_ms"], (sim_p, service_lat)
     figures = {
-        "jaw_pearson": round(r, 3), "jaw_lag_s": lag,
+        "jaw_pearson": round(r, 3),
+        "jaw_lag_s": lag,
         "latency_ms": {"service": service_lat, "servo_sim": sim_p},
         "pipeline_latency_s_mean": report["run"]["latency_s_mean"],
         "frames": {k: report["run"][k] for k in ("captured", "processed", "dropped", "faces")},
-        "camera": report.get("camera"), "serial": serial_stats, "vmc": vmc_stats,
+        "camera": report.get("camera"),
+        "serial": serial_stats,
+        "vmc": vmc_stats,
         "vmc_received": {"jawOpen_values": len(jaw_vmc), "apply": peer.applies, "head": peer.heads},
-        "controller": sim.summary(), "frames_after_replug": len(after),
-        "outage_s": round(replug_at - unplug_at, 2), "plot": str(plot),
-    }  # fmt: skip
+        "controller": sim.summary(),
+        "frames_after_replug": len(after),
+        "outage_s": round(replug_at - unplug_at, 2),
+        "plot": str(plot),
+    }
     print("\nE2E " + json.dumps(figures))
     (tmp_path / "figures.json").write_text(json.dumps(figures, indent=2))
     if os.environ.get("FACEAR_E2E_OUT"):  # keep the figures and plot for people to look at
@@ -345,17 +367,32 @@ def test_sigterm_drives_servos_to_neutral_and_exits(calib_test_video, tmp_path):
     sim = ServoControllerSim(port, "maestro").start()
     (tmp_path / "run.toml").write_text(JAW_CONFIG + "\n[calibration]\nsamples = 40\n")
     rec_path, stats_path = tmp_path / "record.jsonl", tmp_path / "stats.json"
-    proc = facear_run("--camera", str(calib_test_video), "--loop", "--config",
-                      str(tmp_path / "run.toml"), "--serial", port.path, "--serial-protocol",
-                      "maestro", "--record", str(rec_path), "--stats", str(stats_path),
-                      log=tmp_path / "run.log")  # fmt: skip
+    proc = facear_run(
+        "--camera",
+        str(calib_test_video),
+        "--loop",
+        "--config",
+        str(tmp_path / "run.toml"),
+        "--serial",
+        port.path,
+        "--serial-protocol",
+        "maestro",
+        "--record",
+        str(rec_path),
+        "--stats",
+        str(stats_path),
+        log=tmp_path / "run.log",
+    )
     try:
 
         def calibrated_and_moving():
             recs = read_records(rec_path)
-            return (any(r["calibrating"] for r in recs) and recs[-1]["weights"]
-                    and not recs[-1]["calibrating"]
-                    and sim.last_targets().get(0, 1000.0) > 1050.0)  # fmt: skip
+            return (
+                any(r["calibrating"] for r in recs)
+                and recs[-1]["weights"]
+                and not recs[-1]["calibrating"]
+                and sim.last_targets().get(0, 1000.0) > 1050.0
+            )
 
         started(proc, rec_path)
         assert wait_until(calibrated_and_moving)

@@ -23,8 +23,18 @@ CFLAGS = ["-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 def decoder_exe(tmp_path_factory) -> Path:
     gcc = need_tool("gcc", "gcc")
     exe = tmp_path_factory.mktemp("fw") / "decode_stream"
-    subprocess.run([gcc, *CFLAGS, f"-I{FW / 'facear/src'}", str(FW / "facear/src/facear_frame.c"),
-                    str(FW / "host/decode_stream.c"), "-o", str(exe)], check=True)  # fmt: skip
+    subprocess.run(
+        [
+            gcc,
+            *CFLAGS,
+            f"-I{FW / 'facear/src'}",
+            str(FW / "facear/src/facear_frame.c"),
+            str(FW / "host/decode_stream.c"),
+            "-o",
+            str(exe),
+        ],
+        check=True,
+    )
     return exe
 
 
@@ -82,8 +92,16 @@ def test_corrupt_input_is_rejected_and_resynchronised(decoder_exe):
     bad_crc[7] ^= 0x40
     wrong_version = bytearray(good[3])
     wrong_version[2] = 9
-    stream = (b"\x00garbage\xfa" + good[0] + bytes(bad_crc) + good[2][:-3] + b"\xfa\xce\xfa"
-              + bytes(wrong_version) + good[4] + good[5])  # fmt: skip
+    stream = (
+        b"\x00garbage\xfa"
+        + good[0]
+        + bytes(bad_crc)
+        + good[2][:-3]
+        + b"\xfa\xce\xfa"
+        + bytes(wrong_version)
+        + good[4]
+        + good[5]
+    )
     frames, stats = c_decode(decoder_exe, stream)
     assert [f[0] for f in frames] == [0, 4, 5]
     assert frames[1] == (4, 1, 2, 1104, 1200)
@@ -119,27 +137,53 @@ def sketch_exe(tmp_path_factory) -> Path:
     gcc, gxx = need_tool("gcc", "gcc"), need_tool("g++", "g++")
     out = tmp_path_factory.mktemp("sketch")
     obj = out / "facear_frame.o"
-    subprocess.run([gcc, *CFLAGS, "-c", str(FW / "facear/src/facear_frame.c"), "-o", str(obj)],
-                   check=True)  # fmt: skip
+    subprocess.run(
+        [gcc, *CFLAGS, "-c", str(FW / "facear/src/facear_frame.c"), "-o", str(obj)], check=True
+    )
     exe = out / "facear_servo"
     stub = FW / "host" / "arduino_stub"
-    subprocess.run([gxx, "-std=c++11", "-O2", "-Wall", "-Wextra", "-Werror",
-                    f"-I{FW / 'facear/src'}", f"-I{stub}", "-x", "c++", str(SKETCH), "-x", "none",
-                    str(stub / "host_main.cpp"), str(obj), "-o", str(exe)], check=True)  # fmt: skip
+    subprocess.run(
+        [
+            gxx,
+            "-std=c++11",
+            "-O2",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            f"-I{FW / 'facear/src'}",
+            f"-I{stub}",
+            "-x",
+            "c++",
+            str(SKETCH),
+            "-x",
+            "none",
+            str(stub / "host_main.cpp"),
+            str(obj),
+            "-o",
+            str(exe),
+        ],
+        check=True,
+    )
     return exe
 
 
 def test_arduino_sketch_drives_servos_from_frames(sketch_exe):
-    stream = (b"noise" + wire.encode_facear(1, 1, [1500, 0, 1800, 3000, 100, 1234])
-              + b"\xfa\xce\x01\x02")  # a frame cut short at the end  # fmt: skip
+    stream = (
+        b"noise" + wire.encode_facear(1, 1, [1500, 0, 1800, 3000, 100, 1234]) + b"\xfa\xce\x01\x02"
+    )  # a frame cut short at the end
     out = subprocess.run([str(sketch_exe)], input=stream, capture_output=True, check=True)
     writes = [tuple(int(x) for x in line.split()) for line in out.stdout.decode().splitlines()]
     pins = (3, 5, 6, 9, 10, 11)
     neutral = (1000, 1000, 1000, 1000, 1000, 1500)
     assert writes[:6] == [(0, p, n) for p, n in zip(pins, neutral, strict=True)]  # setup()
     # the frame: channel 1 is 0 (not driven); 3000 and 100 are clamped by the sketch
-    assert [(p, us) for _, p, us in writes[6:11]] == [(3, 1500), (6, 1800), (9, 2500), (10, 500),
-                                                      (11, 1234)]  # fmt: skip
+    assert [(p, us) for _, p, us in writes[6:11]] == [
+        (3, 1500),
+        (6, 1800),
+        (9, 2500),
+        (10, 500),
+        (11, 1234),
+    ]
     # then silence: the sketch's own failsafe returns every servo to neutral after 500 ms
     failsafe = writes[11:]
     assert [(p, us) for _, p, us in failsafe] == list(zip(pins, neutral, strict=True))

@@ -53,8 +53,10 @@ def make_output(port_path, protocol="facear", **kw):
     return serial_output(port_path, protocol=protocol, **kw)
 
 
-@pytest.mark.parametrize("protocol, model", [("facear", "mini"), ("maestro", "mini"),
-                                             ("maestro", "micro"), ("ssc32", "mini")])  # fmt: skip
+@pytest.mark.parametrize(
+    "protocol, model",
+    [("facear", "mini"), ("maestro", "mini"), ("maestro", "micro"), ("ssc32", "mini")],
+)
 def test_each_protocol_reaches_the_controller(pty, protocol, model):
     with ServoControllerSim(pty, protocol) as sim:
         out = make_output(pty.path, protocol, maestro_model=model)
@@ -81,8 +83,11 @@ def test_facear_flags_say_face_then_failsafe(pty):
         out.send(sample(jaw=1.0))
         assert wait_until(lambda: any(r.info["flags"] & FLAG_FACE for r in sim.received))
         # no more samples: after the hold time the controller is told failsafe and eases home
-        assert wait_until(lambda: sim.received[-1].info["flags"] & FLAG_FAILSAFE
-                          and sim.last_targets()[0] == 1000.0)  # fmt: skip
+        assert wait_until(
+            lambda: (
+                sim.received[-1].info["flags"] & FLAG_FAILSAFE and sim.last_targets()[0] == 1000.0
+            )
+        )
         out.close()
     seqs = [r.info["seq"] for r in sim.received]
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
@@ -232,7 +237,9 @@ def test_a_blocked_port_never_plays_old_poses_when_it_drains(pty):
     frame = 6 + 2 * 3 + 2
     stale = first_live * frame
     st = out.stats()
-    print(f"\nqueued before the live pose: {stale} bytes ({first_live} old frames); "
-          f"discards {st['discards']}, timeouts {st['timeouts']}")  # fmt: skip
+    print(
+        f"\nqueued before the live pose: {stale} bytes ({first_live} old frames); "
+        f"discards {st['discards']}, timeouts {st['timeouts']}"
+    )
     assert stale <= 4096 + 2 * frame  # not the ~20 KiB the queue held
     assert st["discards"] > 0

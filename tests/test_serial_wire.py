@@ -59,8 +59,16 @@ def test_facear_decoder_rejects_corruption_and_resynchronises():
     truncated = good[2][:-3]
     wrong_version = bytearray(good[3])
     wrong_version[2] = 9
-    stream = (b"\x00garbage\xfa" + good[0] + bytes(bad_crc) + truncated + b"\xfa\xce\xfa"
-              + bytes(wrong_version) + good[4] + good[5])  # fmt: skip
+    stream = (
+        b"\x00garbage\xfa"
+        + good[0]
+        + bytes(bad_crc)
+        + truncated
+        + b"\xfa\xce\xfa"
+        + bytes(wrong_version)
+        + good[4]
+        + good[5]
+    )
     d = FacearDecoder()
     # byte by byte, as a UART delivers it
     seqs = [f.info["seq"] for b in stream for f in d.feed(bytes([b]))]
@@ -92,8 +100,9 @@ def test_maestro_set_target_matches_pololus_documented_bytes():
 
 def test_maestro_mini_sends_set_multiple_targets_per_run():
     data = wire.encode_maestro({3: 1500, 4: 2000, 5: 1000, 9: 1250}, "mini")
-    assert data == bytes([0x9F, 3, 3, 0x70, 0x2E, 0x40, 0x3E, 0x20, 0x1F,
-                          0x84, 9, 5000 & 0x7F, 5000 >> 7])  # fmt: skip
+    assert data == bytes(
+        [0x9F, 3, 3, 0x70, 0x2E, 0x40, 0x3E, 0x20, 0x1F, 0x84, 9, 5000 & 0x7F, 5000 >> 7]
+    )
 
 
 def test_maestro_micro_sends_one_set_target_per_channel():
@@ -108,11 +117,13 @@ def test_maestro_targets_stay_14_bit():
 
 def test_maestro_decoder_round_trip_and_recovery():
     d = MaestroDecoder()
-    stream = (wire.encode_maestro({0: 1500, 1: 1600, 2: 1700}, "mini")
-              + bytes([0x84, 0x00, 0x70])  # truncated: the next command byte aborts it
-              + bytes([0xF3])  # an unknown command
-              + b"\x05\x06"  # data bytes with no command
-              + wire.encode_maestro({4: 1234.25}, "micro"))  # fmt: skip
+    stream = (
+        wire.encode_maestro({0: 1500, 1: 1600, 2: 1700}, "mini")
+        + bytes([0x84, 0x00, 0x70])  # truncated: the next command byte aborts it
+        + bytes([0xF3])  # an unknown command
+        + b"\x05\x06"  # data bytes with no command
+        + wire.encode_maestro({4: 1234.25}, "micro")
+    )
     out = d.feed(stream)
     assert [o.targets for o in out] == [{0: 1500, 1: 1600, 2: 1700}, {4: 1234.25}]
     assert d.stats.truncated == 1 and d.stats.bad_commands == 1 and d.stats.skipped_bytes >= 2
@@ -135,8 +146,13 @@ def test_ssc32_group_move_line():
 
 def test_ssc32_decoder_rejects_malformed_lines():
     d = Ssc32Decoder()
-    out = d.feed(b"#0P1500#1P1600T20\r" + b"#0P15x0\r" + b"hello\r" + b"#3P9000\r"
-                 + wire.encode_ssc32({2: 2000}))  # fmt: skip
+    out = d.feed(
+        b"#0P1500#1P1600T20\r"
+        + b"#0P15x0\r"
+        + b"hello\r"
+        + b"#3P9000\r"
+        + wire.encode_ssc32({2: 2000})
+    )
     assert [o.targets for o in out] == [{0: 1500, 1: 1600}, {2: 2000}]
     assert out[0].move_time == pytest.approx(0.02)
     assert d.stats.bad_commands == 3

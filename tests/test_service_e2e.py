@@ -94,9 +94,23 @@ def test_service_end_to_end(calib_test_video, tmp_path):
     (tmp_path / "run.toml").write_text(CONFIG.format(osc_port=peer.port, state=state, socket=sock))
     rec, stats, log = tmp_path / "record.jsonl", tmp_path / "stats.json", tmp_path / "run.log"
     env = {**os.environ, "NOTIFY_SOCKET": listener.path, "WATCHDOG_USEC": "1000000"}
-    cmd = [sys.executable, "-m", "device", "run", "--camera", str(video), "--loop",
-           "--config", str(tmp_path / "run.toml"), "--serial", port.path,
-           "--record", str(rec), "--stats", str(stats)]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "device",
+        "run",
+        "--camera",
+        str(video),
+        "--loop",
+        "--config",
+        str(tmp_path / "run.toml"),
+        "--serial",
+        port.path,
+        "--record",
+        str(rec),
+        "--stats",
+        str(stats),
+    ]
     t: dict[str, float] = {}
     with open(log, "w") as out:
         t["start"] = time.monotonic()
@@ -123,18 +137,46 @@ def test_service_end_to_end(calib_test_video, tmp_path):
         # calibration 2: `facear calibrate --wait` over the control socket
         t["calibrate_cmd"] = time.monotonic()
         cli = subprocess.run(
-            [sys.executable, "-m", "device", "calibrate", "--socket", str(sock), "--wait",
-             "--timeout", "60"], cwd=ROOT, capture_output=True, text=True, timeout=90,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "device",
+                "calibrate",
+                "--socket",
+                str(sock),
+                "--wait",
+                "--timeout",
+                "60",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )
         t["calibration2_done"] = time.monotonic()
         assert cli.returncode == 0, cli.stdout + cli.stderr
         assert "calibration take started: 60 samples" in cli.stdout
         assert "calibration complete in" in cli.stdout and str(cal_file) in cli.stdout
         second = os.stat(cal_file)
         assert second.st_ino != first.st_ino  # replaced by rename, not rewritten in place
-        status = json.loads(subprocess.run(
-            [sys.executable, "-m", "device", "calibrate", "--socket", str(sock), "--status",
-             "--json"], cwd=ROOT, capture_output=True, text=True, timeout=30).stdout)  # fmt: skip
+        status = json.loads(
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "device",
+                    "calibrate",
+                    "--socket",
+                    str(sock),
+                    "--status",
+                    "--json",
+                ],
+                cwd=ROOT,
+                capture_output=True,
+                text=True,
+                timeout=30,
+            ).stdout
+        )
         assert status["calibration"]["takes"] == 2
         assert status["calibration"]["state"] == "calibrated"
         assert oct(os.stat(sock).st_mode & 0o777) == "0o660"
@@ -175,8 +217,11 @@ def test_service_end_to_end(calib_test_video, tmp_path):
 
         assert wait_until(tracking_again), log.read_text()[-3000:]
         t["camera_tracking_again"] = tracking_again()[0]["out"]
-        assert wait_until(lambda: any(r.t > t["camera_tracking_again"] and r.targets != NEUTRAL
-                                      for r in sim.received))  # fmt: skip
+        assert wait_until(
+            lambda: any(
+                r.t > t["camera_tracking_again"] and r.targets != NEUTRAL for r in sim.received
+            )
+        )
         dogs = [m.t for m in listener.with_key("WATCHDOG", "1")]
         in_outage = [d for d in dogs if t["camera_pulled"] < d < t["camera_back"]]
         assert len(in_outage) >= 3  # a camera in its re-open backoff is a known wait
@@ -211,21 +256,24 @@ def test_service_end_to_end(calib_test_video, tmp_path):
 
     timeline = {
         "ready_s": t["ready"] - t["start"],
-        "watchdog": {"pings": len(dogs), "interval_s_median": sorted(gaps)[len(gaps) // 2],
-                     "interval_s_max": max(gaps)},
+        "watchdog": {
+            "pings": len(dogs),
+            "interval_s_median": sorted(gaps)[len(gaps) // 2],
+            "interval_s_max": max(gaps),
+        },
         "calibration_sigusr1_s": t["calibration1_saved"] - t["sigusr1"],
         "calibration_control_s": t["calibration2_done"] - t["calibrate_cmd"],
         "serial_outage_s": t["serial_back"] - t["serial_pulled"],
         "serial_recovery_s": t["serial_frames_again"] - t["serial_back"],
         "osc_messages_during_serial_outage": osc_during,
         "camera_outage_s": t["camera_back"] - t["camera_pulled"],
-        "servos_neutral_after_camera_loss_s":
-            t["servos_neutral_after_camera_loss"] - t["camera_pulled"],
+        "servos_neutral_after_camera_loss_s": t["servos_neutral_after_camera_loss"]
+        - t["camera_pulled"],
         "camera_recovery_s": t["camera_tracking_again"] - t["camera_back"],
         "sigterm_to_neutral_s": first_neutral - t["sigterm"],
         "sigterm_to_exit_s": t["exited"] - t["sigterm"],
         "watchdog_pings_during_camera_outage": len(in_outage),
-    }  # fmt: skip
+    }
     timeline = json.loads(json.dumps(timeline), parse_float=lambda x: round(float(x), 3))
     print("\nSERVICE E2E " + json.dumps(timeline))
     if os.environ.get("FACEAR_E2E_OUT"):

@@ -175,8 +175,14 @@ status_interval_s = 0.3
         t_hang = time.monotonic()
 
         def stalled_at() -> int | None:  # the index of the first STATUS= saying STALLED
-            return next((i for i, m in enumerate(listener.messages) if m.t > t_hang
-                         and "STALLED" in m.fields.get("STATUS", "")), None)  # fmt: skip
+            return next(
+                (
+                    i
+                    for i, m in enumerate(listener.messages)
+                    if m.t > t_hang and "STALLED" in m.fields.get("STATUS", "")
+                ),
+                None,
+            )
 
         assert wait_until(lambda: stalled_at() is not None)
         stalled = stalled_at()
@@ -372,9 +378,22 @@ def test_sighup_reloads_and_a_bad_config_is_rejected(calib_test_video, tmp_path)
     env = {**os.environ, "NOTIFY_SOCKET": listener.path}
     with open(log, "w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",
-             "--config", str(conf)], cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "device",
+                "run",
+                "--camera",
+                str(calib_test_video),
+                "--loop",
+                "--config",
+                str(conf),
+            ],
+            cwd=ROOT,
+            env=env,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
     try:
         assert listener.wait_for("READY", "1", timeout=GUARD_S), log.read_text()
         assert wait_until(lambda: a.after(0) > 20)
@@ -447,8 +466,9 @@ def test_a_missing_v4l2_camera_is_waited_for_or_an_error(tmp_path, capsys):
     run = Running(service)
     try:
         run.ready()  # READY with the re-open loop running
-        assert wait_until(lambda: service.loop.stats.camera_lost == 0 and
-                          service.loop.camera_state == "lost")  # fmt: skip
+        assert wait_until(
+            lambda: service.loop.stats.camera_lost == 0 and service.loop.camera_state == "lost"
+        )
         assert "no such device" in service.snapshot().camera.error
     finally:
         run.stop()

@@ -20,8 +20,13 @@ QUADRANTS[32:, 48:] = (255, 255, 255)
 
 def quadrant_means(bgr: np.ndarray) -> np.ndarray:
     """(4, 3) mean B, G, R of each quadrant's inner part (away from the codec's edges)."""
-    return np.array([bgr[y + 8 : y + 24, x + 8 : x + 40].reshape(-1, 3).mean(axis=0)
-                     for y in (0, 32) for x in (0, 48)])  # fmt: skip
+    return np.array(
+        [
+            bgr[y + 8 : y + 24, x + 8 : x + 40].reshape(-1, 3).mean(axis=0)
+            for y in (0, 32)
+            for x in (0, 48)
+        ]
+    )
 
 
 def write_video(path: Path, frames: int = 3) -> Path:

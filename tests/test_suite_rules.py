@@ -19,9 +19,15 @@ def skip_uses(text: str) -> list[str]:
 
 
 def test_the_pattern_finds_each_way_to_skip():
-    for line in ("pytest.skip('x')", "pytest.importorskip('gpiod')", "@pytest.mark.skipif(a)",
-                 "@pytest.mark.skip", "pytest.xfail('x')", "raise unittest.SkipTest('x')",
-                 "skip = pytest.mark.skipif"):  # fmt: skip
+    for line in (
+        "pytest.skip('x')",
+        "pytest.importorskip('gpiod')",
+        "@pytest.mark.skipif(a)",
+        "@pytest.mark.skip",
+        "pytest.xfail('x')",
+        "raise unittest.SkipTest('x')",
+        "skip = pytest.mark.skipif",
+    ):
         assert skip_uses(line), line
     assert not skip_uses("assert d.stats.skipped_bytes == 0  # fmt: skip")
 

@@ -13,8 +13,17 @@ import pytest
 from hw_sim import synth
 
 FACEAR = [sys.executable, "-m", "device"]
-RECORD_KEYS = {"frame", "t", "face", "box", "landmarks", "weights", "rotation", "rotation_camera",
-               "calibrated"}  # fmt: skip
+RECORD_KEYS = {
+    "frame",
+    "t",
+    "face",
+    "box",
+    "landmarks",
+    "weights",
+    "rotation",
+    "rotation_camera",
+    "calibrated",
+}
 
 
 def facear(*args: str) -> subprocess.CompletedProcess:
@@ -91,33 +100,65 @@ def test_image_folder_and_single_image(tmp_path):
 
 def test_calibrate_frames_then_weights_and_saved_calibration(short_clip, tmp_path):
     out, cal = tmp_path / "t.jsonl", tmp_path / "cal.json"
-    r = facear("track", str(short_clip), "--profile", "seed", "--calibrate-frames", "40",
-               "--save-calibration", str(cal), "--out", str(out))  # fmt: skip
+    r = facear(
+        "track",
+        str(short_clip),
+        "--profile",
+        "seed",
+        "--calibrate-frames",
+        "40",
+        "--save-calibration",
+        str(cal),
+        "--out",
+        str(out),
+    )
     assert r.returncode == 0, r.stderr
     recs = read_jsonl(out)
     assert len(recs) == 60 and all(rec["face"] for rec in recs)
     assert all(not rec["calibrated"] and rec["weights"] == {} for rec in recs[:40])
     for rec in recs[40:]:
         assert rec["calibrated"]
-        assert set(rec["weights"]) == {"browOuterUpLeft", "browOuterUpRight", "jawOpen",
-                                       "mouthSmileLeft", "mouthSmileRight", "eyeBlinkLeft",
-                                       "eyeBlinkRight"}  # fmt: skip
+        assert set(rec["weights"]) == {
+            "browOuterUpLeft",
+            "browOuterUpRight",
+            "jawOpen",
+            "mouthSmileLeft",
+            "mouthSmileRight",
+            "eyeBlinkLeft",
+            "eyeBlinkRight",
+        }
         assert rec["seed_weights"]["jaw_open"] == rec["weights"]["jawOpen"]
         assert all(0.0 <= v <= 1.0 for v in rec["weights"].values())
         assert all(isinstance(v, float) for v in rec["rotation"].values())
     assert recs[1]["t"] == pytest.approx(1 / 30, abs=1e-4)
     doc = json.loads(cal.read_text())
     assert doc["profile"] == "seed" and doc["landmarks"] == "dlib"
-    assert set(doc["shapes"]) == {"left_brow_raise", "right_brow_raise", "jaw_open",
-                                  "left_smile", "right_smile", "left_eye_closed",
-                                  "right_eye_closed"}  # fmt: skip
+    assert set(doc["shapes"]) == {
+        "left_brow_raise",
+        "right_brow_raise",
+        "jaw_open",
+        "left_smile",
+        "right_smile",
+        "left_eye_closed",
+        "right_eye_closed",
+    }
     # the take (first 40 frames) opens the jaw fully: its range is real
     assert doc["shapes"]["jaw_open"]["max"] > doc["shapes"]["jaw_open"]["min"]
 
     # the saved calibration, loaded again, gives the same weights on the same frames
     again = tmp_path / "again.jsonl"
-    r = facear("track", str(short_clip), "--profile", "seed", "--calibration", str(cal),
-               "--max-frames", "50", "--out", str(again))  # fmt: skip
+    r = facear(
+        "track",
+        str(short_clip),
+        "--profile",
+        "seed",
+        "--calibration",
+        str(cal),
+        "--max-frames",
+        "50",
+        "--out",
+        str(again),
+    )
     assert r.returncode == 0, r.stderr
     recs2 = read_jsonl(again)
     assert len(recs2) == 50 and all(rec["calibrated"] for rec in recs2)
@@ -126,9 +167,20 @@ def test_calibrate_frames_then_weights_and_saved_calibration(short_clip, tmp_pat
     # an input that ends with the take (--max-frames N = --calibrate-frames N) makes the same
     # calibration: the take completes at the end of its last frame
     short = tmp_path / "short.json"
-    r = facear("track", str(short_clip), "--profile", "seed", "--calibrate-frames", "40",
-               "--max-frames", "40", "--save-calibration", str(short),
-               "--out", os.devnull)  # fmt: skip
+    r = facear(
+        "track",
+        str(short_clip),
+        "--profile",
+        "seed",
+        "--calibrate-frames",
+        "40",
+        "--max-frames",
+        "40",
+        "--save-calibration",
+        str(short),
+        "--out",
+        os.devnull,
+    )
     assert r.returncode == 0, r.stderr
     assert json.loads(short.read_text())["shapes"] == doc["shapes"]
 

@@ -18,8 +18,9 @@ SEED_CAL = ("--profile", "seed")
 
 
 def facear(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "device", *args], capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    return subprocess.run(
+        [sys.executable, "-m", "device", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def track(*args: str) -> list[dict]:
@@ -47,10 +48,13 @@ def write_photos(folder: Path, shots: list[tuple[dict, synth.Pose]]) -> list[Pat
 @pytest.fixture(scope="module")
 def photos(tmp_path_factory) -> list[Path]:
     """Two unlike photos: at rest facing the camera; jaw open, turned, smaller and elsewhere."""
-    return write_photos(tmp_path_factory.mktemp("stills") / "photos", [
-        ({}, synth.Pose()),
-        ({"jawOpen": 1.0}, synth.Pose(yaw=25.0, pitch=-10.0, tx=70.0, ty=25.0, scale=0.8)),
-    ])  # fmt: skip
+    return write_photos(
+        tmp_path_factory.mktemp("stills") / "photos",
+        [
+            ({}, synth.Pose()),
+            ({"jawOpen": 1.0}, synth.Pose(yaw=25.0, pitch=-10.0, tx=70.0, ty=25.0, scale=0.8)),
+        ],
+    )
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +62,15 @@ def take(tmp_path_factory) -> tuple[list[dict], Path]:
     """`--calibrate-frames 3` (seed) over four photos of one person: at rest, jaw open,
     smiling, then one with the jaw half open; its records and the calibration it saved."""
     folder = tmp_path_factory.mktemp("take") / "person"
-    write_photos(folder, [({}, synth.Pose()), ({"jawOpen": 1.0}, synth.Pose()),
-                          ({"mouthSmileLeft": 1.0, "mouthSmileRight": 1.0}, synth.Pose()),
-                          ({"jawOpen": 0.5}, synth.Pose())])  # fmt: skip
+    write_photos(
+        folder,
+        [
+            ({}, synth.Pose()),
+            ({"jawOpen": 1.0}, synth.Pose()),
+            ({"mouthSmileLeft": 1.0, "mouthSmileRight": 1.0}, synth.Pose()),
+            ({"jawOpen": 0.5}, synth.Pose()),
+        ],
+    )
     cal = folder.parent / "seed.json"
     recs = track(str(folder), *SEED_CAL, "--calibrate-frames", "3", "--save-calibration", str(cal))
     return recs, cal
@@ -135,8 +145,13 @@ def test_bench_stills_tells_photos_tracked_alone_from_photos_tracked_as_a_video(
     assert report["photos"] == 2
     for res in report["results"]:  # default, then the seed (calibrated on the photos)
         assert res["alone"]["faces"] == 2, res["profile"]
-        assert res["folder"] == {"faces": 2, "face_differs": 0, "max_pose_diff_deg": 0.0,
-                                 "max_weight_diff": 0.0, "same_record": 2}  # fmt: skip
+        assert res["folder"] == {
+            "faces": 2,
+            "face_differs": 0,
+            "max_pose_diff_deg": 0.0,
+            "max_weight_diff": 0.0,
+            "same_record": 2,
+        }
         # as a video, the turned head's pose is smoothed from the first photo's (a frame
         # later: a few degrees short of the turn)
         assert res["sequence"]["max_pose_diff_deg"] > 1.0, res

@@ -85,8 +85,13 @@ def test_evdev_key_press_on_a_fifo_device_and_replug(tmp_path, caplog):
     caplog.set_level("INFO")
     path = tmp_path / "event7"
     presses = []
-    key = EvdevKey(str(path), "KEY_F12", lambda: presses.append(time.monotonic()),
-                   reopen_min_s=0.05, reopen_max_s=0.1)  # fmt: skip
+    key = EvdevKey(
+        str(path),
+        "KEY_F12",
+        lambda: presses.append(time.monotonic()),
+        reopen_min_s=0.05,
+        reopen_max_s=0.1,
+    )
     key.start()
     try:
         assert wait_until(lambda: key.state == "waiting")  # not there yet: retried
@@ -121,9 +126,11 @@ def test_the_real_gpiod_package_has_the_api_the_fake_mirrors():
     for name in ("wait_edge_events", "read_edge_events", "set_value", "release"):
         assert callable(getattr(gpiod.LineRequest, name))
     settings = gpiod.LineSettings(
-        direction=gpiod.line.Direction.INPUT, edge_detection=gpiod.line.Edge.BOTH,
-        bias=gpiod.line.Bias.PULL_UP, active_low=True,
-    )  # fmt: skip
+        direction=gpiod.line.Direction.INPUT,
+        edge_detection=gpiod.line.Edge.BOTH,
+        bias=gpiod.line.Bias.PULL_UP,
+        active_low=True,
+    )
     assert settings.active_low and settings.bias == gpiod.line.Bias.PULL_UP
     # a missing chip, through the real library: the error GpioButton retries on
     with pytest.raises(FileNotFoundError):
@@ -133,8 +140,15 @@ def test_the_real_gpiod_package_has_the_api_the_fake_mirrors():
 def test_debouncer_takes_the_first_edge_of_a_burst():
     d = Debouncer(5_000_000)  # 5 ms
     ms = 1_000_000
-    edges = [(True, 0), (False, 1 * ms), (True, 2 * ms), (False, 100 * ms), (True, 101 * ms),
-             (False, 102 * ms), (True, 200 * ms)]  # fmt: skip
+    edges = [
+        (True, 0),
+        (False, 1 * ms),
+        (True, 2 * ms),
+        (False, 100 * ms),
+        (True, 101 * ms),
+        (False, 102 * ms),
+        (True, 200 * ms),
+    ]
     assert [d.edge(r, t) for r, t in edges] == [True, False, False, False, False, False, True]
 
 
@@ -142,8 +156,9 @@ def test_gpio_button_press_with_bounce(caplog):
     """The gpiod boundary is simulated (hw_sim.button.FakeGpiod): no gpio-sim here."""
     fake = FakeGpiod()
     presses = []
-    btn = GpioButton("gpiochip0", 17, lambda: presses.append(1), debounce_ms=20,
-                     gpiod_module=fake).start()  # fmt: skip
+    btn = GpioButton(
+        "gpiochip0", 17, lambda: presses.append(1), debounce_ms=20, gpiod_module=fake
+    ).start()
     sim = GpioButtonSim(fake, "/dev/gpiochip0", 17)
     try:
         assert wait_until(lambda: btn.state == "open")
@@ -166,8 +181,9 @@ def test_gpio_button_press_with_bounce(caplog):
 def test_gpio_button_debounces_itself_where_the_kernel_cannot(caplog):
     fake = FakeGpiod(debounce=False)  # a request with debounce_period fails (EINVAL)
     presses = []
-    btn = GpioButton("/dev/gpiochip0", "GPIO17", lambda: presses.append(1), debounce_ms=20,
-                     gpiod_module=fake).start()  # fmt: skip
+    btn = GpioButton(
+        "/dev/gpiochip0", "GPIO17", lambda: presses.append(1), debounce_ms=20, gpiod_module=fake
+    ).start()
     try:
         assert wait_until(lambda: btn.state == "open")
         assert not btn.kernel_debounce

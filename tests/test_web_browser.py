@@ -25,8 +25,10 @@ def browser_installed() -> None:
 
 
 def bar_values(driver, container: str) -> dict[str, float]:
-    script = (f"return Array.from(document.querySelectorAll('#{container} .bar'))"
-              ".map(b => [b.dataset.name, b.dataset.value]);")  # fmt: skip
+    script = (
+        f"return Array.from(document.querySelectorAll('#{container} .bar'))"
+        ".map(b => [b.dataset.name, b.dataset.value]);"
+    )
     return {n: float(v) for n, v in driver.execute_script(script) if v not in (None, "null")}
 
 
@@ -36,8 +38,11 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
     engine = BlockingOSCUDPServer(("127.0.0.1", 0), Dispatcher())  # a real OSC peer
     threading.Thread(target=engine.serve_forever, daemon=True).start()
     osc_port = engine.server_address[1]
-    outputs = (f'[serial]\nport = "{port.path}"\n' + JAW_YAW_CHANNELS
-               + f'[osc]\nhost = "127.0.0.1"\nport = {osc_port}\nprotocol = "plain"\n')  # fmt: skip
+    outputs = (
+        f'[serial]\nport = "{port.path}"\n'
+        + JAW_YAW_CHANNELS
+        + f'[osc]\nhost = "127.0.0.1"\nport = {osc_port}\nprotocol = "plain"\n'
+    )
     svc = WebService(tmp_path, calib_test_video, host="0.0.0.0", config=outputs)
     driver = headless_chromium()
     try:
@@ -52,8 +57,10 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
         while time.monotonic() < end:
             history.append(bar_values(driver, "weights"))
             time.sleep(0.1)
-        moved = {n: max(h.get(n, 0) for h in history) - min(h.get(n, 0) for h in history)
-                 for n in history[-1]}  # fmt: skip
+        moved = {
+            n: max(h.get(n, 0) for h in history) - min(h.get(n, 0) for h in history)
+            for n in history[-1]
+        }
         assert max(moved.values()) > 0.05, f"weight bars must move: {moved}"
         assert set(bar_values(driver, "angles")) == {"pitch", "yaw", "roll"}
         outputs_text = driver.find_element("id", "outputs").text
@@ -73,12 +80,14 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
         counts = [p for p in progress if "samples" in p]
         assert counts, "progress (collected / needed) was shown during the take"
         assert counts[-1].split(" / ")[1].startswith("60"), counts[-1]
-        assert wait_until(lambda: len(driver.find_elements("css selector", "#cal-table tr"))
-                          >= 7)  # fmt: skip
+        assert wait_until(lambda: len(driver.find_elements("css selector", "#cal-table tr")) >= 7)
         assert calibrate.is_enabled()
         driver.find_element("css selector", "#cal-result summary").click()
-        assert wait_until(lambda: driver.execute_script(
-            "return document.getElementById('camera').naturalWidth") > 0)  # fmt: skip
+        assert wait_until(
+            lambda: (
+                driver.execute_script("return document.getElementById('camera').naturalWidth") > 0
+            )
+        )
         time.sleep(1.0)  # the streams' next frames
         out = Path(os.environ.get("FACEAR_E2E_OUT") or tmp_path)
         out.mkdir(parents=True, exist_ok=True)
@@ -88,8 +97,9 @@ def test_browser_sees_weights_calibrates_and_screenshots(tmp_path, calib_test_vi
 
         driver.set_window_size(390, 844)  # a phone: one column, nothing wider than the screen
         time.sleep(0.5)
-        width = driver.execute_script("return [document.documentElement.scrollWidth, "
-                                      "window.innerWidth]")  # fmt: skip
+        width = driver.execute_script(
+            "return [document.documentElement.scrollWidth, window.innerWidth]"
+        )
         assert width[0] <= width[1], f"page {width[0]} px wide on a {width[1]} px screen"
         phone = out / "web-console-phone.png"
         assert driver.save_screenshot(str(phone))

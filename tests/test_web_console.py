@@ -103,8 +103,9 @@ def test_page_is_public_and_the_api_needs_the_token(service):
         code, headers, body = request(service, "GET", path, token=False)
         assert code == 401 and b"facear web-token" in body, path
         assert headers["WWW-Authenticate"].startswith("Bearer")
-    code, _, body = request(service, "GET", "/api/status",
-                            headers={"Authorization": "Bearer not-the-token"})  # fmt: skip
+    code, _, body = request(
+        service, "GET", "/api/status", headers={"Authorization": "Bearer not-the-token"}
+    )
     assert code == 403 and body == b"wrong token\n"
     doc = status(service)
     assert doc["state"] == "running" and doc["web"]["token_required"] is True
@@ -123,11 +124,19 @@ def test_token_file_log_and_web_token_command(service):
     )
     qr = subprocess.run([*cmd, "--qr"], cwd=ROOT, capture_output=True, text=True, check=True)
     assert service.token in qr.stdout and "\u2588" in qr.stdout  # block characters
-    missing = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing")],
-                             cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    missing = subprocess.run(
+        [*cmd[:-2], "--state-dir", str(service.folder / "nothing")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert missing.returncode == 2 and "no token yet" in missing.stderr
-    as_json = subprocess.run([*cmd[:-2], "--state-dir", str(service.folder / "nothing"), "--json"],
-                             cwd=ROOT, capture_output=True, text=True)  # fmt: skip
+    as_json = subprocess.run(
+        [*cmd[:-2], "--state-dir", str(service.folder / "nothing"), "--json"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert as_json.returncode == 2, as_json.stderr
     doc = json.loads(as_json.stdout)  # a script gets JSON either way
     assert doc["token"] is None and doc["url"] is None and "no token yet" in doc["error"]
@@ -139,8 +148,9 @@ def test_web_token_shows_the_port_the_service_listens_on(service, tmp_path):
     other = tmp_path / "config.toml"
     other.write_text(f'[service]\nstate_dir = "{service.state}"\n')
     cmd = [sys.executable, "-m", "device", "web-token", "--config", str(other), "--json"]
-    doc = json.loads(subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True,
-                                    check=True).stdout)  # fmt: skip
+    doc = json.loads(
+        subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    )
     assert service.port != 8080
     assert doc["url"].endswith(f":{service.port}/?token={service.token}"), doc
 
@@ -215,16 +225,29 @@ def test_rendered_face_stream(service):
 def test_calibrate_from_a_script_then_reset(service):
     before = status(service)["calibration"]
     assert request(service, "GET", "/api/calibrate")[0] == 405  # changes happen by POST only
-    assert request(service, "POST", "/api/calibrate", b"{}", token=False,
-                   headers={"Content-Type": "application/json"})[0] == 401  # fmt: skip
-    code, _, body = request(service, "POST", "/api/calibrate", b"{}",
-                            headers={"Content-Type": "application/json"})  # fmt: skip
+    assert (
+        request(
+            service,
+            "POST",
+            "/api/calibrate",
+            b"{}",
+            token=False,
+            headers={"Content-Type": "application/json"},
+        )[0]
+        == 401
+    )
+    code, _, body = request(
+        service, "POST", "/api/calibrate", b"{}", headers={"Content-Type": "application/json"}
+    )
     assert code == 202 and json.loads(body)["accepted"] is True
     code, _, body = request(service, "POST", "/api/calibrate")  # a token header, no body
     assert code == 409 and json.loads(body)["accepted"] is False
     seen = []
-    assert wait_until(lambda: seen.append(status(service)["calibration"]) or
-                      seen[-1]["takes"] > before["takes"], 60, 0.3), seen[-1]  # fmt: skip
+    assert wait_until(
+        lambda: seen.append(status(service)["calibration"]) or seen[-1]["takes"] > before["takes"],
+        60,
+        0.3,
+    ), seen[-1]
     progress = [c["collected"] for c in seen if c["state"] == "calibrating"]
     assert progress == sorted(progress) and seen[-1]["state"] == "calibrated"
     saved = service.state / "calibration.json"
@@ -245,10 +268,13 @@ def test_cross_site_posts_are_refused(service):
     jar = {"Cookie": f"facear_token={service.token}"}
     cases = {
         "Origin": {"Origin": "http://evil.example", "Content-Type": "application/json", **jar},
-        "Sec-Fetch-Site": {"Sec-Fetch-Site": "cross-site", "Content-Type": "application/json",
-                           **jar},
+        "Sec-Fetch-Site": {
+            "Sec-Fetch-Site": "cross-site",
+            "Content-Type": "application/json",
+            **jar,
+        },
         "form": {"Content-Type": "application/x-www-form-urlencoded", **jar},
-    }  # fmt: skip
+    }
     for name, headers in cases.items():
         code, _, body = request(service, "POST", "/api/calibrate", b"a=1", headers, token=False)
         assert code in (403, 415), (name, code, body)
@@ -274,15 +300,21 @@ def test_foreign_host_header_is_refused_even_with_the_token(service):
     ],
 )
 def test_no_traversal_no_listing(service, path):
-    reply = raw(service, f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-                .encode())  # fmt: skip
+    reply = raw(
+        service, f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n".encode()
+    )
     assert reply.split(b" ")[1] in (b"401", b"404"), reply[:200]  # refused, nothing listed
     assert b"root:" not in reply and b"import" not in reply
 
 
 def test_bad_requests_get_short_answers_not_tracebacks(service):
-    code, _, body = request(service, "POST", "/api/calibrate", b"{not json",
-                            headers={"Content-Type": "application/json"})  # fmt: skip
+    code, _, body = request(
+        service,
+        "POST",
+        "/api/calibrate",
+        b"{not json",
+        headers={"Content-Type": "application/json"},
+    )
     assert code == 400 and b"Traceback" not in body and len(body) < 200
     code, _, body = request(service, "GET", "/nowhere")
     assert code == 404 and b"Traceback" not in body
@@ -320,9 +352,11 @@ def test_an_authenticated_client_is_served_while_100_slow_sockets_trickle(servic
         slow.join(10)
     summary = poller.summary()
     fps = [(b[0] - a[0]) / (b[1] - a[1]) for a, b in ((p0, p1), (p1, p2))]
-    print(f"slow sockets: {slow.open} open, {slow.sent} bytes trickled; /api/status "
-          f"{summary['ok']}/{summary['answers']} answered 200, worst {summary['worst_ms']:.0f} ms;"
-          f" tracking {fps[0]:.1f} fps before, {fps[1]:.1f} during")  # fmt: skip
+    print(
+        f"slow sockets: {slow.open} open, {slow.sent} bytes trickled; /api/status "
+        f"{summary['ok']}/{summary['answers']} answered 200, worst {summary['worst_ms']:.0f} ms;"
+        f" tracking {fps[0]:.1f} fps before, {fps[1]:.1f} during"
+    )
     assert waiting >= 100  # they were all still held open while it was served
     assert summary["ok"] == summary["answers"] >= 30, poller.results
 
@@ -333,13 +367,18 @@ def test_loopback_console_needs_no_token(tmp_path, calib_test_video):
         assert svc.token is None and not (svc.state / "web-token").exists()
         doc = status(svc)
         assert doc["web"]["token_required"] is False and doc["web"]["face_stream"] is None
-        code, _, _ = request(svc, "POST", "/api/calibrate", b"{}",
-                             headers={"Content-Type": "application/json"})  # fmt: skip
+        code, _, _ = request(
+            svc, "POST", "/api/calibrate", b"{}", headers={"Content-Type": "application/json"}
+        )
         assert code == 202
         # a page on another site still cannot make the browser post to it
-        code, _, _ = request(svc, "POST", "/api/calibration/reset", b"{}",
-                             headers={"Origin": "http://evil.example",
-                                      "Content-Type": "application/json"})  # fmt: skip
+        code, _, _ = request(
+            svc,
+            "POST",
+            "/api/calibration/reset",
+            b"{}",
+            headers={"Origin": "http://evil.example", "Content-Type": "application/json"},
+        )
         assert code == 403
     finally:
         assert svc.stop() == 0, svc.log()
@@ -355,11 +394,26 @@ def test_port_in_use_keeps_tracking(tmp_path, calib_test_video):
     cfg = tmp_path / "c.toml"
     cfg.write_text(f"[web]\nenabled = true\nface_stream = false\n[http]\nport = {port}\n")
     out = subprocess.run(
-        [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera",
-         str(calib_test_video), "--duration", "4", "--stats", str(tmp_path / "s.json")],
-        cwd=ROOT, capture_output=True, text=True, timeout=120,
+        [
+            sys.executable,
+            "-m",
+            "device",
+            "run",
+            "--config",
+            str(cfg),
+            "--camera",
+            str(calib_test_video),
+            "--duration",
+            "4",
+            "--stats",
+            str(tmp_path / "s.json"),
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )  # fmt: skip
+    )
     blocker.close()
     assert out.returncode == 0, out.stderr
     assert f"http server on 127.0.0.1:{port}" in out.stderr and "web console" in out.stderr
@@ -387,10 +441,21 @@ def test_sighup_turns_the_console_on_and_off(tmp_path, calib_test_video):
 
     with open(log, "w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "device", "run", "--config", str(cfg), "--camera",
-             str(calib_test_video), "--loop"],
-            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "device",
+                "run",
+                "--config",
+                str(cfg),
+                "--camera",
+                str(calib_test_video),
+                "--loop",
+            ],
+            cwd=ROOT,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
     try:
         assert wait_until(lambda: "ready in" in log.read_text()), log.read_text()
         assert health() is None
@@ -418,11 +483,25 @@ def test_a_bad_token_file_turns_the_console_off_and_says_why(tmp_path, calib_tes
     log = tmp_path / "run.log"
     with open(log, "w") as out:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "device", "run", "--camera", str(calib_test_video), "--loop",
-             "--state-dir", str(state), "--control-socket", str(sock),
-             "--web", f"0.0.0.0:{port}"],
-            cwd=ROOT, stdout=out, stderr=subprocess.STDOUT,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "device",
+                "run",
+                "--camera",
+                str(calib_test_video),
+                "--loop",
+                "--state-dir",
+                str(state),
+                "--control-socket",
+                str(sock),
+                "--web",
+                f"0.0.0.0:{port}",
+            ],
+            cwd=ROOT,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
     try:
         assert wait_until(lambda: "ready in" in log.read_text()), log.read_text()
         web = control(sock, {"cmd": "status"})["status"]["web"]
