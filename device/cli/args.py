@@ -9,9 +9,10 @@ from device.tracking.landmarks import LANDMARKERS
 
 
 def add_config_arg(
-    p: argparse.ArgumentParser, what: str = "TOML config file (flags override it)",
+    p: argparse.ArgumentParser,
+    what: str = "TOML config file (flags override it)",
     default: str | None = None,
-) -> None:  # fmt: skip
+) -> None:
     """The one --config flag every command that reads a config takes."""
     p.add_argument("--config", metavar="FILE", default=default, help=what)
 
@@ -29,7 +30,6 @@ def add_tracking_args(p: argparse.ArgumentParser, config_default: str | None = N
     )
     p.add_argument("--dlib-model", metavar="FILE", help="dlib 68-point shape predictor .dat")
     p.add_argument("--lbf-model", metavar="FILE", help="OpenCV FacemarkLBF lbfmodel.yaml")
-    # fmt: skip
 
 
 def tracking_overrides(args: argparse.Namespace) -> dict[str, Any]:
