@@ -51,10 +51,14 @@ _vm_runs: list = []
 def _vm_progress(config: pytest.Config):
     """The VM's phases as they happen, past pytest's capture: a boot takes minutes."""
     reporter = config.pluginmanager.get_plugin("terminalreporter")
+    capture = config.pluginmanager.get_plugin("capturemanager")
 
     def show(line: str) -> None:
-        reporter.write_line(f"vm: {line}")
-        reporter.flush()  # a CI log is a pipe: unflushed, the lines would come at the end
+        # a fixture's output is captured (fd 1 itself): the line goes past that capture, and is
+        # flushed, as a CI log is a file or a pipe
+        with capture.global_and_fixture_disabled():
+            reporter.write_line(f"vm: {line}")
+            reporter.flush()
 
     return show
 
