@@ -24,7 +24,7 @@ sys.path.insert(0, str(ROOT))
 
 from device.core import mesh_features  # noqa: E402
 from device.service import config  # noqa: E402
-from device.tracking.factory import build_pipeline  # noqa: E402
+from device.service.config import pipeline_for  # noqa: E402
 from device.tracking.sources import VideoFile  # noqa: E402
 from hw_sim import synth  # noqa: E402
 
@@ -36,7 +36,7 @@ REST_SAMPLES = 15  # the take's first samples: the face at rest (the scripts sta
 def take_features(video: Path, truth: dict) -> np.ndarray:
     """The default profile's features (mesh) over the video's calibration take."""
     cfg = config.load(None)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     end = truth["takes"]["calibration"][1]
     camera = VideoFile(video)
     rows = []

@@ -25,8 +25,7 @@ sys.path.insert(0, str(ROOT))
 from device.core import mesh_features as mf  # noqa: E402
 from device.core.face3d import euler_degrees  # noqa: E402
 from device.core.meshfit import MeshFit  # noqa: E402
-from device.service.config import load  # noqa: E402
-from device.tracking.factory import build_pipeline  # noqa: E402
+from device.service.config import load, pipeline_for  # noqa: E402
 from device.tracking.sources import as_frame  # noqa: E402
 from hw_sim.faces import default_faces_dir, load_faces  # noqa: E402
 
@@ -40,7 +39,7 @@ NEUTRAL_START, MESH_START = "NEUTRAL_FEATURES: dict[str, float] = {", "CANONICAL
 def fit_meshes(folder: Path) -> list[MeshFit]:
     """The mesh fit of each `derive` face (every other one by name, from the first)."""
     cfg = load(None, {"tracking.landmarks": "mesh", "tracking.detector": "blazeface"})
-    tracker = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).tracker
+    tracker = pipeline_for(cfg).tracker
     faces = load_faces(folder)[0::2]
     meshes = []
     for i, (name, image, _) in enumerate(faces):

@@ -9,7 +9,7 @@ import pytest
 
 from device.cli.cmd_accuracy import measure
 from device.service import config
-from device.tracking.factory import build_pipeline
+from device.service.config import pipeline_for
 from device.tracking.sources import VideoFile
 from hw_sim.synth import SEED_EXPRESSIONS
 
@@ -55,7 +55,7 @@ def test_default_profile_beats_the_seed_where_the_seed_is_weak(results):
 
 def test_weights_before_calibration_and_tracking_mode(calib_test_video_lossless):
     cfg = config.load(None, DLIB)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     camera = VideoFile(calib_test_video_lossless)
     results = [pipeline.process(f) for _, f in zip(range(60), camera.frames(), strict=False)]
     camera.close()

@@ -213,8 +213,7 @@ def test_the_models_get_a_colour_frame_as_rgb():
 
 def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     from device.core.frame import Frame
-    from device.service.config import load
-    from device.tracking.factory import build_pipeline
+    from device.service.config import load, pipeline_for
 
     script = synth.Script(amounts=[{}], poses=[synth.Pose()])
     bgr, truth = next(synth.render_frames(script))
@@ -226,10 +225,8 @@ def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     # its grey image does; the pipeline hands the frame's colour to the tracker
     assert MeshTracker(*tracker_parts).track(gray, np.full_like(bgr, 128)) is None
     cfg = load(None)
-    pipeline = build_pipeline(
-        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov
-    )  # the default profile: mesh and blazeface
+    pipeline = pipeline_for(cfg)  # the default profile: mesh and blazeface
     assert pipeline.process(Frame(gray, 0.0, 0)).face
     cfg = load(None)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     assert not pipeline.process(Frame(gray, 0.0, 0, np.full_like(bgr, 128))).face

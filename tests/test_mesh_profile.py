@@ -7,7 +7,7 @@ from device.cli.cmd_accuracy import measure
 from device.core import mesh_features
 from device.core.default_profile import MeshDefaultProfile
 from device.service import config
-from device.tracking.factory import build_pipeline
+from device.service.config import pipeline_for
 from device.tracking.sources import VideoFile
 
 
@@ -43,7 +43,7 @@ def test_the_mesh_follows_the_jaw_the_blinks_and_the_brows_of_the_warp(mesh_resu
 
 def test_the_default_pipeline_tracks_with_the_mesh_and_weights_every_shape(calib_test_video):
     cfg = config.load(None)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     assert isinstance(pipeline.profile, MeshDefaultProfile)
     camera = VideoFile(calib_test_video)
     results = [pipeline.process(f) for _, f in zip(range(40), camera.frames(), strict=False)]
@@ -72,7 +72,7 @@ def test_photos_not_used_to_derive_the_mesh_read_level_on_average():
         "no faces folder (../shared/devdata/faces; or set FACEAR_FACES)",
     )
     cfg = config.load(None)
-    tracker = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).tracker
+    tracker = pipeline_for(cfg).tracker
     pitches = []
     for _, image, _ in load_faces(folder)[1::2]:  # the report half
         tracker.reset()
@@ -110,9 +110,7 @@ def test_calibrated_rotation_is_from_the_rest_and_rotation_camera_carries_on(cal
 
     def run(calibration=None, take=None):
         cfg = config.load(None)
-        pipeline = build_pipeline(
-            cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration
-        )
+        pipeline = pipeline_for(cfg, calibration)
         if take:
             pipeline.start_calibration(take)
         camera = VideoFile(calib_test_video)
@@ -147,7 +145,7 @@ def test_the_cameras_field_of_view_sets_how_much_an_off_centre_head_is_seen_from
 
     def yaw(fov):
         cfg = config.load(None, {"camera.horizontal_fov": fov})
-        profile = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).profile
+        profile = pipeline_for(cfg).profile
         return float(profile.measure(0.0, np.zeros((68, 2)), gray, fit, still=True).rotation[1])
 
     assert yaw(0.0) == pytest.approx(15.0, abs=0.01)

@@ -22,8 +22,8 @@ from pythonosc.osc_server import BlockingOSCUDPServer
 from device.cli import main as cli
 from device.core.frame import CameraLost
 from device.service import config
+from device.service.config import pipeline_for
 from device.service.loop import RunLoop
-from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import track_frames
 from device.tracking.sources import VideoFile
 from device.tracking.video_camera import VideoCamera
@@ -181,7 +181,7 @@ def calibration_file(calib_test_video, calib_test_truth, tmp_path_factory) -> Pa
     """The video's calibration take, as `facear track --calibrate-frames N` would make it."""
     n = calib_test_truth["takes"]["calibration"][1]
     cfg = config.load(None)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     video = VideoFile(calib_test_video)
     for _ in track_frames(pipeline, itertools.islice(video.frames(), n), calibrate_frames=n):
         pass
@@ -432,9 +432,7 @@ def test_a_lost_camera_is_reopened_and_the_run_goes_on(
     from device.core.calibration import Calibration
 
     cfg = config.load(None)
-    pipeline = build_pipeline(
-        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, Calibration.load(calibration_file)
-    )
+    pipeline = pipeline_for(cfg, Calibration.load(calibration_file))
     opened = []
 
     def open_camera():

@@ -261,14 +261,14 @@ def test_the_default_profile_reads_a_nod_and_a_turn_of_these_people_to_3_degrees
     read 3.6 degrees off: 0.65-0.85 of the pitch."""
     from device.core import mesh_features
     from device.service import config
-    from device.tracking.factory import build_pipeline
+    from device.service.config import pipeline_for
     from device.tracking.sources import VideoFile
 
     errors: dict[str, list[float]] = {"pitch": [], "yaw": []}
     for video in people_clips.values():
         truth = synth.load_truth(synth.truth_path(video))
         cfg = config.load(None)
-        tracker = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov).tracker
+        tracker = pipeline_for(cfg).tracker
         camera = VideoFile(video)
         angles = []
         for frame in camera.frames():

@@ -88,12 +88,12 @@ def _play(
 ) -> tuple[list[dict[str, Any]], Any, float]:
     """One run over `video`: its records, the calibration it ends with and frames/s.
     `take`: every frame is the calibration take."""
-    from device.tracking.factory import build_pipeline
+    from device.service.config import pipeline_for
     from device.tracking.pipeline import track_frames
     from device.tracking.sources import VideoFile
 
     camera = VideoFile(video)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
+    pipeline = pipeline_for(cfg, calibration)
     start = time.perf_counter()
     try:
         # a take longer than any clip: track_frames ends it after the last frame

@@ -70,11 +70,11 @@ def _run(
 ) -> tuple[list[Any], list[float], Any]:
     from device.core.progress import Progress
     from device.service import config
-    from device.tracking.factory import build_pipeline
+    from device.service.config import pipeline_for
     from device.tracking.pipeline import track_frames
 
     cfg = config.load(None, {"tracking.profile": profile})
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
+    pipeline = pipeline_for(cfg, calibration)
     results, latency = [], []
     # the progress line is written between frames, outside the timed part
     stream = Progress(f"bench {profile} {what}".rstrip(), len(frames)).wrap(

@@ -13,7 +13,7 @@ import numpy as np
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.core.progress import Progress
 from device.service import config
-from device.tracking.factory import build_pipeline
+from device.service.config import pipeline_for
 from device.tracking.pipeline import track_frames
 from device.tracking.sources import VideoFile
 from hw_sim import evaluate, synth
@@ -76,7 +76,7 @@ def _track(
 ) -> tuple[list[dict[str, Any]], Any]:
     """The records of `video` and the pipeline's calibration after it."""
     camera = VideoFile(video)
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
+    pipeline = pipeline_for(cfg, calibration)
     progress = Progress(f"accuracy {video.name}", camera.frame_count)
     try:
         stream = track_frames(pipeline, camera.frames(), calib_end)

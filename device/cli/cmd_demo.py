@@ -7,7 +7,7 @@ import time
 from device.cli.args import add_tracking_args, tracking_overrides
 from device.cli.terminal_view import TerminalView, render
 from device.service import config
-from device.tracking.factory import build_pipeline
+from device.service.config import pipeline_for
 from device.tracking.pipeline import track_frames
 from device.tracking.video_camera import VideoCamera
 from hw_sim import synth
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     video = synth.cached_video(args.scenario)
     truth = synth.load_truth(synth.truth_path(video))
     calib_end = truth["takes"].get("calibration", (0, 0))[1]
-    pipeline = build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov)
+    pipeline = pipeline_for(cfg)
     view = TerminalView()
     seed_shapes = list(synth.SEED_EXPRESSIONS)
     started = time.monotonic()

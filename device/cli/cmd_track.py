@@ -14,7 +14,7 @@ from device.core.frame import Camera
 from device.core.profiles import requirements
 from device.core.progress import Progress
 from device.service import config
-from device.tracking.factory import build_pipeline
+from device.service.config import pipeline_for
 from device.tracking.pipeline import Pipeline, track_frames
 from device.tracking.sources import ImageFiles, open_input
 
@@ -129,9 +129,7 @@ def track_pipeline(
     `stills`) each frame on its own; over a stream, without a calibration or a take of the
     first frames, a take of the first calibration.samples samples (the live procedure)."""
     stills = getattr(camera, "stills", False)
-    pipeline = build_pipeline(
-        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration, stills=stills
-    )
+    pipeline = pipeline_for(cfg, calibration, stills=stills)
     if calibration is None and not calibrate_frames and not stills:
         pipeline.start_calibration(cfg.calibration.samples)
     return pipeline

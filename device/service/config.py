@@ -18,8 +18,11 @@ from device.config import (
 )
 from device.config import default_toml as _default_toml
 from device.config import validate as validate_sections
+from device.core.calibration import Calibration
 from device.outputs.settings import OscSettings, SerialSettings
 from device.outputs.sinks.settings import RenderSettings
+from device.tracking.factory import build_pipeline
+from device.tracking.pipeline import Pipeline
 from device.tracking.settings import CalibrationSettings, TrackingSettings
 from device.triggers import check_config as check_trigger_config
 from device.triggers.settings import TriggerSettings
@@ -146,6 +149,16 @@ SECTIONS: tuple[type[Section], ...] = (
     TrackingSettings,
     CalibrationSettings,
 )
+
+
+def pipeline_for(
+    cfg: Config, calibration: Calibration | None = None, stills: bool = False
+) -> Pipeline:
+    """The pipeline the whole config describes: its [tracking] and [calibration] sections and
+    the camera's horizontal_fov (tracking.factory.build_pipeline)."""
+    return build_pipeline(
+        cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration, stills
+    )
 
 
 def load(path: str | Path | None, overrides: dict[str, Any] | None = None) -> Config:

@@ -27,6 +27,7 @@ from device.service.config import (
     Config,
     changed_sections,
     check_config,
+    pipeline_for,
     resolve_control_socket,
     resolve_state_dir,
 )
@@ -39,14 +40,9 @@ from device.service.reload import Builders, apply_to_loop, prepare
 from device.service.status import ConfigStatus, Status
 from device.service.store import CalibrationStore
 from device.service.take import Outcome
-from device.tracking.factory import build_pipeline
 from device.tracking.pipeline import Pipeline
 
 log = logging.getLogger("facear.run")
-
-
-def _pipeline_for(cfg: Config, calibration: Calibration | None) -> Pipeline:
-    return build_pipeline(cfg.tracking, cfg.calibration, cfg.camera.horizontal_fov, calibration)
 
 
 def _outputs_for(cfg: Config) -> list[Output]:
@@ -94,7 +90,7 @@ class Service:
         check_config(cfg)
         self.cfg = cfg
         self.build = Builders(
-            make_pipeline or _pipeline_for, make_outputs or _outputs_for, make_opener
+            make_pipeline or pipeline_for, make_outputs or _outputs_for, make_opener
         )
         self.load_config = load_config
         self.explicit_calibration = calibration
