@@ -37,6 +37,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from device.core.arkit import SEED_ARKIT
 from hw_sim.faces import SHARED_FACES, default_faces_dir
 
 SIZE = (640, 480)
@@ -173,15 +174,7 @@ EXPRESSIONS: dict[str, Move] = {
     "browDownRight": _both(_shift(dict.fromkeys(range(17, 22), 1.0), 0.0, 0.06),
                            _shift({21: 1.0, 20: 0.5}, 0.015, 0.0)),
 }  # fmt: skip
-SEED_EXPRESSIONS = (
-    "jawOpen",
-    "mouthSmileLeft",
-    "mouthSmileRight",
-    "browOuterUpLeft",
-    "browOuterUpRight",
-    "eyeBlinkLeft",
-    "eyeBlinkRight",
-)
+SEED_EXPRESSIONS = SEED_ARKIT  # the seed's seven, in the order the scripts drive them
 
 
 def _toward(pairs: dict[int, tuple[int, float]]) -> Move:

@@ -19,6 +19,7 @@ from typing import Any
 from device.cli.cmd_bench import Bench, print_report, register_bench
 from device.cli.cmd_compare import REF_SUFFIX, add_max_lag, figure, read_records
 from device.core import agreement
+from device.core.arkit import SEED_ARKIT
 from device.core.errors import FaceARError, InputError
 
 DEFAULT_PROFILES = ("seed", "default")
@@ -26,7 +27,7 @@ DEFAULT_PROFILES = ("seed", "default")
 # module registers "mesh" in landmarks.LANDMARKERS).
 BENCH_BACKENDS = ("dlib", "mesh")
 MODES = ("calibrated", "uncalibrated")
-ROWS = (*agreement.SEED_ARKIT, *agreement.ANGLES)
+ROWS = (*SEED_ARKIT, *agreement.ANGLES)
 WHOLE_CLIP = 10**9  # frames in the calibration take of the calibrated runs
 
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from device.config import ConfigError
 from device.core import agreement
-from device.core.arkit import ARKIT_NAMES
+from device.core.arkit import ARKIT_NAMES, SEED_ARKIT
 from device.core.errors import InputError
 
 REF_SUFFIX = "_mediapipe.jsonl"
@@ -226,7 +226,7 @@ def figure(value: float | None) -> str:
 
 def seed_line(mean: dict[str, Any]) -> str:
     parts = []
-    for n in agreement.SEED_ARKIT:
+    for n in SEED_ARKIT:
         r = mean["seed_shapes"][n]["r"]
         parts.append(f"{n} {'-' if r is None else f'{r:.2f}'}")
     return "seed shapes (mean r over clips): " + ", ".join(parts)

@@ -15,20 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from device.core.arkit import SEED_TO_ARKIT
+from device.core.arkit import SEED_ARKIT
 
 ANGLES: tuple[str, ...] = ("pitch", "yaw", "roll")
-# The seed's seven shapes by their ARKit names, in the order the summaries list them.
-SEED_ARKIT: tuple[str, ...] = (
-    "jawOpen",
-    "mouthSmileLeft",
-    "mouthSmileRight",
-    "browOuterUpLeft",
-    "browOuterUpRight",
-    "eyeBlinkLeft",
-    "eyeBlinkRight",
-)
-assert set(SEED_ARKIT) == set(SEED_TO_ARKIT.values())
 MAX_LAG = 5
 MIN_PAIRS = 3  # fewer paired frames than this: no r
 

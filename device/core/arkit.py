@@ -31,6 +31,17 @@ SEED_TO_ARKIT: dict[str, str] = {
 }
 ARKIT_TO_SEED: dict[str, str] = {v: k for k, v in SEED_TO_ARKIT.items()}
 SEED_SHAPES: tuple[str, ...] = tuple(SEED_TO_ARKIT)
+# The seed's seven shapes by their ARKit names, in the order summaries and scripts list them.
+SEED_ARKIT: tuple[str, ...] = (
+    "jawOpen",
+    "mouthSmileLeft",
+    "mouthSmileRight",
+    "browOuterUpLeft",
+    "browOuterUpRight",
+    "eyeBlinkLeft",
+    "eyeBlinkRight",
+)
+assert set(SEED_ARKIT) == set(SEED_TO_ARKIT.values())
 
 
 def swap_side(name: str) -> str:
