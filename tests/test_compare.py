@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from helpers import need_shared
 
+from device.cli import cmd_compare
 from device.core import agreement
 
 FACEAR = [sys.executable, "-m", "device"]
@@ -90,8 +91,41 @@ def test_means_leave_undefined_clips_out_and_count_them() -> None:
         {"shapes": {"jawOpen": {"r": 0.5}, "eyeBlinkLeft": {"r": 0.4}}, "angles": {}},
     ]
     m = agreement.mean_over_clips(clips, "shapes")
-    assert m["jawOpen"] == {"r": pytest.approx(0.7), "clips": 2, "undefined": 0}
-    assert m["eyeBlinkLeft"] == {"r": pytest.approx(0.4), "clips": 1, "undefined": 1}
+    assert m["jawOpen"]["r"] == pytest.approx(0.7)
+    assert (m["jawOpen"]["clips"], m["jawOpen"]["undefined"]) == (2, 0)
+    assert m["eyeBlinkLeft"]["r"] == pytest.approx(0.4)
+    assert (m["eyeBlinkLeft"]["clips"], m["eyeBlinkLeft"]["undefined"]) == (1, 1)
+
+
+def test_a_reference_that_never_moves_is_left_out_of_the_moving_mean() -> None:
+    """A clip whose peer holds a shape flat (its weight's range under MOVING_RANGE) gives an r
+    of the peer's noise: the plain mean keeps it, the moving mean leaves it out."""
+    n = 100
+    moving = 0.5 + 0.4 * np.sin(np.arange(n) / 5)  # an expression pulled and let go
+    flat = 0.01 + 0.001 * noise(n, 7)  # the Obama clip's brows: a span of thousandths
+    ours = np.concatenate([moving, -flat])  # follows the first clip, not the second's noise
+
+    def records(values: np.ndarray) -> list[dict]:
+        return [
+            {"frame": i, "face": True, "weights": {"browOuterUpLeft": float(v)}}
+            for i, v in enumerate(values)
+        ]
+
+    clips = [
+        agreement.compare_clip(records(ours[:n]), records(moving)),
+        agreement.compare_clip(records(ours[n:]), records(flat)),
+    ]
+    fits = [c["shapes"]["browOuterUpLeft"] for c in clips]
+    assert fits[0]["ref_range"] == pytest.approx(0.8, abs=0.01)
+    assert fits[1]["ref_range"] < agreement.MOVING_RANGE
+    m = agreement.summary(clips)["seed_shapes"]["browOuterUpLeft"]
+    assert m["r"] == pytest.approx((fits[0]["r"] + fits[1]["r"]) / 2)
+    assert m["r_moving"] == pytest.approx(fits[0]["r"]) and m["clips_moving"] == 1
+    assert m["r_moving"] > m["r"]
+    assert [cmd_compare.cell(f) for f in fits] == [
+        f"{fits[0]['r']:.2f}@{fits[0]['lag']:+d}",
+        f"{fits[1]['r']:.2f}@{fits[1]['lag']:+d}~",  # marked: the peer's noise
+    ]
 
 
 # -- the command on hand-made files -----------------------------------------------------------
@@ -177,6 +211,7 @@ def test_compare_finds_the_lag_flips_pitch_and_marks_constants(tmp_path: Path) -
     table = facear_here("compare", str(tp), str(rp)).stdout
     rows = {line.split()[0]: line.split()[1:] for line in table.splitlines()[2:]}
     assert rows["jawOpen"][0] == "1.00@+3"
+    assert rows["jawOpen"][-1] == "1.00"  # its reference moves: in the "moving" mean too
     assert rows["eyeBlinkLeft"][:3] == ["-", "-", "1"]  # cell, mean, undefined count
     assert rows["pitch"][0] == "1.00@+0"
     assert "head angles, mean absolute difference in degrees" in table

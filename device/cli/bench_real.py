@@ -183,6 +183,15 @@ def _mean_r(config: dict[str, Any], name: str) -> str:
     return figure(None if fit is None else fit["r"])
 
 
+def _moving_r(config: dict[str, Any], name: str) -> str:
+    """The mean r over the clips whose reference moves, with their number: "0.77 (1)"."""
+    m = config["mean"]
+    if m is None:
+        return "-"
+    fit = m["shapes"].get(name) or {}
+    return f"{figure(fit.get('r_moving'))} ({fit.get('clips_moving', 0)})"
+
+
 def _mean_difference(config: dict[str, Any], angle: str) -> str:
     """The mean over clips of the median-removed absolute difference, degrees."""
     m = config["mean"]
@@ -212,6 +221,14 @@ def format_table(report: dict[str, Any]) -> str:
         f"{a + '_diff':<{width}}  "
         + "  ".join(f"{_mean_difference(c, a):>{colw}}" for c in configs)
         for a in agreement.ANGLES
+    ]
+    lines.append(
+        f"the same over only the clips whose reference moves (range >= "
+        f"{agreement.MOVING_RANGE:g} over the clip), with their number:"
+    )
+    lines += [
+        f"{n:<{width}}  " + "  ".join(f"{_moving_r(c, n):>{colw}}" for c in configs)
+        for n in SEED_ARKIT
     ]
     undefined = sum(
         m["undefined"]

@@ -24,8 +24,10 @@ reference without a track is skipped with a note on stderr; none paired is an er
 r is Pearson's over the frames where both files have a face and the value, at the lag in
 [-L, L] frames that gives the highest r (lag > 0: our track is late). A signal constant in
 either file (or with fewer than 3 paired frames) has no r: shown "-", left out of the means,
-and counted in the table's "undef" column. The reference's pitch is negated (MediaPipe's pitch
-> 0 is nose down, ours nose up); yaw and roll are compared as they are.
+and counted in the table's "undef" column. A shape whose reference never moves over a clip
+(its range, max - min, under 0.2) is marked "~" there: its r follows the peer's noise; the
+"moving" column is the mean over the other clips. The reference's pitch is negated
+(MediaPipe's pitch > 0 is nose down, ours nose up); yaw and roll are compared as they are.
 
 exit status:
   0   compared
@@ -176,10 +178,12 @@ def compare_files(
 
 
 def cell(fit: dict[str, Any] | None, with_lag: bool = True) -> str:
+    """r@lag; "~" after it where the reference does not move (agreement.MOVING_RANGE)."""
     if fit is None or fit.get("r") is None:
         return "-"
     r = fit["r"]
-    return f"{r:.2f}@{fit['lag']:+d}" if with_lag else f"{r:.2f}"
+    flat = "~" if fit.get("ref_range", agreement.MOVING_RANGE) < agreement.MOVING_RANGE else ""
+    return (f"{r:.2f}@{fit['lag']:+d}" if with_lag else f"{r:.2f}") + flat
 
 
 def format_table(report: dict[str, Any]) -> str:
@@ -199,13 +203,14 @@ def format_table(report: dict[str, Any]) -> str:
         f"a face; lag search +/-{report['max_lag']}; reference pitch negated",
         f"{'shape':<{width}}  "
         + "  ".join(f"{h:>{colw}}" for h in heads)
-        + f"  {'mean':>6}  {'undef':>5}",
+        + f"  {'mean':>6}  {'undef':>5}  {'moving':>6}",
     ]
     for n, cells, m in rows:
+        moving = figure(m["r_moving"]) if "r_moving" in m else ""
         lines.append(
             f"{n:<{width}}  "
             + "  ".join(f"{c:>{colw}}" for c in cells)
-            + f"  {figure(m['r']):>6}  {m['undefined']:>5}"
+            + f"  {figure(m['r']):>6}  {m['undefined']:>5}  {moving:>6}"
         )
     lines.append("head angles, mean absolute difference in degrees, each less its median:")
     for a in agreement.ANGLES:

@@ -20,6 +20,10 @@ from device.core.arkit import SEED_ARKIT
 ANGLES: tuple[str, ...] = ("pitch", "yaw", "roll")
 MAX_LAG = 5
 MIN_PAIRS = 3  # fewer paired frames than this: no r
+# A reference weight whose range over a clip (max - min) stays below this never shows the
+# expression there: its r is agreement with the peer's noise (the Obama clip's brows span
+# 0.001), so the means also come over only the clips whose reference moves (`r_moving`).
+MOVING_RANGE = 0.2
 
 
 @dataclass(frozen=True)
@@ -131,6 +135,8 @@ def compare_clip(
         out: dict[str, Any] = {"r": f.r, "lag": f.lag, "pairs": f.pairs}
         if name in ANGLES:  # in degrees, at the best lag (0 where r is undefined)
             out["difference"] = median_removed_difference(x, y, f.lag or 0)
+        else:  # how far the reference moves over the clip (MOVING_RANGE)
+            out["ref_range"] = float(np.ptp(y[np.isfinite(y)])) if np.isfinite(y).any() else 0.0
         return out
 
     return {
@@ -143,7 +149,9 @@ def compare_clip(
 
 def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, dict[str, Any]]:
     """Per name in `group` ("shapes" or "angles"): the mean over clips of the per-clip
-    best-lag r, the number of clips in it, and how many clips had it undefined (left out)."""
+    best-lag r, the number of clips in it, and how many clips had it undefined (left out);
+    for shapes also that mean over the clips whose reference moves (MOVING_RANGE) and their
+    number."""
     names = sorted({n for c in clips for n in c[group]})
     out = {}
     for n in names:
@@ -154,6 +162,16 @@ def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, di
             "clips": len(defined),
             "undefined": len(rs) - len(defined),
         }
+        if group == "shapes":
+            moving = [
+                c[group][n]["r"]
+                for c in clips
+                if n in c[group]
+                and c[group][n]["r"] is not None
+                and c[group][n].get("ref_range", 0.0) >= MOVING_RANGE
+            ]
+            out[n]["r_moving"] = float(np.mean(moving)) if moving else None
+            out[n]["clips_moving"] = len(moving)
         if group == "angles":
             known = [
                 c[group][n]["difference"]
@@ -171,6 +189,16 @@ def summary(clips: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "shapes": shapes,
         "angles": mean_over_clips(clips, "angles"),
         "seed_shapes": {
-            n: shapes.get(n, {"r": None, "clips": 0, "undefined": len(clips)}) for n in SEED_ARKIT
+            n: shapes.get(
+                n,
+                {
+                    "r": None,
+                    "clips": 0,
+                    "undefined": len(clips),
+                    "r_moving": None,
+                    "clips_moving": 0,
+                },
+            )
+            for n in SEED_ARKIT
         },
     }
