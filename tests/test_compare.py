@@ -292,6 +292,13 @@ def test_bench_real_on_one_real_clip() -> None:
         assert clip["shapes"]["jawOpen"]["r"] > 0.8, key
         assert clip["shapes"]["mouthSmileLeft"]["r"] > 0.8, key
         assert abs(clip["shapes"]["jawOpen"]["lag"]) <= 5
+        # the peer's smile spans most of the scale here, its brows a tenth of it
+        assert clip["shapes"]["mouthSmileLeft"]["ref_range"] > 0.5
+        assert clip["shapes"]["browOuterUpLeft"]["ref_range"] < agreement.MOVING_RANGE
+        seed_means = configs[key]["mean"]["seed_shapes"]
+        assert seed_means["mouthSmileLeft"]["clips_moving"] == 1
+        assert seed_means["browOuterUpLeft"]["clips_moving"] == 0
+        assert seed_means["browOuterUpLeft"]["r_moving"] is None
     assert configs["default", "calibrated"]["mean"]["angles"]["yaw"]["r"] > 0.6
 
 
