@@ -104,8 +104,16 @@ class TfliteModel:
     def output_names(self) -> list[str]:
         return list(self._outputs)
 
-    def run(self, tensor: np.ndarray) -> dict[str, np.ndarray]:
-        self._it.set_tensor(self._input, tensor[None] if tensor.ndim == 3 else tensor)
+    def input_tensor(self) -> np.ndarray:
+        """The interpreter's own (batch, N, N, 3) input, to write the next input into in place
+        (crop_tensor's `out`): no array to allocate and copy in. Drop it before run(), which
+        LiteRT refuses while a view of its buffers is held."""
+        return self._it.tensor(self._input)()
+
+    def run(self, tensor: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The outputs for `tensor`, or for what was written into input_tensor() (None)."""
+        if tensor is not None:
+            self._it.set_tensor(self._input, tensor[None] if tensor.ndim == 3 else tensor)
         self._it.invoke()
         return {name: self._it.get_tensor(i) for name, i in self._outputs.items()}
 
@@ -140,10 +148,13 @@ class Roi:
         v = q[..., 1] - n / 2
         k = self.side / n
         c, s = np.cos(self.angle), np.sin(self.angle)
-        out = [self.cx + k * (c * u - s * v), self.cy + k * (s * u + c * v)]
-        if q.shape[-1] > 2:
-            out.append(k * q[..., 2])
-        return np.stack(out, axis=-1)
+        depth = q.shape[-1] > 2
+        out = np.empty(q.shape[:-1] + (3 if depth else 2,))  # filled in place: no np.stack
+        out[..., 0] = self.cx + k * (c * u - s * v)
+        out[..., 1] = self.cy + k * (s * u + c * v)
+        if depth:
+            out[..., 2] = k * q[..., 2]
+        return out
 
 
 def crop_tensor(
@@ -154,10 +165,12 @@ def crop_tensor(
     hi: float,
     flip: bool = False,
     border: int = cv2.BORDER_REPLICATE,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """The (n, n, 3) float32 RGB model input, scaled from 0..255 to lo..hi: the crop of a
     colour frame (`image` BGR, OpenCV's order) with its channels turned to RGB, as the
-    models were trained; of a grey frame (`image` 2-D), the grey level in all three."""
+    models were trained; of a grey frame (`image` 2-D), the grey level in all three.
+    Written into `out` where given (TfliteModel.input_tensor)."""
     crop = cv2.warpAffine(
         image,
         roi.to_crop(n, flip),
@@ -167,7 +180,7 @@ def crop_tensor(
         borderValue=0,
     )
     code = cv2.COLOR_GRAY2RGB if crop.ndim == 2 else cv2.COLOR_BGR2RGB
-    return cv2.LUT(cv2.cvtColor(crop, code), _levels(lo, hi))
+    return cv2.LUT(cv2.cvtColor(crop, code), _levels(lo, hi), dst=out)
 
 
 @cache
@@ -193,8 +206,9 @@ def roi_from_points(points: np.ndarray, scale: float = FACE_ROI_SCALE) -> Roi:
     xy = points[:, :2]
     u = xy[:, 0] * c + xy[:, 1] * s  # into the face's frame
     v = -xy[:, 0] * s + xy[:, 1] * c
-    mu, mv = (u.min() + u.max()) / 2, (v.min() + v.max()) / 2
-    side = scale * max(u.max() - u.min(), v.max() - v.min())
+    u0, u1, v0, v1 = u.min(), u.max(), v.min(), v.max()
+    mu, mv = (u0 + u1) / 2, (v0 + v1) / 2
+    side = scale * max(u1 - u0, v1 - v0)
     return Roi(float(mu * c - mv * s), float(mu * s + mv * c), float(side), angle)
 
 
@@ -222,7 +236,8 @@ class FaceMesh:
     def fit(self, image: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
         """`image`: the frame, BGR or grey (crop_tensor)."""
         n = self.model.size
-        out = self.model.run(crop_tensor(image, roi, n, 0.0, 1.0))
+        crop_tensor(image, roi, n, 0.0, 1.0, out=self.model.input_tensor()[0])
+        out = self.model.run()
         raw = out[self._points].reshape(-1, 3)
         if raw.shape[0] != N_MESH_POINTS:
             raise ModelError(f"{self.model.path} gives {raw.shape[0]} points, not {N_MESH_POINTS}")
@@ -245,11 +260,11 @@ class Iris:
     def fit(self, image: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.model.size
         rois = [eye_roi(points, eye) for eye in (0, 1)]
-        crops = [
-            crop_tensor(image, roi, n, 0.0, 1.0, flip)
-            for roi, flip in zip(rois, EYE_FLIPPED, strict=True)
-        ]
-        out = self.model.run(np.stack(crops))
+        batch = self.model.input_tensor()
+        for eye, (roi, flip) in enumerate(zip(rois, EYE_FLIPPED, strict=True)):
+            crop_tensor(image, roi, n, 0.0, 1.0, flip, out=batch[eye])
+        del batch  # run() refuses while it is held
+        out = self.model.run()
         # each eye's contour and iris points, back to the image in one go
         both = np.concatenate(
             [
@@ -258,9 +273,10 @@ class Iris:
             ],
             axis=1,
         )
-        image = np.stack(
-            [roi.to_image(both[e, :, :2], n, EYE_FLIPPED[e]) for e, roi in enumerate(rois)]
-        ).astype(np.float32)
+        image = np.array(
+            [roi.to_image(both[e, :, :2], n, EYE_FLIPPED[e]) for e, roi in enumerate(rois)],
+            np.float32,
+        )
         return image[:, :N_EYE_CONTOUR], image[:, N_EYE_CONTOUR:]
 
 
