@@ -105,18 +105,19 @@ def head_pose(points: np.ndarray, pose: MeshPose, model: np.ndarray = CANONICAL_
     derive people's +/-20 degree pitch sweeps read 0.78 of their pitch (docs/accuracy.md).
     Yaw and roll keep solve_pose's (refined too, they followed the peer less), and so do the
     features: measured in the refined frame they moved more under head motion."""
-    a = np.asarray(model, np.float64)[_RIGID]
-    b = np.asarray(points, np.float64)[_RIGID]
-    weight = np.array([1.0, 1.0, DEPTH_WEIGHT])
+    a = _CANONICAL_RIGID if model is CANONICAL_MESH else np.asarray(model, np.float64)[_RIGID]
+    b = np.asarray(points)[_RIGID].astype(np.float64)
     rot, scale, shift = pose.rotation, pose.scale, pose.translation
     for _ in range(POSE_STEPS):
         q = a @ rot.T  # the model's points turned
-        residual = (scale * q + shift - b) * weight
-        jac = np.empty((len(a), 3, 5))  # a nod w about x: d(s R a)/dw = -s [q]x e_x
-        jac[:, :, 0] = np.column_stack([np.zeros(len(q)), q[:, 2], -q[:, 1]]) * -scale
-        jac[:, :, 1] = q
-        jac[:, :, 2:] = np.eye(3)
-        j = (jac * weight[None, :, None]).reshape(-1, 5)
+        residual = (scale * q + shift - b) * _POSE_WEIGHT
+        # the weighted Jacobian: a nod w about x, d(s R a)/dw = -s [q]x e_x (no x part); the
+        # scale, q; the shift, the identity (the same in every step: copied in)
+        jac = _SHIFT_JACOBIAN.copy()
+        jac[:, 1, 0] = q[:, 2] * -scale
+        jac[:, 2, 0] = -q[:, 1] * -scale * DEPTH_WEIGHT
+        jac[:, :, 1] = q * _POSE_WEIGHT
+        j = jac.reshape(-1, 5)
         step = np.linalg.solve(j.T @ j, -j.T @ residual.ravel())
         rot = _nod(float(step[0])) @ rot
         scale, shift = scale + float(step[1]), shift + step[2:]
@@ -134,6 +135,11 @@ def _nod(angle: float) -> np.ndarray:
 # 2: 2.00 / 0.38, 3: 1.83 / 0.40, 4: 1.85 / 0.41.
 DEPTH_WEIGHT = 3.0
 POSE_STEPS = 2  # from solve_pose's start: within 0.01 degrees of where the angles settle
+_POSE_WEIGHT = np.array([1.0, 1.0, DEPTH_WEIGHT])
+_CANONICAL_RIGID = np.asarray(CANONICAL_MESH, np.float64)[_RIGID]
+# head_pose's weighted Jacobian with its shift columns (the weighted identity) filled in
+_SHIFT_JACOBIAN = np.zeros((len(RIGID_POINTS), 3, 5))
+_SHIFT_JACOBIAN[:, :, 2:] = np.diag(_POSE_WEIGHT)
 
 
 @dataclass(frozen=True)
@@ -389,16 +395,17 @@ _COEFFICIENTS = _linear_form()
 # Each feature's eye (-1 for the rest of the face): a region whose features move together
 EYE_OF_FEATURE = np.array([-1 if f.eye is None else f.eye for f in FEATURES])
 _GAZE = np.array([f.gaze for f in FEATURES])
+_OF_AN_EYE = EYE_OF_FEATURE >= 0
+_EYE_INDEX = np.maximum(EYE_OF_FEATURE, 0)  # an eye's width to divide by (any, for the rest)
 
 
 def measure(face: FrontalFace) -> np.ndarray:
     """Every feature of one frontal face, in FEATURES order."""
-    x = _inputs(face)
-    values = _COEFFICIENTS @ np.nan_to_num(x)
+    x = np.nan_to_num(_inputs(face), copy=False)  # _inputs' array is its own
+    values = _COEFFICIENTS @ x
     widths = np.linalg.norm(face.lids[:, OUTER] - face.lids[:, INNER], axis=1)
-    eye = EYE_OF_FEATURE
-    values = np.where(eye >= 0, values / widths[np.maximum(eye, 0)], values)
-    return np.where(_GAZE & (face.iris is None), 0.0, values)
+    values = np.where(_OF_AN_EYE, values / widths[_EYE_INDEX], values)
+    return np.where(_GAZE, 0.0, values) if face.iris is None else values
 
 
 def default_extents() -> tuple[np.ndarray, np.ndarray]:
