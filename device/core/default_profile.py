@@ -106,8 +106,14 @@ class DefaultProfile:
         self.translation_mm: np.ndarray | None = None
         neg, pos = self.features.default_extents()
         self.auto_neutral = AutoNeutral(s.neutral_samples, AUTO_NEUTRAL_DRIFT, np.maximum(neg, pos))
-        self._pos_names = tuple(_side(f.positive, mirror) for f in self.features.FEATURES)
-        self._neg_names = tuple(_side(f.negative, mirror) for f in self.features.FEATURES)
+        pos_names = [_side(f.positive, mirror) for f in self.features.FEATURES]
+        neg_names = [_side(f.negative, mirror) for f in self.features.FEATURES]
+        # the shapes `solve` gives, in its order: each feature's positive side, then each
+        # negative, and where each one's weight lies in the two sides' weights concatenated
+        named = [(i, name) for i, name in enumerate(pos_names + neg_names) if name is not None]
+        self._weight_index = np.array([i for i, _ in named])
+        self._weight_names = tuple(name for _, name in named)
+        self._read: tuple[Calibration, np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def measure(
         self,
@@ -191,9 +197,18 @@ class DefaultProfile:
             mirror=self.mirror,
         )
 
+    def _arrays(self, calibration: Calibration) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`calibration`'s lo, hi and neutral in self.shapes' order, read once for each
+        calibration (they are replaced, never changed in place; the one held keeps its id
+        from being reused)."""
+        if self._read is None or self._read[0] is not calibration:
+            lo, hi = calibration.arrays(self.shapes)
+            n = np.array([calibration.neutral[k] for k in self.shapes])
+            self._read = (calibration, lo, hi, n)
+        return self._read[1:]
+
     def solve(self, m: Measurement, calibration: Calibration) -> Solution:
-        lo, hi = calibration.arrays(self.shapes)
-        n = np.array([calibration.neutral[k] for k in self.shapes])
+        lo, hi, n = self._arrays(calibration)
         if calibration.samples == 0 and not m.still:  # the built-in defaults: the face's own
             # rest, not the mean face's, is the neutral (the extents stay the defaults); a
             # still photo keeps the mean face's: its own rest is not known from one photo
@@ -201,13 +216,9 @@ class DefaultProfile:
             if auto is not None:
                 lo, hi, n = auto - (n - lo), auto + (hi - n), auto
         pos, neg = expressions.signed_weights(m.features, n, lo, hi)
-        weights: dict[str, float] = {}
-        unclamped: dict[str, float] = {}
-        for names, values in ((self._pos_names, pos), (self._neg_names, neg)):
-            for name, v in zip(names, values.tolist(), strict=True):
-                if name is not None:
-                    unclamped[name] = v
-                    weights[name] = min(1.0, max(0.0, v))
+        values = np.concatenate([pos, neg])[self._weight_index].tolist()
+        unclamped = dict(zip(self._weight_names, values, strict=True))
+        weights = {name: min(1.0, max(0.0, v)) for name, v in unclamped.items()}
         camera = _angles(m.rotation)
         rotation = camera if calibration.samples == 0 else relative_rotation(camera, calibration)
         return Solution(weights, rotation, camera, unclamped=unclamped)

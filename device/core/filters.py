@@ -53,8 +53,10 @@ class OneEuro:
         return self._x is not None
 
     @staticmethod
-    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray:
-        tau = 1.0 / (2.0 * np.pi * np.asarray(cutoff))
+    def _alpha(cutoff: np.ndarray | float, dt: float) -> np.ndarray | float:
+        # a float stays a float: the same double arithmetic as a 0-d array, without numpy's
+        # per-operation cost
+        tau = 1.0 / (2.0 * np.pi * cutoff)
         return 1.0 / (1.0 + tau / dt)
 
     def update(self, t: float, x: np.ndarray) -> np.ndarray:
