@@ -66,9 +66,11 @@ def refined_points(fit: MeshFit) -> np.ndarray:
     eyelid contour, where it ran."""
     xy = np.array(fit.points[:, :2], dtype=np.float32)
     if fit.eyes is not None:
-        for eye in (0, 1):
-            xy[list(EYELID_VERTICES[eye])] = fit.eyes[eye, :16]
+        xy[_EYELIDS] = fit.eyes[:, :16].reshape(-1, 2)
     return xy
+
+
+_EYELIDS = np.array(EYELID_VERTICES).ravel()  # both eyes' in one (eye 0's first)
 
 
 def _averaging() -> np.ndarray:

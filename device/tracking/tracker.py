@@ -78,13 +78,15 @@ MAX_MISSED_CHECKS = 3
 RECHECK_AFTER_MISS = 5  # frames
 # (size, extra upward shift) of the boxes whose fits are averaged, jaw widths
 BOX_ENSEMBLE = ((0.95, 0.0), (1.1, -0.03), (1.2, -0.06))
+_BOX_CENTRE_OFFSET = np.array(BOX_CENTRE_OFFSET)
+_RIGID = np.array(RIGID_POINTS)
 
 
 def face_box(lm: np.ndarray, size: float = BOX_SIZE, dy: float = 0.0) -> tuple[float, ...]:
     """The box (x, y, w, h, sub-pixel) to fit the next frame in, from these landmarks."""
     width = float(np.linalg.norm(lm[16] - lm[0]))
-    offset = np.array(BOX_CENTRE_OFFSET) + (0.0, dy)
-    cx, cy = lm[list(RIGID_POINTS)].mean(axis=0) + offset * width
+    offset = _BOX_CENTRE_OFFSET + (0.0, dy)
+    cx, cy = lm[_RIGID].mean(axis=0) + offset * width
     side = size * width
     return (float(cx - side / 2), float(cy - side / 2), side, side)
 
@@ -96,7 +98,7 @@ def upright_frame(lm: np.ndarray) -> UprightFrame:
     """The face's own frame from its landmarks: the centroid of the rigid points, the jaw's
     width (|p16 - p0|) and its roll (the angle of p0 -> p16, radians, clockwise on screen)."""
     jaw = lm[16] - lm[0]
-    cx, cy = lm[list(RIGID_POINTS)].mean(axis=0)
+    cx, cy = lm[_RIGID].mean(axis=0)
     return (float(cx), float(cy)), float(np.hypot(*jaw)), float(np.arctan2(jaw[1], jaw[0]))
 
 
