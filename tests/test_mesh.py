@@ -230,3 +230,24 @@ def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
     cfg = load(None)
     pipeline = pipeline_for(cfg)
     assert not pipeline.process(Frame(gray, 0.0, 0, np.full_like(bgr, 128))).face
+
+
+def test_crops_written_into_the_models_input_give_the_outputs_of_the_crops_passed_in():
+    """FaceMesh and Iris write their crops into the interpreter's own input tensor (no copy):
+    the same outputs, to the bit, as the same crops handed to run()."""
+    bgr = cv2.cvtColor(frame(yaw=10.0)[0], cv2.COLOR_GRAY2BGR)
+    models = mesh.MeshModels()
+    roi = mesh.Roi(bgr.shape[1] / 2, bgr.shape[0] / 2, 200.0, 0.1)
+    points, score = models.mesh.fit(bgr, roi)
+    face = models.mesh.model.run(mesh.crop_tensor(bgr, roi, 192, 0.0, 1.0))
+    want = roi.to_image(face[models.mesh._points].reshape(-1, 3), 192).astype(np.float32)
+    assert np.array_equal(points, want) and score > mesh.MIN_PRESENCE
+    eyes, _ = models.iris.fit(bgr, points)
+    rois = [mesh.eye_roi(points, e) for e in (0, 1)]
+    flips = mesh.EYE_FLIPPED
+    crops = [mesh.crop_tensor(bgr, r, 64, 0.0, 1.0, flips[e]) for e, r in enumerate(rois)]
+    out = models.iris.model.run(np.stack(crops))
+    contour = out[models.iris._contour].reshape(2, -1, 3)
+    for e, r in enumerate(rois):
+        want = r.to_image(contour[e, :, :2], 64, flips[e]).astype(np.float32)
+        assert np.array_equal(eyes[e], want)
