@@ -2,16 +2,15 @@
 run, each in its own child process pinned to one CPU with one OpenCV thread (so its peak RSS
 is its own and background detection shares that core).
 
-Speed: frames per second and per-frame latency (frame in memory -> weights out; decoding is
-done beforehand), share of frames that ran the detector, peak RSS (with every decoded frame
-held in memory, in colour for a profile that reads colour: the frames' own size is printed
-beneath it); then `facear track` on the same
-input as a user runs it, on one CPU: the whole process's wall time and peak RSS, frames
-streamed. On the synthetic videos (ground truth): landmark error, per-shape Spearman /
-Pearson / cross-talk on the calibration-then-test video, jitter (std of each seed shape's
-unclamped weight on a still face with camera noise), lag (frames from a step in jawOpen to
-half its height), and the weights' movement under pure head roll, yaw and pitch (the
-"rotation leakage").
+Speed: frames per second and per-frame latency (frame in memory -> weights out: each frame
+is decoded just before it is timed, in colour only for a profile that reads colour, so it is
+as fresh in the cache as a camera's newest frame and none is held), share of frames that ran
+the detector, peak RSS; then `facear track` on the same input as a user runs it, on one CPU:
+the whole process's wall time and peak RSS. On the synthetic videos (ground truth): landmark
+error, per-shape Spearman / Pearson / cross-talk on the calibration-then-test video, jitter
+(std of each seed shape's unclamped weight on a still face with camera noise), lag (frames
+from a step in jawOpen to half its height), and the weights' movement under pure head roll,
+yaw and pitch (the "rotation leakage").
 """
 
 from __future__ import annotations
@@ -23,7 +22,8 @@ import resource
 import subprocess
 import sys
 import time
-from dataclasses import asdict
+from collections.abc import Iterator
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,29 +45,45 @@ def _pin_to_one_cpu() -> int:
     return cpu
 
 
-def _frames(path: Path, profile: str) -> list[Any]:
-    """Every frame of the video, in colour only for a profile that reads it (as its camera
-    would deliver them: TrackingSettings.wants_color), so the held frames' memory is its own."""
-    from dataclasses import replace
-
+def _frames(path: Path, profile: str) -> tuple[int | None, Iterator[Any]]:
+    """The video's frame count and its frames, decoded one at a time as its camera would
+    deliver them: in colour only for a profile that reads it (TrackingSettings.wants_color)."""
     from device.service import config
     from device.tracking.sources import VideoFile
 
     color = config.load(None, {"tracking.profile": profile}).tracking.wants_color
     camera = VideoFile(path)
-    try:
-        return [f if color else replace(f, color=None) for f in camera.frames()]
-    finally:
-        camera.close()
+
+    def frames() -> Iterator[Any]:
+        try:
+            for f in camera.frames():
+                yield f if color else replace(f, color=None)
+        finally:
+            camera.close()
+
+    return camera.frame_count, frames()
+
+
+class _Handoff:
+    """The frames `track_frames` reads, one at a time: the frame put in before each step (the
+    decoding stays outside the timed step); it ends where none was put in."""
+
+    frame: Any = None
+
+    def __iter__(self) -> Iterator[Any]:
+        while self.frame is not None:
+            frame, self.frame = self.frame, None
+            yield frame
 
 
 def _run(
     profile: str,
-    frames: list[Any],
+    video: Path,
     calibrate_frames: int | None = None,
     calibration: Any = None,
-    what: str = "",
 ) -> tuple[list[Any], list[float], Any]:
+    """`video` through the profile's pipeline: the results, each frame's time from the
+    decoded frame to its result, and the calibration after it."""
     from device.core.progress import Progress
     from device.service import config
     from device.service.config import pipeline_for
@@ -75,12 +91,14 @@ def _run(
 
     cfg = config.load(None, {"tracking.profile": profile})
     pipeline = pipeline_for(cfg, calibration)
-    results, latency = [], []
-    # the progress line is written between frames, outside the timed part
-    stream = Progress(f"bench {profile} {what}".rstrip(), len(frames)).wrap(
-        track_frames(pipeline, frames, calibrate_frames)
+    total, frames = _frames(video, profile)
+    handoff = _Handoff()
+    stream = Progress(f"bench {profile} {video.name}", total).wrap(
+        track_frames(pipeline, handoff, calibrate_frames)
     )
+    results, latency = [], []
     while True:
+        handoff.frame = next(frames, None)
         start = time.perf_counter()
         result = next(stream, None)
         if result is None:
@@ -145,23 +163,15 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
     from hw_sim import evaluate, synth
 
     cpu = _pin_to_one_cpu()
-    out: dict[str, Any] = {"profile": profile, "cpu": cpu, "held_frames_mb": 0.0}
-
-    def frames_of(path: Path) -> list[Any]:
-        frames = _frames(path, profile)
-        held = sum(f.gray.nbytes + (0 if f.color is None else f.color.nbytes) for f in frames)
-        out["held_frames_mb"] = max(out["held_frames_mb"], held / 2**20)
-        return frames
+    out: dict[str, Any] = {"profile": profile, "cpu": cpu}
 
     if video is not None:
-        results, latency, _ = _run(profile, frames_of(video), what=video.name)
+        results, latency, _ = _run(profile, video)
         out.update(_speed(results, latency), frames=len(results))
     else:
         main = synth.cached_video("calib-test", folder=synth_dir)
         truth = synth.load_truth(synth.truth_path(main))
-        results, latency, calibration = _run(
-            profile, frames_of(main), truth["takes"]["calibration"][1], what="calib-test"
-        )
+        results, latency, calibration = _run(profile, main, truth["takes"]["calibration"][1])
         out.update(_speed(results, latency), frames=len(results))
         records = [r.to_json() for r in results]
         lag = evaluate.estimate_lag(records, truth)
@@ -169,16 +179,14 @@ def measure_profile(profile: str, video: Path | None, synth_dir: Path | None) ->
         out["alignment_lag_frames"] = lag
         out["shapes"] = [asdict(s) for s in evaluate.shape_scores(records, truth, lag=lag)]
         still = synth.cached_video("still", noise=STILL_NOISE, folder=synth_dir)
-        out["jitter"] = _jitter(
-            _run(profile, frames_of(still), calibration=calibration, what="still")[0]
-        )
+        out["jitter"] = _jitter(_run(profile, still, calibration=calibration)[0])
         step = synth.cached_video("step", folder=synth_dir)
         step_truth = synth.load_truth(synth.truth_path(step))
-        step_results = _run(profile, frames_of(step), calibration=calibration, what="step")[0]
+        step_results = _run(profile, step, calibration=calibration)[0]
         out["step_lag_frames"] = _lag(step_results, step_truth)
         motion = synth.cached_video("motion", folder=synth_dir)
         motion_truth = synth.load_truth(synth.truth_path(motion))
-        motion_results = _run(profile, frames_of(motion), calibration=calibration, what="motion")[0]
+        motion_results = _run(profile, motion, calibration=calibration)[0]
         out["rotation_leakage"] = _leakage(motion_results, motion_truth)
     out["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
@@ -278,12 +286,6 @@ def format_table(report: dict[str, Any]) -> str:
         ratio=False,
     )
     row("peak RSS (MB)", seed["peak_rss_mb"], default["peak_rss_mb"], "{:.0f}")
-    row(
-        "  of it, the decoded frames held (MB)",
-        seed["held_frames_mb"],
-        default["held_frames_mb"],
-        "{:.0f}",
-    )
     row(
         "  facear track, whole process (s)",
         seed["track_process_s"],
