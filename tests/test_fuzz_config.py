@@ -236,7 +236,9 @@ def calibration_texts(draw) -> tuple[str, str]:
     targets = [doc, doc["shapes"], doc["rotation_reference"], *doc["shapes"].values()]
     for _ in range(draw(st.integers(1, 3))):
         target = draw(st.sampled_from(targets))
-        key = draw(st.sampled_from(sorted(target)) | st.text(max_size=6))
+        # a key it has, or any other (one an earlier step emptied has none left to pick)
+        names = st.text(max_size=6)
+        key = draw(st.sampled_from(sorted(target)) | names if target else names)
         if draw(st.booleans()):
             target.pop(key, None)
         else:
