@@ -21,7 +21,8 @@ def test_bench_track_times_both_profiles_on_every_frame_of_a_clip() -> None:
         timeout=600,
     )
     assert done.returncode == 0, done.stderr
-    assert "bench seed lp_d0.mp4" in done.stderr  # progress, per profile
+    for name in ("seed", "default"):  # what it is doing, as it goes
+        assert f"bench: running profile {name} on one CPU" in done.stderr
     report = json.loads(done.stdout)["profiles"]
     for name in ("seed", "default"):
         p = report[name]
