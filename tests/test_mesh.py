@@ -233,7 +233,7 @@ def test_the_mesh_reads_the_frame_in_colour_where_it_has_colour(tracker_parts):
 
 
 def test_crops_written_into_the_models_input_give_the_outputs_of_the_crops_passed_in():
-    """FaceMesh and Iris write their crops into the interpreter's own input tensor (no copy):
+    """FaceMesh and Iris write their crops into the interpreter's own input (run_filled, no copy):
     the same outputs, to the bit, as the same crops handed to run()."""
     bgr = cv2.cvtColor(frame(yaw=10.0)[0], cv2.COLOR_GRAY2BGR)
     models = mesh.MeshModels()

@@ -193,10 +193,11 @@ class BlazeFaceDetector:
         h, w = image.shape[:2]
         n = self.model.size
         roi = Roi((w - 1) / 2, (h - 1) / 2, float(max(w, h)))  # letterbox: black bars
-        letterbox = self.model.input_tensor()[0]  # written in place (TfliteModel.input_tensor)
-        crop_tensor(image, roi, n, -1.0, 1.0, border=cv2.BORDER_CONSTANT, out=letterbox)
-        del letterbox
-        out = self.model.run()
+        out = self.model.run_filled(
+            lambda batch: crop_tensor(
+                image, roi, n, -1.0, 1.0, border=cv2.BORDER_CONSTANT, out=batch[0]
+            )
+        )
         rows, scores = decode_blazeface(
             out[self._raw], out[self._logits], self.anchors, n, self.spec.min_score
         )

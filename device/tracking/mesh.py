@@ -14,6 +14,7 @@ models' outputs are continuous crop coordinates in [0, N], so the crop's centre 
 from __future__ import annotations
 
 import importlib.util
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -104,16 +105,19 @@ class TfliteModel:
     def output_names(self) -> list[str]:
         return list(self._outputs)
 
-    def input_tensor(self) -> np.ndarray:
-        """The interpreter's own (batch, N, N, 3) input, to write the next input into in place
-        (crop_tensor's `out`): no array to allocate and copy in. Drop it before run(), which
-        LiteRT refuses while a view of its buffers is held."""
-        return self._it.tensor(self._input)()
+    def run(self, tensor: np.ndarray) -> dict[str, np.ndarray]:
+        """The outputs for `tensor`, copied into the interpreter's input."""
+        self._it.set_tensor(self._input, tensor[None] if tensor.ndim == 3 else tensor)
+        return self._invoke()
 
-    def run(self, tensor: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """The outputs for `tensor`, or for what was written into input_tensor() (None)."""
-        if tensor is not None:
-            self._it.set_tensor(self._input, tensor[None] if tensor.ndim == 3 else tensor)
+    def run_filled(self, fill: Callable[[np.ndarray], object]) -> dict[str, np.ndarray]:
+        """The outputs for what `fill` writes into the interpreter's own (batch, N, N, 3) input
+        (crop_tensor's `out`): no array to allocate and copy in. The view `fill` gets is gone
+        when it returns, as it must be: LiteRT refuses to invoke while one is held."""
+        fill(self._it.tensor(self._input)())
+        return self._invoke()
+
+    def _invoke(self) -> dict[str, np.ndarray]:
         self._it.invoke()
         return {name: self._it.get_tensor(i) for name, i in self._outputs.items()}
 
@@ -170,7 +174,7 @@ def crop_tensor(
     """The (n, n, 3) float32 RGB model input, scaled from 0..255 to lo..hi: the crop of a
     colour frame (`image` BGR, OpenCV's order) with its channels turned to RGB, as the
     models were trained; of a grey frame (`image` 2-D), the grey level in all three.
-    Written into `out` where given (TfliteModel.input_tensor)."""
+    Written into `out` where given (TfliteModel.run_filled)."""
     crop = cv2.warpAffine(
         image,
         roi.to_crop(n, flip),
@@ -236,8 +240,9 @@ class FaceMesh:
     def fit(self, image: np.ndarray, roi: Roi) -> tuple[np.ndarray, float]:
         """`image`: the frame, BGR or grey (crop_tensor)."""
         n = self.model.size
-        crop_tensor(image, roi, n, 0.0, 1.0, out=self.model.input_tensor()[0])
-        out = self.model.run()
+        out = self.model.run_filled(
+            lambda batch: crop_tensor(image, roi, n, 0.0, 1.0, out=batch[0])
+        )
         raw = out[self._points].reshape(-1, 3)
         if raw.shape[0] != N_MESH_POINTS:
             raise ModelError(f"{self.model.path} gives {raw.shape[0]} points, not {N_MESH_POINTS}")
@@ -260,11 +265,12 @@ class Iris:
     def fit(self, image: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         n = self.model.size
         rois = [eye_roi(points, eye) for eye in (0, 1)]
-        batch = self.model.input_tensor()
-        for eye, (roi, flip) in enumerate(zip(rois, EYE_FLIPPED, strict=True)):
-            crop_tensor(image, roi, n, 0.0, 1.0, flip, out=batch[eye])
-        del batch  # run() refuses while it is held
-        out = self.model.run()
+
+        def both_eyes(batch: np.ndarray) -> None:
+            for eye, (roi, flip) in enumerate(zip(rois, EYE_FLIPPED, strict=True)):
+                crop_tensor(image, roi, n, 0.0, 1.0, flip, out=batch[eye])
+
+        out = self.model.run_filled(both_eyes)
         # each eye's contour and iris points, back to the image in one go
         both = np.concatenate(
             [
