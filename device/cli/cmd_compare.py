@@ -182,7 +182,7 @@ def cell(fit: dict[str, Any] | None, with_lag: bool = True) -> str:
     if fit is None or fit.get("r") is None:
         return "-"
     r = fit["r"]
-    flat = "~" if fit.get("ref_range", agreement.MOVING_RANGE) < agreement.MOVING_RANGE else ""
+    flat = "" if agreement.reference_moves(fit) else "~"
     return (f"{r:.2f}@{fit['lag']:+d}" if with_lag else f"{r:.2f}") + flat
 
 

@@ -26,6 +26,12 @@ MIN_PAIRS = 3  # fewer paired frames than this: no r
 MOVING_RANGE = 0.2
 
 
+def reference_moves(fit: dict[str, Any]) -> bool:
+    """Whether a shape's fit (compare_clip's) has a reference that moves over its clip; one
+    without a range (a head angle) is not known to be still."""
+    return bool(fit.get("ref_range", MOVING_RANGE) >= MOVING_RANGE)
+
+
 @dataclass(frozen=True)
 class LagFit:
     """The best lag's r (None: undefined, a side constant or too few pairs), the lag in
@@ -166,9 +172,7 @@ def mean_over_clips(clips: Sequence[dict[str, Any]], group: str) -> dict[str, di
             moving = [
                 c[group][n]["r"]
                 for c in clips
-                if n in c[group]
-                and c[group][n]["r"] is not None
-                and c[group][n].get("ref_range", 0.0) >= MOVING_RANGE
+                if n in c[group] and c[group][n]["r"] is not None and reference_moves(c[group][n])
             ]
             out[n]["r_moving"] = float(np.mean(moving)) if moving else None
             out[n]["clips_moving"] = len(moving)
